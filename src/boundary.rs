@@ -1,0 +1,191 @@
+//! Boundary particles after Akinci et al. 2012 ("Versatile rigid-fluid
+//! coupling for incompressible SPH"): walls and tools are sampled into a
+//! single layer of particles; each carries a volume V_b = 1/Σ_k w_bk over
+//! the particles of its own object, and acts on fluid with the pseudo-mass
+//! Ψ_b = ρ0·V_b, in the density sum and (pressure mirrored: P_b = P_i,
+//! ρ_b = ρ_i) in the pressure force.
+
+use crate::grid::CellGrid;
+use crate::kernel;
+use crate::scene::ToolShape;
+use nalgebra::Vector3;
+use std::f64::consts::PI;
+
+/// Surface of the box [lo − dx/2, hi + dx/2] sampled at about `dx`: the wall
+/// layer sits half a spacing outside the container faces, so the first
+/// fluid layer (at dx/2 inside) is one spacing from it.
+pub fn sample_container(lo: Vector3<f64>, hi: Vector3<f64>, dx: f64) -> Vec<Vector3<f64>> {
+    let a = lo - Vector3::repeat(dx / 2.0);
+    let b = hi + Vector3::repeat(dx / 2.0);
+    sample_box_surface(a, b, dx)
+}
+
+/// Points on the surface of the box [a, b], spacing at most `dx` per axis.
+pub fn sample_box_surface(a: Vector3<f64>, b: Vector3<f64>, dx: f64) -> Vec<Vector3<f64>> {
+    let ext = b - a;
+    let n = [0, 1, 2].map(|k| ((ext[k] / dx).round() as usize).max(1));
+    let step = Vector3::new(ext.x / n[0] as f64, ext.y / n[1] as f64, ext.z / n[2] as f64);
+    let mut out = Vec::new();
+    for k in 0..=n[2] {
+        for j in 0..=n[1] {
+            for i in 0..=n[0] {
+                let on = i == 0 || i == n[0] || j == 0 || j == n[1] || k == 0 || k == n[2];
+                if on {
+                    out.push(a + Vector3::new(i as f64 * step.x, j as f64 * step.y, k as f64 * step.z));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Fibonacci points on a sphere (or, with `upper`/`lower`, a hemisphere
+/// shifted by `offset_z`), about one per dx².
+fn fibonacci_sphere(r: f64, dx: f64, hemi: Option<bool>, offset_z: f64, out: &mut Vec<Vector3<f64>>) {
+    let full = ((4.0 * PI * r * r) / (dx * dx)).ceil().max(12.0) as usize;
+    let golden = PI * (3.0 - 5f64.sqrt());
+    for k in 0..full {
+        let z = 1.0 - 2.0 * (k as f64 + 0.5) / full as f64;
+        let rho = (1.0 - z * z).max(0.0).sqrt();
+        let th = golden * k as f64;
+        let p = Vector3::new(r * rho * th.cos(), r * rho * th.sin(), r * z);
+        match hemi {
+            Some(true) if p.z < 0.0 => continue,
+            Some(false) if p.z > 0.0 => continue,
+            _ => {}
+        }
+        out.push(p + Vector3::new(0.0, 0.0, offset_z));
+    }
+}
+
+fn rings(r: f64, dx: f64, z: f64, out: &mut Vec<Vector3<f64>>) {
+    let n = ((2.0 * PI * r) / dx).ceil().max(6.0) as usize;
+    for k in 0..n {
+        let th = 2.0 * PI * k as f64 / n as f64;
+        out.push(Vector3::new(r * th.cos(), r * th.sin(), z));
+    }
+}
+
+fn disk(r: f64, dx: f64, z: f64, out: &mut Vec<Vector3<f64>>) {
+    out.push(Vector3::new(0.0, 0.0, z));
+    let nr = (r / dx).round().max(1.0) as usize;
+    for k in 1..=nr {
+        rings(r * k as f64 / nr as f64, dx, z, out);
+    }
+}
+
+/// A tool's surface in its own frame, at about spacing `dx`.
+pub fn sample_tool(shape: &ToolShape, dx: f64) -> Vec<Vector3<f64>> {
+    let mut out = Vec::new();
+    match *shape {
+        ToolShape::Sphere { radius } => fibonacci_sphere(radius, dx, None, 0.0, &mut out),
+        ToolShape::Box { half_extents } => {
+            let h = Vector3::from(half_extents);
+            out = sample_box_surface(-h, h, dx);
+        }
+        ToolShape::Cylinder { radius, half_length } => {
+            let nz = ((2.0 * half_length) / dx).round().max(1.0) as usize;
+            for k in 1..nz {
+                rings(radius, dx, -half_length + 2.0 * half_length * k as f64 / nz as f64, &mut out);
+            }
+            disk(radius, dx, -half_length, &mut out);
+            disk(radius, dx, half_length, &mut out);
+        }
+        ToolShape::Capsule { radius, half_length } => {
+            let nz = ((2.0 * half_length) / dx).round().max(1.0) as usize;
+            for k in 0..=nz {
+                rings(radius, dx, -half_length + 2.0 * half_length * k as f64 / nz as f64, &mut out);
+            }
+            fibonacci_sphere(radius, dx, Some(true), half_length, &mut out);
+            fibonacci_sphere(radius, dx, Some(false), -half_length, &mut out);
+        }
+    }
+    out
+}
+
+/// Whether a point (tool frame) lies inside the tool, grown by `margin`.
+pub fn tool_contains(shape: &ToolShape, p: &Vector3<f64>, margin: f64) -> bool {
+    match *shape {
+        ToolShape::Sphere { radius } => p.norm() < radius + margin,
+        ToolShape::Box { half_extents } => (0..3).all(|a| p[a].abs() < half_extents[a] + margin),
+        ToolShape::Cylinder { radius, half_length } => {
+            p.z.abs() < half_length + margin && (p.x * p.x + p.y * p.y).sqrt() < radius + margin
+        }
+        ToolShape::Capsule { radius, half_length } => {
+            let z = p.z.clamp(-half_length, half_length);
+            (p - Vector3::new(0.0, 0.0, z)).norm() < radius + margin
+        }
+    }
+}
+
+/// Akinci volumes V_b = 1 / Σ_k w(|x_b − x_k|, h) over the given points (one
+/// object), k including b itself.
+pub fn akinci_volumes(points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
+    out.clear();
+    if points.is_empty() {
+        return;
+    }
+    let (mut lo, mut hi) = (points[0], points[0]);
+    for p in points {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let mut g = CellGrid::new(lo, hi, h);
+    g.build(points);
+    out.extend(points.iter().map(|p| {
+        let mut s = 0.0;
+        g.for_each_candidate(p, |k| s += kernel::w((points[k as usize] - p).norm(), h));
+        1.0 / s
+    }));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn container_layer_has_no_duplicates() {
+        let pts = sample_container(Vector3::zeros(), Vector3::new(1.0, 0.5, 0.5), 0.1);
+        for (i, p) in pts.iter().enumerate() {
+            for q in &pts[i + 1..] {
+                assert!((p - q).norm() > 0.05);
+            }
+        }
+        // 12 × 7 × 7 lattice, surface only: 12·7·7 − 10·5·5.
+        assert_eq!(pts.len(), 12 * 7 * 7 - 10 * 5 * 5);
+    }
+
+    /// For a flat layer the volume is 1/(in-plane lattice sum).
+    #[test]
+    fn volume_of_flat_wall_interior() {
+        let dx = 0.05;
+        let h = 0.1;
+        let pts = sample_box_surface(Vector3::zeros(), Vector3::new(2.0, 2.0, 2.0), dx);
+        let mut v = Vec::new();
+        akinci_volumes(&pts, h, &mut v);
+        let centre = pts
+            .iter()
+            .position(|p| (p - Vector3::new(1.0, 1.0, 0.0)).norm() < 1e-9)
+            .unwrap();
+        let expect = 1.0 / kernel::plane_lattice_sum(dx, h);
+        assert!((v[centre] - expect).abs() < 1e-12 * expect);
+    }
+
+    #[test]
+    fn tools_are_sampled_on_their_surface() {
+        let dx = 0.02;
+        for shape in [
+            ToolShape::Sphere { radius: 0.1 },
+            ToolShape::Box { half_extents: [0.05, 0.1, 0.02] },
+            ToolShape::Cylinder { radius: 0.05, half_length: 0.1 },
+            ToolShape::Capsule { radius: 0.05, half_length: 0.1 },
+        ] {
+            let pts = sample_tool(&shape, dx);
+            assert!(pts.len() > 20, "{shape:?}");
+            for p in &pts {
+                assert!(tool_contains(&shape, p, 1e-9), "{shape:?} {p}");
+                assert!(!tool_contains(&shape, p, -1e-6), "{shape:?} {p} is inside");
+            }
+        }
+    }
+}

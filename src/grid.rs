@@ -1,0 +1,193 @@
+//! Uniform-grid neighbour search with cell size ≥ h over a bounded domain:
+//! points are counting-sorted by cell, so each cell's points are one
+//! contiguous range. Points outside the domain are clamped into its border
+//! cells (correct, only slower), so no input can index out of range.
+
+use nalgebra::Vector3;
+
+/// A uniform grid built over a set of points.
+#[derive(Debug, Clone, Default)]
+pub struct CellGrid {
+    lo: Vector3<f64>,
+    inv_cell: f64,
+    dims: [usize; 3],
+    /// `cell_start[c]..cell_start[c+1]` indexes `sorted` for cell c.
+    cell_start: Vec<u32>,
+    /// Point indices in cell order.
+    sorted: Vec<u32>,
+    keys: Vec<u32>,
+    cell: f64,
+}
+
+impl CellGrid {
+    /// Creates an empty grid over the box [lo, hi] with cells of size `cell`.
+    pub fn new(lo: Vector3<f64>, hi: Vector3<f64>, cell: f64) -> Self {
+        let mut g = CellGrid::default();
+        g.reshape(lo, hi, cell);
+        g
+    }
+
+    /// Changes the domain or the cell size; keeps allocations.
+    pub fn reshape(&mut self, lo: Vector3<f64>, hi: Vector3<f64>, cell: f64) {
+        assert!(cell > 0.0 && cell.is_finite(), "cell size must be positive");
+        let ext = hi - lo;
+        let dim = |e: f64| ((e / cell).floor().max(0.0) as usize + 1).min(1 << 10);
+        // Cells cover at least [lo, hi]; capped at 1024 per axis (beyond, cells
+        // grow: the grid stays correct, just coarser).
+        let dims = [dim(ext.x), dim(ext.y), dim(ext.z)];
+        let cell = cell
+            .max(ext.x / dims[0] as f64)
+            .max(ext.y / dims[1] as f64)
+            .max(ext.z / dims[2] as f64);
+        self.lo = lo;
+        self.cell = cell;
+        self.inv_cell = 1.0 / cell;
+        self.dims = dims;
+        self.cell_start.clear();
+        self.cell_start.resize(dims[0] * dims[1] * dims[2] + 1, 0);
+    }
+
+    /// Cell size actually used (≥ the requested one).
+    pub fn cell_size(&self) -> f64 {
+        self.cell
+    }
+
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    #[inline]
+    fn coord(&self, v: f64, axis: usize) -> usize {
+        let c = ((v - self.lo[axis]) * self.inv_cell).floor();
+        // NaN and negatives go to 0, large values to the last cell.
+        if c >= 0.0 {
+            (c as usize).min(self.dims[axis] - 1)
+        } else {
+            0
+        }
+    }
+
+    /// Integer cell coordinates of a point (clamped into the grid).
+    #[inline]
+    pub fn cell_of(&self, p: &Vector3<f64>) -> [usize; 3] {
+        [self.coord(p.x, 0), self.coord(p.y, 1), self.coord(p.z, 2)]
+    }
+
+    /// Linear cell index of a point.
+    #[inline]
+    pub fn key_of(&self, p: &Vector3<f64>) -> u32 {
+        let c = self.cell_of(p);
+        (c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])) as u32
+    }
+
+    /// Counting sort of the points by cell. Afterwards `sorted()` lists point
+    /// indices cell by cell, in increasing index order inside each cell
+    /// (stable, so deterministic).
+    pub fn build(&mut self, points: &[Vector3<f64>]) {
+        let ncell = self.cell_start.len() - 1;
+        let mut keys = std::mem::take(&mut self.keys);
+        keys.clear();
+        keys.extend(points.iter().map(|p| self.key_of(p)));
+        self.keys = keys;
+        self.cell_start.iter_mut().for_each(|c| *c = 0);
+        for &k in &self.keys {
+            self.cell_start[k as usize + 1] += 1;
+        }
+        for c in 0..ncell {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.sorted.clear();
+        self.sorted.resize(points.len(), 0);
+        // `keys` reused as a write cursor per point: fill in order.
+        let mut cursor: Vec<u32> = Vec::new();
+        std::mem::swap(&mut cursor, &mut self.keys);
+        let mut next = self.cell_start.clone();
+        for (i, &k) in cursor.iter().enumerate() {
+            let slot = &mut next[k as usize];
+            self.sorted[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        std::mem::swap(&mut cursor, &mut self.keys);
+    }
+
+    /// Declares that the points were permuted into `sorted()` order, so the
+    /// sorted list becomes the identity (the cell ranges stay valid).
+    pub fn assume_sorted(&mut self) {
+        for (i, s) in self.sorted.iter_mut().enumerate() {
+            *s = i as u32;
+        }
+    }
+
+    /// Point indices in cell order (valid after `build`).
+    pub fn sorted(&self) -> &[u32] {
+        &self.sorted
+    }
+
+    /// The cell key of each point from the last `build`.
+    pub fn keys(&self) -> &[u32] {
+        &self.keys
+    }
+
+    /// Calls `f(j)` for every point j of the last `build` whose cell is
+    /// within one cell of `p`'s (a superset of the points within `cell_size`).
+    /// Cells are visited in a fixed order (z, then y, then x), points in
+    /// `sorted()` order: the visiting order is deterministic.
+    #[inline]
+    pub fn for_each_candidate(&self, p: &Vector3<f64>, mut f: impl FnMut(u32)) {
+        if self.sorted.is_empty() {
+            return;
+        }
+        let c = self.cell_of(p);
+        let lo = |a: usize| c[a].saturating_sub(1);
+        let hi = |a: usize| (c[a] + 1).min(self.dims[a] - 1);
+        for z in lo(2)..=hi(2) {
+            for y in lo(1)..=hi(1) {
+                let row = self.dims[0] * (y + self.dims[1] * z);
+                let a = self.cell_start[row + lo(0)] as usize;
+                let b = self.cell_start[row + hi(0) + 1] as usize;
+                for &j in &self.sorted[a..b] {
+                    f(j);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The grid finds exactly the pairs a brute-force search finds.
+    #[test]
+    fn grid_matches_brute_force() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let pts: Vec<Vector3<f64>> = (0..600)
+            .map(|_| Vector3::new(rng.gen_range(-0.1..1.1), rng.gen_range(0.0..0.5), rng.gen_range(0.0..0.7)))
+            .collect();
+        let h = 0.11;
+        let mut g = CellGrid::new(Vector3::zeros(), Vector3::new(1.0, 0.5, 0.7), h);
+        g.build(&pts);
+        for (i, p) in pts.iter().enumerate() {
+            let mut found = Vec::new();
+            g.for_each_candidate(p, |j| {
+                if (pts[j as usize] - p).norm() < h {
+                    found.push(j as usize);
+                }
+            });
+            found.sort();
+            let brute: Vec<usize> = (0..pts.len()).filter(|&j| (pts[j] - p).norm() < h).collect();
+            assert_eq!(found, brute, "point {i}");
+        }
+    }
+
+    #[test]
+    fn non_finite_points_do_not_panic() {
+        let pts = vec![Vector3::new(f64::NAN, 0.0, f64::INFINITY), Vector3::new(-1e300, 1e300, 0.0)];
+        let mut g = CellGrid::new(Vector3::zeros(), Vector3::repeat(1.0), 0.1);
+        g.build(&pts);
+        let mut n = 0;
+        g.for_each_candidate(&Vector3::zeros(), |_| n += 1);
+        assert!(n <= 2);
+    }
+}

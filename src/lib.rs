@@ -1,0 +1,21 @@
+//! adaptive_sph: a real-time weakly compressible SPH fluid whose particle
+//! count follows the compute time available (Komatsu & Kawai), for robotic
+//! VR and haptic teleoperation. The solver here is pure Rust with no ROS;
+//! the ROS 2 node lives in `ros` and the binaries.
+
+#![allow(clippy::needless_range_loop)] // xyz-axis index loops read best as they are
+
+pub mod adapt;
+pub mod boundary;
+pub mod compensation;
+pub mod grid;
+pub mod kernel;
+pub mod params;
+pub mod run;
+pub mod scene;
+pub mod snapshot;
+pub mod solver;
+pub mod validate;
+
+pub use scene::Scene;
+pub use solver::{Solver, StepError, StepReport};

@@ -1,0 +1,116 @@
+//! Headless runs: step a scene for a duration and summarise.
+
+use crate::scene::Scene;
+use crate::solver::{PhaseTimes, Solver, StepReport};
+use serde::Serialize;
+use std::time::Instant;
+
+/// Summary of a headless run (`sph run --json` prints this).
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    pub scene: String,
+    pub particles: usize,
+    pub threads: usize,
+    pub steps: u64,
+    pub simulated_s: f64,
+    pub wall_s: f64,
+    /// Fluid particles × steps / wall seconds.
+    pub particle_steps_per_s: f64,
+    /// Mean over the steps of the mean compression [% of ρ0].
+    pub density_error_mean_pct: f64,
+    /// Max over the steps of the max compression [% of ρ0].
+    pub density_error_max_pct: f64,
+    /// Kinetic energy at the end [J].
+    pub kinetic_energy: f64,
+    pub max_speed: f64,
+    /// Particles outside the container at the end.
+    pub escaped: usize,
+    /// Non-finite particles quarantined over the run.
+    pub non_finite: u64,
+    /// |Σm_end − Σm_start| / Σm_start.
+    pub mass_drift_rel: f64,
+    pub substeps_max: u32,
+    pub wall_clamps: u64,
+    pub h: f64,
+    pub stiffness: f64,
+    /// Mean time per step per phase [ms].
+    pub phases_ms: PhaseTimes,
+}
+
+/// Counts fluid particles outside the container or non-finite.
+pub fn escaped(s: &Solver) -> usize {
+    let (lo, hi) = s.container();
+    let tol = 1e-9;
+    s.fluid()
+        .pos
+        .iter()
+        .filter(|p| !(0..3).all(|a| p[a].is_finite() && p[a] >= lo[a] - tol && p[a] <= hi[a] + tol))
+        .count()
+}
+
+/// Runs `solver` for `duration` simulated seconds, calling `on_step` after
+/// each step. Errors from the solver (CFL refusal) end the run.
+pub fn run_solver(
+    solver: &mut Solver,
+    scene_name: &str,
+    duration: f64,
+    mut on_step: impl FnMut(&Solver, &StepReport),
+) -> anyhow::Result<RunSummary> {
+    let steps = (duration / solver.params().dt).round() as u64;
+    let m0 = solver.total_mass();
+    let mut err_sum = 0.0;
+    let mut err_max: f64 = 0.0;
+    let mut psteps = 0.0;
+    let mut subs = 0;
+    let mut clamps = 0;
+    let mut phases = PhaseTimes::default();
+    let t0 = Instant::now();
+    let mut last = solver.report();
+    for _ in 0..steps {
+        let r = solver.step()?;
+        err_sum += r.density_error_mean_pct;
+        err_max = err_max.max(r.density_error_max_pct);
+        psteps += r.particles as f64;
+        subs = subs.max(r.substeps);
+        clamps += r.wall_clamps as u64;
+        phases.add(&r.phases);
+        on_step(solver, &r);
+        last = r;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    if steps > 0 {
+        phases.scale(1.0 / steps as f64);
+    }
+    Ok(RunSummary {
+        scene: scene_name.to_string(),
+        particles: solver.fluid().len(),
+        threads: rayon_threads(solver),
+        steps,
+        simulated_s: solver.time(),
+        wall_s: wall,
+        particle_steps_per_s: if wall > 0.0 { psteps / wall } else { 0.0 },
+        density_error_mean_pct: if steps > 0 { err_sum / steps as f64 } else { 0.0 },
+        density_error_max_pct: err_max,
+        kinetic_energy: last.kinetic_energy,
+        max_speed: last.max_speed,
+        escaped: escaped(solver),
+        non_finite: solver.quarantined_total(),
+        mass_drift_rel: (solver.total_mass() - m0).abs() / m0,
+        substeps_max: subs,
+        wall_clamps: clamps,
+        h: solver.h(),
+        stiffness: solver.stiffness(),
+        phases_ms: phases,
+    })
+}
+
+fn rayon_threads(s: &Solver) -> usize {
+    s.threads()
+}
+
+/// Builds a solver for the scene and runs it.
+pub fn run_scene(scene: &Scene, duration: f64) -> anyhow::Result<(Solver, RunSummary)> {
+    let mut s = Solver::new(scene)?;
+    let r = run_solver(&mut s, &scene.name, duration, |_, _| {})?;
+    Ok((s, r))
+}

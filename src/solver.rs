@@ -1,0 +1,1153 @@
+//! The weakly compressible SPH solver (method.md §1): density by summation
+//! (eq 3), Tait equation of state (eq 5), symmetric pressure acceleration
+//! (eq 4), viscosity, gravity and Akinci boundary particles, symplectic
+//! Euler at a fixed dt with a CFL check and sub-steps. Pure: no ROS, no I/O.
+//!
+//! Every parallel loop is a per-particle gather over neighbours visited in a
+//! fixed order, and every reduction runs serially, so a run gives the same
+//! bits whatever the number of threads.
+
+use crate::boundary;
+use crate::compensation::{TransitionTerms, VelocityTerm, PAPER_MASS_FLOOR};
+use crate::grid::CellGrid;
+use crate::kernel;
+use crate::params::{ParamError, SolverParams, Terms, ViscosityModel};
+use crate::scene::{Scene, ToolSpec};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
+use std::time::Instant;
+use thiserror::Error;
+
+type V3 = Vector3<f64>;
+
+/// Particles per chunk of the parallel loops (and of the neighbour lists).
+const CHUNK: usize = 512;
+
+/// Factor on P_i/ρ_i² in the boundary pressure force.
+pub const BOUNDARY_PRESSURE_FACTOR: f64 = 1.0;
+
+/// Fluid particle state, struct of arrays. Index order changes every step
+/// (particles are sorted by grid cell for locality); `id` follows them.
+#[derive(Debug, Clone, Default)]
+pub struct FluidParticles {
+    /// Position [m].
+    pub pos: Vec<V3>,
+    /// Velocity [m/s].
+    pub vel: Vec<V3>,
+    /// Mass [kg] (ramps during transitions).
+    pub mass: Vec<f64>,
+    /// Mass at the start of the running transition [kg].
+    pub mass_start: Vec<f64>,
+    /// Mass at the end of the running transition [kg].
+    pub mass_target: Vec<f64>,
+    /// ṁ [kg/s], set by the adaptation before each step.
+    pub mass_rate: Vec<f64>,
+    /// Density offset δ of the `offset` compensation [kg/m³].
+    pub density_offset: Vec<f64>,
+    /// Density from the last step [kg/m³].
+    pub density: Vec<f64>,
+    /// Pressure from the last step [Pa].
+    pub pressure: Vec<f64>,
+    /// Acceleration from the last step [m/s²].
+    pub acc: Vec<V3>,
+    /// Stable identifier.
+    pub id: Vec<u32>,
+}
+
+impl FluidParticles {
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+
+    /// Appends a particle at rest.
+    pub fn push(&mut self, pos: V3, vel: V3, mass: f64, id: u32) {
+        self.pos.push(pos);
+        self.vel.push(vel);
+        self.mass.push(mass);
+        self.mass_start.push(mass);
+        self.mass_target.push(mass);
+        self.mass_rate.push(0.0);
+        self.density_offset.push(0.0);
+        self.density.push(0.0);
+        self.pressure.push(0.0);
+        self.acc.push(V3::zeros());
+        self.id.push(id);
+    }
+
+    /// Keeps the particles for which `keep` is true, in order.
+    pub fn retain_by(&mut self, keep: &[bool]) {
+        fn f<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+            let mut k = 0;
+            for i in 0..v.len() {
+                if keep[i] {
+                    v[k] = v[i];
+                    k += 1;
+                }
+            }
+            v.truncate(k);
+        }
+        f(&mut self.pos, keep);
+        f(&mut self.vel, keep);
+        f(&mut self.mass, keep);
+        f(&mut self.mass_start, keep);
+        f(&mut self.mass_target, keep);
+        f(&mut self.mass_rate, keep);
+        f(&mut self.density_offset, keep);
+        f(&mut self.density, keep);
+        f(&mut self.pressure, keep);
+        f(&mut self.acc, keep);
+        f(&mut self.id, keep);
+    }
+
+    fn permute(&mut self, perm: &[u32], s3: &mut Vec<V3>, s1: &mut Vec<f64>, su: &mut Vec<u32>) {
+        fn p<T: Copy>(v: &mut Vec<T>, perm: &[u32], s: &mut Vec<T>) {
+            s.clear();
+            s.extend(perm.iter().map(|&k| v[k as usize]));
+            std::mem::swap(v, s);
+        }
+        p(&mut self.pos, perm, s3);
+        p(&mut self.vel, perm, s3);
+        p(&mut self.acc, perm, s3);
+        p(&mut self.mass, perm, s1);
+        p(&mut self.mass_start, perm, s1);
+        p(&mut self.mass_target, perm, s1);
+        p(&mut self.mass_rate, perm, s1);
+        p(&mut self.density_offset, perm, s1);
+        p(&mut self.density, perm, s1);
+        p(&mut self.pressure, perm, s1);
+        p(&mut self.id, perm, su);
+    }
+}
+
+/// Wall-clock time spent per phase [ms].
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct PhaseTimes {
+    /// Sorting particles by cell and building neighbour lists.
+    pub neighbours: f64,
+    /// Density and pressure.
+    pub density: f64,
+    /// Accelerations (pressure, viscosity, boundary, gravity, compensation).
+    pub forces: f64,
+    /// Moving tools, boundary volumes, boundary grids, wrenches.
+    pub boundaries: f64,
+    /// Time integration, wall clamp, quarantine.
+    pub integration: f64,
+    /// Whole step, including statistics.
+    pub total: f64,
+}
+
+impl PhaseTimes {
+    pub fn add(&mut self, o: &PhaseTimes) {
+        self.neighbours += o.neighbours;
+        self.density += o.density;
+        self.forces += o.forces;
+        self.boundaries += o.boundaries;
+        self.integration += o.integration;
+        self.total += o.total;
+    }
+    pub fn scale(&mut self, f: f64) {
+        self.neighbours *= f;
+        self.density *= f;
+        self.forces *= f;
+        self.boundaries *= f;
+        self.integration *= f;
+        self.total *= f;
+    }
+}
+
+/// What one step did and measured.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct StepReport {
+    /// Simulated time after the step [s].
+    pub time: f64,
+    /// Fluid particles.
+    pub particles: usize,
+    /// Sub-steps taken (1 unless the CFL check split the step).
+    pub substeps: u32,
+    /// Σ m_i [kg].
+    pub total_mass: f64,
+    /// ½ Σ m_i |v_i|² [J].
+    pub kinetic_energy: f64,
+    /// Σ |v_i|² [m²/s²] (the paper's measure).
+    pub sum_v2: f64,
+    /// max |v_i| [m/s].
+    pub max_speed: f64,
+    /// Mean over particles of max(ρ_i − ρ0, 0)/ρ0 [%].
+    pub density_error_mean_pct: f64,
+    /// Max over particles of max(ρ_i − ρ0, 0)/ρ0 [%].
+    pub density_error_max_pct: f64,
+    /// CFL number dt·(c + v_max)/h at the start of the step (whole dt) [-].
+    pub cfl: f64,
+    /// Particles found non-finite this step and restored (quarantined).
+    pub quarantined: usize,
+    /// Particles pushed back inside the container this step.
+    pub wall_clamps: usize,
+    /// Kernel support radius h [m].
+    pub h: f64,
+    /// Stiffness β [Pa].
+    pub stiffness: f64,
+    /// Time per phase [ms].
+    pub phases: PhaseTimes,
+}
+
+/// Why a step was refused. The state is unchanged when this is returned.
+#[derive(Debug, Clone, Error, PartialEq)]
+pub enum StepError {
+    #[error(
+        "CFL violated: dt·(c+v_max)/h = {cfl:.3} needs {needed} sub-steps of dt (cfl_max {cfl_max}), more than max_substeps = {max_substeps}; lower dt or stiffness"
+    )]
+    Cfl {
+        cfl: f64,
+        cfl_max: f64,
+        needed: u64,
+        max_substeps: u32,
+    },
+}
+
+/// Force and torque the fluid exerts on a tool, world frame; the torque is
+/// about the tool frame's origin.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Wrench {
+    /// Force [N].
+    pub force: V3,
+    /// Torque [N·m].
+    pub torque: V3,
+}
+
+/// A kinematic tool and its boundary particles.
+#[derive(Debug, Clone)]
+pub struct Tool {
+    pub spec: ToolSpec,
+    /// Current pose (world ← tool).
+    pub pose: Isometry3<f64>,
+    /// Commanded pose, approached at the speed limits.
+    pub target: Isometry3<f64>,
+    /// Linear velocity of the tool origin [m/s].
+    pub velocity: V3,
+    /// Angular velocity [rad/s].
+    pub angular_velocity: V3,
+    /// Surface sample points in the tool frame.
+    pub local_points: Vec<V3>,
+    /// Akinci volumes of the samples for the current h [m³].
+    pub volumes: Vec<f64>,
+    /// Fluid's wrench on the tool, mean over the last step's sub-steps.
+    pub wrench: Wrench,
+}
+
+/// Largest rotation rate of a tool approaching its commanded orientation [rad/s].
+pub const MAX_TOOL_ANGULAR_SPEED: f64 = 20.0;
+
+/// Neighbour lists of one chunk of fluid particles (CSR).
+#[derive(Debug, Clone, Default)]
+struct NbrChunk {
+    start: usize,
+    f_off: Vec<u32>,
+    f_idx: Vec<u32>,
+    b_off: Vec<u32>,
+    b_idx: Vec<u32>,
+}
+
+/// Boundary particles: the container's (static, first) then the tools'.
+#[derive(Debug, Clone, Default)]
+struct Boundary {
+    pos: Vec<V3>,
+    vel: Vec<V3>,
+    /// Pseudo-mass Ψ_b = ρ0 V_b [kg].
+    psi: Vec<f64>,
+    /// 0 for the container, k + 1 for tool k.
+    owner: Vec<u16>,
+    n_walls: usize,
+    wall_volumes: Vec<f64>,
+    wall_grid: CellGrid,
+    tool_grid: CellGrid,
+    tool_pos: Vec<V3>,
+    /// h the volumes were computed for.
+    volumes_h: f64,
+}
+
+/// The solver: state, parameters and scratch memory.
+pub struct Solver {
+    params: SolverParams,
+    terms: Terms,
+    gravity: V3,
+    lo: V3,
+    hi: V3,
+    spacing: f64,
+    h: f64,
+    stiffness: f64,
+    rest_mass: f64,
+    /// K of `kernel::gradient_gain`: pressure forces are divided by it.
+    grad_gain: f64,
+    pub(crate) fluid: FluidParticles,
+    tools: Vec<Tool>,
+    bnd: Boundary,
+    grid: CellGrid,
+    nbrs: Vec<NbrChunk>,
+    xsph: Vec<V3>,
+    perm: Vec<u32>,
+    s3: Vec<V3>,
+    s1: Vec<f64>,
+    su: Vec<u32>,
+    time: f64,
+    steps: u64,
+    quarantined_total: u64,
+    pub(crate) transition: TransitionTerms,
+    pool: rayon::ThreadPool,
+    next_id: u32,
+}
+
+fn build_pool(threads: usize) -> rayon::ThreadPool {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if threads > 0 {
+        b = b.num_threads(threads);
+    }
+    b.thread_name(|i| format!("sph-worker-{i}")).build().expect("thread pool")
+}
+
+impl Solver {
+    /// Builds the solver for a validated scene.
+    pub fn new(scene: &Scene) -> Result<Solver, ParamError> {
+        scene.validate()?;
+        let p = scene.solver.clone();
+        let dx = scene.fluid.spacing;
+        let h = p.h_factor * dx;
+        let rest_mass = p.rest_density / kernel::lattice_sum(dx, h);
+        let lo = scene.container.lo();
+        let hi = scene.container.hi();
+        let mut tools: Vec<Tool> = scene
+            .tools
+            .iter()
+            .map(|spec| {
+                let pose = spec.pose();
+                Tool {
+                    spec: spec.clone(),
+                    pose,
+                    target: pose,
+                    velocity: V3::zeros(),
+                    angular_velocity: V3::zeros(),
+                    local_points: boundary::sample_tool(&spec.shape, dx),
+                    volumes: Vec::new(),
+                    wrench: Wrench::default(),
+                }
+            })
+            .collect();
+        if !scene.terms.boundaries {
+            tools.clear();
+        }
+        let mut fluid = FluidParticles::default();
+        let mut next_id = 0;
+        for x in scene.fluid_positions() {
+            // Fluid that would start inside a tool is not created.
+            let inside = tools
+                .iter()
+                .any(|t| boundary::tool_contains(&t.spec.shape, &t.pose.inverse_transform_point(&x.into()).coords, dx * 0.5));
+            if !inside {
+                fluid.push(x, V3::zeros(), rest_mass, next_id);
+                next_id += 1;
+            }
+        }
+        let mut bnd = Boundary::default();
+        if scene.terms.boundaries {
+            bnd.pos = boundary::sample_container(lo, hi, dx);
+        }
+        bnd.n_walls = bnd.pos.len();
+        bnd.vel = vec![V3::zeros(); bnd.n_walls];
+        bnd.owner = vec![0; bnd.n_walls];
+        let margin = V3::repeat(2.0 * h + dx);
+        let mut s = Solver {
+            grid: CellGrid::new(lo - margin, hi + margin, h),
+            params: p.clone(),
+            terms: scene.terms,
+            gravity: V3::from(scene.gravity),
+            lo,
+            hi,
+            spacing: dx,
+            h,
+            stiffness: p.stiffness,
+            rest_mass,
+            grad_gain: kernel::gradient_gain(dx, h),
+            fluid,
+            tools,
+            bnd,
+            nbrs: Vec::new(),
+            xsph: Vec::new(),
+            perm: Vec::new(),
+            s3: Vec::new(),
+            s1: Vec::new(),
+            su: Vec::new(),
+            time: 0.0,
+            steps: 0,
+            quarantined_total: 0,
+            transition: TransitionTerms::default(),
+            pool: build_pool(p.threads),
+            next_id,
+        };
+        s.refresh_boundary_volumes();
+        s.update_tool_particles(0.0);
+        s.compute_density_only();
+        Ok(s)
+    }
+
+    // ----- accessors -------------------------------------------------------
+
+    pub fn params(&self) -> &SolverParams {
+        &self.params
+    }
+    pub fn terms(&self) -> &Terms {
+        &self.terms
+    }
+    pub fn fluid(&self) -> &FluidParticles {
+        &self.fluid
+    }
+    pub fn tools(&self) -> &[Tool] {
+        &self.tools
+    }
+    /// Simulated time [s].
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+    /// Current kernel support radius h [m].
+    pub fn h(&self) -> f64 {
+        self.h
+    }
+    /// Current stiffness β [Pa].
+    pub fn stiffness(&self) -> f64 {
+        self.stiffness
+    }
+    /// Initial particle spacing dx [m].
+    pub fn spacing(&self) -> f64 {
+        self.spacing
+    }
+    /// Mass of an initial lattice particle, ρ0 / Σ_lattice w [kg].
+    pub fn rest_mass(&self) -> f64 {
+        self.rest_mass
+    }
+    /// Container [lo, hi].
+    pub fn container(&self) -> (V3, V3) {
+        (self.lo, self.hi)
+    }
+    pub fn gravity(&self) -> V3 {
+        self.gravity
+    }
+    /// Worker threads of the solver's pool.
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+    /// Particles quarantined since the start.
+    pub fn quarantined_total(&self) -> u64 {
+        self.quarantined_total
+    }
+    /// Boundary particle positions (container first, then tools) [m].
+    pub fn boundary_positions(&self) -> &[V3] {
+        &self.bnd.pos
+    }
+    /// Number of container wall particles.
+    pub fn wall_particle_count(&self) -> usize {
+        self.bnd.n_walls
+    }
+    /// Total fluid mass Σ m_i [kg].
+    pub fn total_mass(&self) -> f64 {
+        self.fluid.mass.iter().sum()
+    }
+    /// Total momentum Σ m_i v_i [kg·m/s].
+    pub fn momentum(&self) -> V3 {
+        self.fluid.mass.iter().zip(&self.fluid.vel).fold(V3::zeros(), |a, (m, v)| a + v * *m)
+    }
+
+    /// Effective speed of sound √(βγ/(ρ0 K)) at the current β [m/s]: the
+    /// pressure forces are divided by the lattice gradient gain K.
+    pub fn sound_speed(&self) -> f64 {
+        self.params.sound_speed(self.stiffness) / self.grad_gain.sqrt()
+    }
+
+    /// Gradient gain K of the lattice (see `kernel::gradient_gain`).
+    pub fn gradient_gain(&self) -> f64 {
+        self.grad_gain
+    }
+
+    /// A fresh particle identifier.
+    pub(crate) fn new_id(&mut self) -> u32 {
+        let id = self.next_id;
+        self.next_id += 1;
+        id
+    }
+
+    // ----- run-time changes ------------------------------------------------
+
+    /// Replaces the parameters between steps. `h_factor` cannot change at run
+    /// time (it is the scene's resolution); the rest can. On error nothing
+    /// changes.
+    pub fn set_params(&mut self, p: SolverParams) -> Result<(), ParamError> {
+        p.validate()?;
+        if p.h_factor != self.params.h_factor {
+            return Err(ParamError::new("h_factor", "read-only at run time: it fixes the scene's resolution"));
+        }
+        if p.threads != self.params.threads {
+            self.pool = build_pool(p.threads);
+        }
+        if p.stiffness != self.params.stiffness {
+            // Keep the current β/β_base ratio (the adaptation scales β with h²).
+            self.stiffness *= p.stiffness / self.params.stiffness;
+        }
+        let rho_changed = p.rest_density != self.params.rest_density;
+        self.params = p;
+        if rho_changed {
+            self.refresh_psi();
+        }
+        Ok(())
+    }
+
+    /// Sets gravity [m/s²]; rejects non-finite values.
+    pub fn set_gravity(&mut self, g: V3) -> Result<(), ParamError> {
+        if !g.iter().all(|x| x.is_finite()) {
+            return Err(ParamError::new("gravity", format!("must be finite, got {g:?}")));
+        }
+        self.gravity = g;
+        Ok(())
+    }
+
+    /// Switches terms on or off between steps.
+    pub fn set_terms(&mut self, t: Terms) {
+        self.terms = t;
+    }
+
+    /// Sets the shared kernel radius h and stiffness β (the adaptation's
+    /// ramps). Boundary volumes follow h at the next step.
+    pub(crate) fn set_h_and_stiffness(&mut self, h: f64, stiffness: f64) {
+        self.h = h;
+        self.stiffness = stiffness;
+    }
+
+    /// Commands a tool pose. The tool moves there at most at
+    /// `max_tool_speed` and `MAX_TOOL_ANGULAR_SPEED`; its velocity is the
+    /// motion per step. Non-finite poses are refused.
+    pub fn set_tool_target(&mut self, tool: usize, pose: Isometry3<f64>) -> Result<(), ParamError> {
+        let t = self
+            .tools
+            .get_mut(tool)
+            .ok_or_else(|| ParamError::new("tool", format!("no tool with index {tool}")))?;
+        let ok = pose.translation.vector.iter().all(|x| x.is_finite()) && pose.rotation.coords.iter().all(|x| x.is_finite());
+        if !ok {
+            return Err(ParamError::new("pose", "non-finite pose"));
+        }
+        t.target = pose;
+        Ok(())
+    }
+
+    /// Index of the tool with this name.
+    pub fn tool_index(&self, name: &str) -> Option<usize> {
+        self.tools.iter().position(|t| t.spec.name == name)
+    }
+
+    // ----- boundaries ------------------------------------------------------
+
+    /// Ψ_b = κ·ρ0·V_b with κ = Σ_plane w / Σ_lattice w at the wall spacing
+    /// and current h: calibrates Akinci's volumes so that a flat wall layer
+    /// sampled at the fluid spacing stands in exactly for the missing fluid
+    /// layer (the initial lattice then has ρ0 next to flat walls, instead of
+    /// ~8 % over-density and a pressure burst at t = 0).
+    fn refresh_psi(&mut self) {
+        let kappa = kernel::plane_lattice_sum(self.spacing, self.h) / kernel::lattice_sum(self.spacing, self.h);
+        let rho0 = self.params.rest_density * kappa;
+        let nw = self.bnd.n_walls;
+        for b in 0..nw {
+            self.bnd.psi[b] = rho0 * self.bnd.wall_volumes[b];
+        }
+        let mut k = nw;
+        for t in &self.tools {
+            for v in &t.volumes {
+                self.bnd.psi[k] = rho0 * v;
+                k += 1;
+            }
+        }
+    }
+
+    /// Recomputes Akinci volumes and the wall grid for the current h.
+    fn refresh_boundary_volumes(&mut self) {
+        let h = self.h;
+        let nw = self.bnd.n_walls;
+        let walls: Vec<V3> = self.bnd.pos[..nw].to_vec();
+        let mut wv = std::mem::take(&mut self.bnd.wall_volumes);
+        boundary::akinci_volumes(&walls, h, &mut wv);
+        self.bnd.wall_volumes = wv;
+        let margin = V3::repeat(2.0 * h + self.spacing);
+        self.bnd.wall_grid.reshape(self.lo - margin, self.hi + margin, h);
+        self.bnd.wall_grid.build(&walls);
+        let nt: usize = self.tools.iter().map(|t| t.local_points.len()).sum();
+        for t in &mut self.tools {
+            let mut v = std::mem::take(&mut t.volumes);
+            boundary::akinci_volumes(&t.local_points, h, &mut v);
+            t.volumes = v;
+        }
+        self.bnd.psi.resize(nw + nt, 0.0);
+        self.bnd.pos.truncate(nw);
+        self.bnd.vel.truncate(nw);
+        self.bnd.owner.truncate(nw);
+        for (k, t) in self.tools.iter().enumerate() {
+            for p in &t.local_points {
+                self.bnd.pos.push(t.pose.rotation * p + t.pose.translation.vector);
+                self.bnd.vel.push(V3::zeros());
+                self.bnd.owner.push(k as u16 + 1);
+            }
+        }
+        self.refresh_psi();
+        self.bnd.volumes_h = h;
+        self.grid.reshape(self.lo - margin, self.hi + margin, h);
+    }
+
+    /// Moves tools one sub-step of length `dt` toward their targets and
+    /// places their boundary particles; rebuilds the tool grid.
+    fn update_tool_particles(&mut self, dt: f64) {
+        if self.tools.is_empty() {
+            return;
+        }
+        let vmax = self.params.max_tool_speed;
+        for t in &mut self.tools {
+            if dt > 0.0 {
+                let d = t.target.translation.vector - t.pose.translation.vector;
+                let dist = d.norm();
+                let step = if dist > vmax * dt { d * (vmax * dt / dist) } else { d };
+                let rel: UnitQuaternion<f64> = t.target.rotation * t.pose.rotation.inverse();
+                let angle = rel.angle();
+                let max_a = MAX_TOOL_ANGULAR_SPEED * dt;
+                let rot = if angle > max_a {
+                    UnitQuaternion::identity().slerp(&rel, max_a / angle)
+                } else {
+                    rel
+                };
+                t.velocity = step / dt;
+                t.angular_velocity = rot.scaled_axis() / dt;
+                t.pose.translation.vector += step;
+                t.pose.rotation = rot * t.pose.rotation;
+                t.pose.rotation.renormalize();
+            }
+        }
+        let nw = self.bnd.n_walls;
+        let mut k = nw;
+        for t in &self.tools {
+            for p in &t.local_points {
+                let world = t.pose.rotation * p + t.pose.translation.vector;
+                self.bnd.pos[k] = world;
+                self.bnd.vel[k] = t.velocity + t.angular_velocity.cross(&(world - t.pose.translation.vector));
+                k += 1;
+            }
+        }
+        let margin = V3::repeat(2.0 * self.h + self.spacing);
+        self.bnd.tool_grid.reshape(self.lo - margin, self.hi + margin, self.h);
+        self.bnd.tool_pos.clear();
+        self.bnd.tool_pos.extend_from_slice(&self.bnd.pos[nw..]);
+        self.bnd.tool_grid.build(&self.bnd.tool_pos);
+    }
+
+    // ----- the step --------------------------------------------------------
+
+    /// CFL number dt·(c + v_max)/h for the whole dt [-].
+    pub fn cfl_number(&self) -> f64 {
+        let vmax = self.fluid.vel.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        let tool_v = self
+            .tools
+            .iter()
+            .map(|t| t.velocity.norm() + t.angular_velocity.norm() * t.spec.bounding_radius())
+            .fold(0.0, f64::max);
+        self.params.dt * (self.sound_speed() + vmax.max(tool_v)) / self.h
+    }
+
+    /// Advances the simulation by dt (in sub-steps if the CFL check asks for
+    /// them). Returns the step's report, or an error with the state unchanged.
+    pub fn step(&mut self) -> Result<StepReport, StepError> {
+        let t0 = Instant::now();
+        let pre = self.quarantine_state();
+        let cfl = self.cfl_number();
+        let amax = self.fluid.acc.iter().map(|a| a.norm()).fold(0.0, f64::max);
+        let dt = self.params.dt;
+        // Speed (CFL) and force criteria: dt_sub·(c+v)/h ≤ cfl_max and
+        // dt_sub ≤ 0.25·√(h/a_max) (Monaghan 1992).
+        let by_speed = (cfl / self.params.cfl_max).ceil();
+        let by_force = if amax > 0.0 { (dt / (0.25 * (self.h / amax).sqrt())).ceil() } else { 1.0 };
+        let needed = by_speed.max(by_force).max(1.0);
+        if !needed.is_finite() || needed > self.params.max_substeps as f64 {
+            return Err(StepError::Cfl {
+                cfl,
+                cfl_max: self.params.cfl_max,
+                needed: if needed.is_finite() { needed as u64 } else { u64::MAX },
+                max_substeps: self.params.max_substeps,
+            });
+        }
+        let n = needed as u32;
+        let mut phases = PhaseTimes::default();
+        let mut quarantined = pre;
+        let mut clamps = 0;
+        let sub = dt / n as f64;
+        for t in &mut self.tools {
+            t.wrench = Wrench::default();
+        }
+        for _ in 0..n {
+            let (q, c) = self.substep(sub, 1.0 / n as f64, &mut phases);
+            quarantined += q;
+            clamps += c;
+        }
+        self.time += dt;
+        self.steps += 1;
+        self.quarantined_total += quarantined as u64;
+        let mut r = self.report();
+        r.substeps = n;
+        r.cfl = cfl;
+        r.quarantined = quarantined;
+        r.wall_clamps = clamps;
+        phases.total = t0.elapsed().as_secs_f64() * 1e3;
+        r.phases = phases;
+        Ok(r)
+    }
+
+    /// Quarantines non-finite state that entered between steps (through the
+    /// public API or the adaptation): a non-finite velocity becomes zero, a
+    /// non-finite position coordinate the container's centre on that axis,
+    /// a non-finite mass is impossible by construction and is not touched.
+    /// Returns the number of particles fixed.
+    fn quarantine_state(&mut self) -> usize {
+        let mid = (self.lo + self.hi) * 0.5;
+        let mut n = 0;
+        let f = &mut self.fluid;
+        for i in 0..f.len() {
+            let mut bad = false;
+            if !f.vel[i].iter().all(|x| x.is_finite()) {
+                f.vel[i] = V3::zeros();
+                bad = true;
+            }
+            for a in 0..3 {
+                if !f.pos[i][a].is_finite() {
+                    f.pos[i][a] = mid[a];
+                    bad = true;
+                }
+            }
+            if !f.acc[i].iter().all(|x| x.is_finite()) {
+                f.acc[i] = V3::zeros();
+                bad = true;
+            }
+            n += bad as usize;
+        }
+        n
+    }
+
+    /// Statistics of the current state (no phase times).
+    pub fn report(&self) -> StepReport {
+        let f = &self.fluid;
+        let rho0 = self.params.rest_density;
+        let mut ke = 0.0;
+        let mut sv2 = 0.0;
+        let mut vmax2: f64 = 0.0;
+        let mut err_sum = 0.0;
+        let mut err_max: f64 = 0.0;
+        let mut mass = 0.0;
+        for i in 0..f.len() {
+            let v2 = f.vel[i].norm_squared();
+            ke += 0.5 * f.mass[i] * v2;
+            sv2 += v2;
+            vmax2 = vmax2.max(v2);
+            mass += f.mass[i];
+            let e = (f.density[i] - rho0).max(0.0) / rho0;
+            err_sum += e;
+            err_max = err_max.max(e);
+        }
+        let n = f.len().max(1) as f64;
+        StepReport {
+            time: self.time,
+            particles: f.len(),
+            substeps: 0,
+            total_mass: mass,
+            kinetic_energy: ke,
+            sum_v2: sv2,
+            max_speed: vmax2.sqrt(),
+            density_error_mean_pct: 100.0 * err_sum / n,
+            density_error_max_pct: 100.0 * err_max,
+            cfl: self.cfl_number(),
+            quarantined: 0,
+            wall_clamps: 0,
+            h: self.h,
+            stiffness: self.stiffness,
+            phases: PhaseTimes::default(),
+        }
+    }
+
+    /// Sorts particles by cell and builds the neighbour lists.
+    fn neighbour_search(&mut self) {
+        self.grid.build(&self.fluid.pos);
+        self.perm.clear();
+        self.perm.extend_from_slice(self.grid.sorted());
+        self.fluid.permute(&self.perm, &mut self.s3, &mut self.s1, &mut self.su);
+        self.grid.assume_sorted();
+        let n = self.fluid.len();
+        let nchunks = n.div_ceil(CHUNK);
+        self.nbrs.resize_with(nchunks, NbrChunk::default);
+        self.nbrs.truncate(nchunks);
+        let h = self.h;
+        let h2 = h * h;
+        let pos = &self.fluid.pos;
+        let grid = &self.grid;
+        let bnd = &self.bnd;
+        let use_bnd = self.terms.boundaries;
+        let nw = bnd.n_walls as u32;
+        self.pool.install(|| {
+            self.nbrs.par_iter_mut().enumerate().for_each(|(c, nc)| {
+                let start = c * CHUNK;
+                let end = (start + CHUNK).min(n);
+                nc.start = start;
+                nc.f_off.clear();
+                nc.f_idx.clear();
+                nc.b_off.clear();
+                nc.b_idx.clear();
+                nc.f_off.push(0);
+                nc.b_off.push(0);
+                for i in start..end {
+                    let p = pos[i];
+                    grid.for_each_candidate(&p, |j| {
+                        if j as usize != i && (pos[j as usize] - p).norm_squared() < h2 {
+                            nc.f_idx.push(j);
+                        }
+                    });
+                    nc.f_off.push(nc.f_idx.len() as u32);
+                    if use_bnd {
+                        bnd.wall_grid.for_each_candidate(&p, |b| {
+                            if (bnd.pos[b as usize] - p).norm_squared() < h2 {
+                                nc.b_idx.push(b);
+                            }
+                        });
+                        bnd.tool_grid.for_each_candidate(&p, |b| {
+                            let b = b + nw;
+                            if (bnd.pos[b as usize] - p).norm_squared() < h2 {
+                                nc.b_idx.push(b);
+                            }
+                        });
+                    }
+                    nc.b_off.push(nc.b_idx.len() as u32);
+                }
+            });
+        });
+    }
+
+    /// Density (eq 3, with the boundary's Ψ) and pressure (eq 5).
+    fn density_pass(&mut self, dt: f64) {
+        let h = self.h;
+        let w0 = kernel::w(0.0, h);
+        let rho0 = self.params.rest_density;
+        let beta = self.stiffness;
+        let gamma = self.params.exponent;
+        let clamp = self.params.clamp_negative_pressure;
+        let tr = self.transition;
+        let offset = tr.active && tr.mode.uses_offset() || self.fluid.density_offset.iter().any(|&d| d != 0.0);
+        let relax = tr.offset_relax_time.max(1e-9);
+        let f = &mut self.fluid;
+        let (pos, mass, rate) = (&f.pos, &f.mass, &f.mass_rate);
+        let bnd = &self.bnd;
+        let nbrs = &self.nbrs;
+        let (density, pressure, doff) = (&mut f.density, &mut f.pressure, &mut f.density_offset);
+        self.pool.install(|| {
+            density
+                .par_chunks_mut(CHUNK)
+                .zip(pressure.par_chunks_mut(CHUNK))
+                .zip(doff.par_chunks_mut(CHUNK))
+                .zip(nbrs.par_iter())
+                .for_each(|(((rho_c, p_c), d_c), nc)| {
+                    for li in 0..rho_c.len() {
+                        let i = nc.start + li;
+                        let pi = pos[i];
+                        let mut rho = mass[i] * w0;
+                        let mut source = 0.0;
+                        let fr = nc.f_off[li] as usize..nc.f_off[li + 1] as usize;
+                        for &j in &nc.f_idx[fr] {
+                            let j = j as usize;
+                            let r = (pi - pos[j]).norm();
+                            rho += mass[j] * kernel::w(r, h);
+                            if offset && tr.active {
+                                source += rate[j] * kernel::w(r, h) + mass[j] * kernel::dw_dh(r, h) * tr.h_rate;
+                            }
+                        }
+                        if offset && tr.active {
+                            source += rate[i] * w0 + mass[i] * kernel::dw_dh(0.0, h) * tr.h_rate;
+                        }
+                        let br = nc.b_off[li] as usize..nc.b_off[li + 1] as usize;
+                        for &b in &nc.b_idx[br] {
+                            let b = b as usize;
+                            rho += bnd.psi[b] * kernel::w((pi - bnd.pos[b]).norm(), h);
+                        }
+                        // A particle of vanishing mass alone could have ρ → 0.
+                        let rho = rho.max(1e-6 * rho0);
+                        rho_c[li] = rho;
+                        let mut rho_eos = rho;
+                        if offset {
+                            let d = &mut d_c[li];
+                            // δ̇ = S − δ/τ, integrated exactly for the decay.
+                            let decay = (-dt / relax).exp();
+                            *d = *d * decay + source * dt;
+                            if d.abs() < 1e-12 * rho0 {
+                                *d = 0.0;
+                            }
+                            rho_eos = (rho - *d).max(1e-6 * rho0);
+                        }
+                        let mut p = beta * ((rho_eos / rho0).powf(gamma) - 1.0);
+                        if clamp && p < 0.0 {
+                            p = 0.0;
+                        }
+                        p_c[li] = p;
+                    }
+                });
+        });
+    }
+
+    /// Accelerations: pressure (eq 4), boundary pressure (mirrored),
+    /// viscosity, gravity, compensation; XSPH velocity correction.
+    fn force_pass(&mut self) {
+        let h = self.h;
+        let rho0 = self.params.rest_density;
+        let c = self.sound_speed();
+        let g = if self.terms.gravity { self.gravity } else { V3::zeros() };
+        let visc_on = self.terms.viscosity;
+        let model = self.params.viscosity_model;
+        let tr = self.transition;
+        let mut alpha = if visc_on && model == ViscosityModel::Artificial { self.params.viscosity } else { 0.0 };
+        if tr.active {
+            alpha += tr.extra_viscosity;
+        }
+        let eps_xsph = if visc_on && model == ViscosityModel::Xsph { self.params.viscosity } else { 0.0 };
+        let alpha_b = self.params.boundary_friction;
+        let vterm = if tr.active { tr.mode.velocity_term() } else { VelocityTerm::None };
+        let eta2 = 0.01 * h * h;
+        let inv_k = 1.0 / self.grad_gain;
+        let n = self.fluid.len();
+        self.xsph.resize(n, V3::zeros());
+        let f = &mut self.fluid;
+        let (pos, vel, mass, rho, prs, rate, mstart) = (&f.pos, &f.vel, &f.mass, &f.density, &f.pressure, &f.mass_rate, &f.mass_start);
+        let bnd = &self.bnd;
+        let nbrs = &self.nbrs;
+        let acc = &mut f.acc;
+        let xsph = &mut self.xsph;
+        self.pool.install(|| {
+            acc.par_chunks_mut(CHUNK)
+                .zip(xsph.par_chunks_mut(CHUNK))
+                .zip(nbrs.par_iter())
+                .for_each(|((a_c, x_c), nc)| {
+                    for li in 0..a_c.len() {
+                        let i = nc.start + li;
+                        let (pi, vi, ri) = (pos[i], vel[i], rho[i]);
+                        let pr_i = prs[i] / (ri * ri) * inv_k;
+                        let mut a = g;
+                        let mut dv = V3::zeros();
+                        let fr = nc.f_off[li] as usize..nc.f_off[li + 1] as usize;
+                        for &j in &nc.f_idx[fr] {
+                            let j = j as usize;
+                            let d = pi - pos[j];
+                            let r2 = d.norm_squared();
+                            let r = r2.sqrt();
+                            let grad = if r > kernel::R_EPS { d * (kernel::dw_dr(r, h) / r) } else { V3::zeros() };
+                            let rj = rho[j];
+                            let mut coef = pr_i + prs[j] / (rj * rj) * inv_k;
+                            let vij = vi - vel[j];
+                            if alpha > 0.0 {
+                                let vr = vij.dot(&d);
+                                if vr < 0.0 {
+                                    let nu = 2.0 * alpha * h * c / (ri + rj);
+                                    coef += -nu * vr / (r2 + eta2);
+                                }
+                            }
+                            a -= grad * (mass[j] * coef);
+                            if eps_xsph > 0.0 {
+                                dv -= vij * (eps_xsph * 2.0 * mass[j] / (ri + rj) * kernel::w(r, h));
+                            }
+                            match vterm {
+                                VelocityTerm::None => {}
+                                VelocityTerm::Unweighted => {
+                                    let m = mass[j].max(PAPER_MASS_FLOOR * mstart[j]);
+                                    if m > 0.0 {
+                                        a -= vij * (2.0 * rate[j] / m);
+                                    }
+                                }
+                                VelocityTerm::KernelWeighted => {
+                                    a -= vij * (2.0 * rate[j] / rj * kernel::w(r, h));
+                                }
+                            }
+                        }
+                        let br = nc.b_off[li] as usize..nc.b_off[li + 1] as usize;
+                        for &b in &nc.b_idx[br] {
+                            let b = b as usize;
+                            let d = pi - bnd.pos[b];
+                            let r2 = d.norm_squared();
+                            let r = r2.sqrt();
+                            if r <= kernel::R_EPS {
+                                continue;
+                            }
+                            let grad = d * (kernel::dw_dr(r, h) / r);
+                            let mut coef = BOUNDARY_PRESSURE_FACTOR * pr_i;
+                            if alpha_b > 0.0 {
+                                let vr = (vi - bnd.vel[b]).dot(&d);
+                                if vr < 0.0 {
+                                    let nu = alpha_b * h * c / ri;
+                                    coef += -nu * vr / (r2 + eta2);
+                                }
+                            }
+                            a -= grad * (bnd.psi[b] * coef);
+                        }
+                        a_c[li] = a;
+                        x_c[li] = dv;
+                    }
+                });
+        });
+        let _ = rho0;
+    }
+
+    /// Fluid's wrench on each tool: minus the sum of the boundary forces the
+    /// tool's particles exert on fluid (same pair terms as `force_pass`).
+    /// Adds this sub-step's wrench, weighted by `weight` = sub-step / dt, so
+    /// a step's wrench is the mean over its sub-steps (impulse / dt).
+    fn wrench_pass(&mut self, weight: f64) {
+        if self.tools.is_empty() {
+            return;
+        }
+        let h = self.h;
+        let c = self.sound_speed();
+        let alpha_b = self.params.boundary_friction;
+        let eta2 = 0.01 * h * h;
+        let nw = self.bnd.n_walls as u32;
+        let f = &self.fluid;
+        for nc in &self.nbrs {
+            for li in 0..nc.b_off.len() - 1 {
+                let br = nc.b_off[li] as usize..nc.b_off[li + 1] as usize;
+                let i = nc.start + li;
+                for &b in &nc.b_idx[br] {
+                    if b < nw {
+                        continue;
+                    }
+                    let b = b as usize;
+                    let d = f.pos[i] - self.bnd.pos[b];
+                    let r2 = d.norm_squared();
+                    let r = r2.sqrt();
+                    if r <= kernel::R_EPS {
+                        continue;
+                    }
+                    let ri = f.density[i];
+                    let grad = d * (kernel::dw_dr(r, h) / r);
+                    let mut coef = BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / self.grad_gain;
+                    if alpha_b > 0.0 {
+                        let vr = (f.vel[i] - self.bnd.vel[b]).dot(&d);
+                        if vr < 0.0 {
+                            coef += -(alpha_b * h * c / ri) * vr / (r2 + eta2);
+                        }
+                    }
+                    // Force on fluid i from b: −m_i Ψ_b coef ∇w; on the tool: the opposite.
+                    let force_on_tool = grad * (f.mass[i] * self.bnd.psi[b] * coef * weight);
+                    let k = self.bnd.owner[b] as usize - 1;
+                    let t = &mut self.tools[k];
+                    t.wrench.force += force_on_tool;
+                    t.wrench.torque += (self.bnd.pos[b] - t.pose.translation.vector).cross(&force_on_tool);
+                }
+            }
+        }
+    }
+
+    /// Symplectic Euler: v += dt·a (+ XSPH), x += dt·v; clamp into the
+    /// container; quarantine non-finite particles (restored to their last
+    /// finite position, at rest). Returns (quarantined, clamped).
+    fn integrate(&mut self, dt: f64) -> (usize, usize) {
+        let (lo, hi) = (self.lo, self.hi);
+        let walls = self.terms.boundaries;
+        let f = &mut self.fluid;
+        let xsph = &self.xsph;
+        let acc = &f.acc;
+        let (pos, vel) = (&mut f.pos, &mut f.vel);
+        self.pool.install(|| {
+            pos.par_chunks_mut(CHUNK)
+                .zip(vel.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(c, (p_c, v_c))| {
+                    let mut q = 0;
+                    let mut cl = 0;
+                    for li in 0..p_c.len() {
+                        let i = c * CHUNK + li;
+                        let v = v_c[li] + acc[i] * dt + xsph[i];
+                        let mut x = p_c[li] + v * dt;
+                        let mut v = v;
+                        if !(x.iter().all(|e| e.is_finite()) && v.iter().all(|e| e.is_finite())) {
+                            x = p_c[li];
+                            v = V3::zeros();
+                            q += 1;
+                        }
+                        if walls {
+                            let mut clamped = false;
+                            for a in 0..3 {
+                                if x[a] < lo[a] {
+                                    x[a] = lo[a];
+                                    v[a] = v[a].max(0.0);
+                                    clamped = true;
+                                } else if x[a] > hi[a] {
+                                    x[a] = hi[a];
+                                    v[a] = v[a].min(0.0);
+                                    clamped = true;
+                                }
+                            }
+                            cl += clamped as usize;
+                        }
+                        p_c[li] = x;
+                        v_c[li] = v;
+                    }
+                    (q, cl)
+                })
+                .collect::<Vec<_>>()
+                .into_iter()
+                .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+        })
+    }
+
+    fn substep(&mut self, dt: f64, wrench_weight: f64, ph: &mut PhaseTimes) -> (usize, usize) {
+        let t = Instant::now();
+        if self.terms.boundaries && self.bnd.volumes_h != self.h {
+            self.refresh_boundary_volumes();
+        }
+        self.update_tool_particles(dt);
+        let t1 = Instant::now();
+        ph.boundaries += (t1 - t).as_secs_f64() * 1e3;
+        self.neighbour_search();
+        let t2 = Instant::now();
+        ph.neighbours += (t2 - t1).as_secs_f64() * 1e3;
+        self.density_pass(dt);
+        let t3 = Instant::now();
+        ph.density += (t3 - t2).as_secs_f64() * 1e3;
+        self.force_pass();
+        let t4 = Instant::now();
+        ph.forces += (t4 - t3).as_secs_f64() * 1e3;
+        self.wrench_pass(wrench_weight);
+        let t5 = Instant::now();
+        ph.boundaries += (t5 - t4).as_secs_f64() * 1e3;
+        let r = self.integrate(dt);
+        ph.integration += t5.elapsed().as_secs_f64() * 1e3;
+        r
+    }
+
+    /// Recomputes density and pressure for the current positions (no motion):
+    /// used at construction and after the adaptation adds or removes particles.
+    pub fn compute_density_only(&mut self) {
+        if self.terms.boundaries && self.bnd.volumes_h != self.h {
+            self.refresh_boundary_volumes();
+        }
+        self.neighbour_search();
+        // dt = 0: the density offset is left as it is.
+        self.density_pass(0.0);
+    }
+}
+
+/// Hooks for tests that must put the solver in states no valid input
+/// produces (a non-finite velocity, to exercise the quarantine).
+#[doc(hidden)]
+pub mod testing {
+    use super::Solver;
+
+    /// Sets every component of particle `i`'s velocity to `v`.
+    pub fn poison_velocity(s: &mut Solver, i: usize, v: f64) {
+        s.fluid.vel[i] = nalgebra::Vector3::repeat(v);
+    }
+}

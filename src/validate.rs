@@ -1,0 +1,362 @@
+//! Validation cases (issue 2): each measures something against a reference
+//! and a tolerance. `sph validate` prints them; the tests assert them.
+
+use crate::kernel;
+use crate::run;
+use crate::scene::Scene;
+use crate::solver::Solver;
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+use std::f64::consts::PI;
+
+/// One validation row.
+#[derive(Debug, Clone, Serialize)]
+pub struct Check {
+    pub name: String,
+    pub measured: f64,
+    pub reference: f64,
+    /// Allowed |measured − reference| (absolute, in the row's unit).
+    pub tolerance: f64,
+    pub unit: String,
+    pub pass: bool,
+    pub note: String,
+}
+
+impl Check {
+    fn new(name: &str, measured: f64, reference: f64, tolerance: f64, unit: &str, note: impl Into<String>) -> Check {
+        let pass = measured.is_finite() && (measured - reference).abs() <= tolerance;
+        Check {
+            name: name.into(),
+            measured,
+            reference,
+            tolerance,
+            unit: unit.into(),
+            pass,
+            note: note.into(),
+        }
+    }
+}
+
+/// ∫ w dV by radial Simpson quadrature (20 000 intervals) at h = 0.1.
+pub fn kernel_integral() -> Check {
+    let h = 0.1;
+    let n = 20_000;
+    let dr = h / n as f64;
+    let f = |r: f64| kernel::w(r, h) * 4.0 * PI * r * r;
+    let mut s = f(0.0) + f(h);
+    for k in 1..n {
+        s += f(k as f64 * dr) * if k % 2 == 1 { 4.0 } else { 2.0 };
+    }
+    Check::new("kernel: integral of w", s * dr / 3.0, 1.0, 1e-4, "-", "radial Simpson, h = 0.1 m")
+}
+
+/// Largest |∇w − central finite difference| over 2000 seeded points, relative
+/// to the gradient scale 45/(π h⁴).
+pub fn kernel_gradient() -> Check {
+    let h: f64 = 0.1;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let scale = 45.0 / (PI * h.powi(4));
+    let mut worst: f64 = 0.0;
+    for _ in 0..2000 {
+        let d = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * h;
+        let r = d.norm();
+        if r < 1e-3 * h || r > h * (1.0 - 1e-3) {
+            continue;
+        }
+        let g = kernel::grad_w(&d, h);
+        let e = 1e-6 * h;
+        for a in 0..3 {
+            let (mut p, mut m) = (d, d);
+            p[a] += e;
+            m[a] -= e;
+            let fd = (kernel::w(p.norm(), h) - kernel::w(m.norm(), h)) / (2.0 * e);
+            worst = worst.max((fd - g[a]).abs() / scale);
+        }
+    }
+    Check::new("kernel: gradient vs finite differences", worst, 0.0, 1e-5, "rel", "max over 2000 points, step 1e-6 h")
+}
+
+/// w at r = h and beyond.
+pub fn kernel_support() -> Check {
+    let h = 0.1;
+    let m = [1.0, 1.0001, 1.5, 10.0].iter().map(|f| kernel::w(f * h, h).abs()).fold(0.0, f64::max);
+    Check::new("kernel: w = 0 from r = h on", m, 0.0, 0.0, "1/m3", "r/h in {1, 1.0001, 1.5, 10}")
+}
+
+/// A scene with the given solver settings, built in code.
+fn lattice_scene(gravity: bool) -> Scene {
+    let text = format!(
+        "name: resting_lattice\ncontainer: {{min: [0,0,0], max: [0.6,0.6,0.6]}}\nfluid:\n  spacing: 0.03\n  blocks:\n    - {{min: [0,0,0], max: [0.6,0.6,0.6]}}\nsolver: {{viscosity: 0.1}}\nterms: {{gravity: {gravity}}}\n"
+    );
+    Scene::from_yaml(&text, "resting_lattice").expect("valid")
+}
+
+/// Resting lattice: a closed box filled with a cubic lattice, no gravity,
+/// settled for 0.5 s; mean |ρ − ρ0|/ρ0 of interior particles (at least h
+/// from every wall).
+pub fn resting_lattice() -> Check {
+    let scene = lattice_scene(false);
+    let mut s = Solver::new(&scene).expect("valid");
+    let settle = 0.5;
+    for _ in 0..(settle / s.params().dt).round() as usize {
+        s.step().expect("stable");
+    }
+    let (lo, hi) = s.container();
+    let h = s.h();
+    let rho0 = s.params().rest_density;
+    let f = s.fluid();
+    let mut sum = 0.0;
+    let mut n = 0;
+    for i in 0..f.len() {
+        let p = f.pos[i];
+        if (0..3).all(|a| p[a] > lo[a] + h && p[a] < hi[a] - h) {
+            sum += (f.density[i] - rho0).abs() / rho0;
+            n += 1;
+        }
+    }
+    Check::new(
+        "resting lattice: interior density error",
+        100.0 * sum / n.max(1) as f64,
+        0.0,
+        1.0,
+        "%",
+        format!("{n} interior particles, 0.6 m box, dx 0.03 m, no gravity, after {settle} s"),
+    )
+}
+
+/// Shepard-normalised SPH interpolation of pressure at a point.
+pub fn pressure_at(s: &Solver, x: &Vector3<f64>) -> f64 {
+    let h = s.h();
+    let f = s.fluid();
+    let mut num = 0.0;
+    let mut den = 0.0;
+    for j in 0..f.len() {
+        let w = kernel::w((f.pos[j] - x).norm(), h);
+        if w > 0.0 {
+            let v = f.mass[j] / f.density[j];
+            num += v * f.pressure[j] * w;
+            den += v * w;
+        }
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}
+
+/// Result of the hydrostatic case: per probe (depth, measured, reference).
+pub struct Hydrostatic {
+    pub probes: Vec<(f64, f64, f64)>,
+    pub worst_rel: f64,
+}
+
+/// Hydrostatic column (`hydrostatic` scene): settle 2 s, then average the
+/// interpolated pressure over 0.5 s at 10 probes on the column's axis, from
+/// 0.15 to 0.85 of the depth; reference ρ0·g·depth, depth below the
+/// measured free surface (the mean height of the top layer's particles plus
+/// half a spacing).
+pub fn hydrostatic_run() -> Hydrostatic {
+    let scene = Scene::builtin("hydrostatic").expect("built-in");
+    let mut s = Solver::new(&scene).expect("valid");
+    let dt = s.params().dt;
+    for _ in 0..(2.0 / dt).round() as usize {
+        s.step().expect("stable");
+    }
+    let (lo, hi) = s.container();
+    let cx = 0.5 * (lo.x + hi.x);
+    let cy = 0.5 * (lo.y + hi.y);
+    let dx = s.spacing();
+    let rho0 = s.params().rest_density;
+    let g = s.gravity().norm();
+    let nprobe = 10;
+    let mut acc = vec![0.0; nprobe];
+    let mut surface = 0.0;
+    let samples = 50;
+    let every = ((0.5 / dt) / samples as f64).round() as usize;
+    for k in 0..samples {
+        for _ in 0..every {
+            s.step().expect("stable");
+        }
+        let f = s.fluid();
+        let top = f.pos.iter().map(|p| p.z).fold(f64::MIN, f64::max);
+        let layer: Vec<f64> = f.pos.iter().map(|p| p.z).filter(|z| *z > top - 0.5 * dx).collect();
+        let zs = layer.iter().sum::<f64>() / layer.len() as f64 + 0.5 * dx;
+        surface += zs;
+        let _ = k;
+        for (p, a) in acc.iter_mut().enumerate() {
+            let frac = 0.15 + 0.7 * p as f64 / (nprobe - 1) as f64;
+            let z = zs * (1.0 - frac);
+            *a += pressure_at(&s, &Vector3::new(cx, cy, z));
+        }
+    }
+    let zs = surface / samples as f64;
+    let mut probes = Vec::new();
+    let mut worst: f64 = 0.0;
+    for (p, a) in acc.iter().enumerate() {
+        let frac = 0.15 + 0.7 * p as f64 / (nprobe - 1) as f64;
+        let depth = zs * frac;
+        let measured = a / samples as f64;
+        let reference = rho0 * g * depth;
+        worst = worst.max((measured - reference).abs() / reference);
+        probes.push((depth, measured, reference));
+    }
+    Hydrostatic { probes, worst_rel: worst }
+}
+
+pub fn hydrostatic() -> Check {
+    let r = hydrostatic_run();
+    Check::new(
+        "hydrostatic column: worst probe pressure error",
+        100.0 * r.worst_rel,
+        0.0,
+        5.0,
+        "%",
+        format!("{} probes, 0.15-0.85 of depth, averaged 2.0-2.5 s", r.probes.len()),
+    )
+}
+
+/// The reference front positions (T, Z) from ../shared/data (embedded).
+pub const DAM_BREAK_DATA: &str = include_str!("../data/dam_break_front.csv");
+
+/// Reference points (source, T, Z).
+pub fn dam_break_reference() -> Vec<(String, f64, f64)> {
+    DAM_BREAK_DATA
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("source"))
+        .filter_map(|l| {
+            let mut it = l.split(',');
+            let src = it.next()?.to_string();
+            let t = it.next()?.trim().parse().ok()?;
+            let z = it.next()?.trim().parse().ok()?;
+            Some((src, t, z))
+        })
+        .collect()
+}
+
+/// Front position x_front/L against T = t·√(2g/L) from a run of
+/// `dam_break_tall` (or a variant), up to T_end. The front is the largest x
+/// reached by at least 0.5 % of the particles near the floor (the 99.5th
+/// percentile, robust to single splashes).
+pub fn dam_break_front(scene: &Scene, t_end: f64) -> Vec<(f64, f64)> {
+    let mut s = Solver::new(scene).expect("valid");
+    let l = scene.fluid.blocks[0].max[0] - scene.fluid.blocks[0].min[0];
+    let x0 = scene.fluid.blocks[0].min[0];
+    let g = s.gravity().norm();
+    let tscale = (2.0 * g / l).sqrt();
+    let dt = s.params().dt;
+    let mut out = vec![(0.0, 1.0)];
+    let sample_dt = 0.1 / tscale;
+    let mut next = sample_dt;
+    while s.time() * tscale < t_end {
+        s.step().expect("stable");
+        if s.time() >= next - 1e-12 {
+            next += sample_dt;
+            let mut xs: Vec<f64> = s.fluid().pos.iter().map(|p| p.x - x0).collect();
+            xs.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let k = ((xs.len() as f64) * 0.995) as usize;
+            let front = xs[k.min(xs.len() - 1)] + 0.5 * scene.fluid.spacing;
+            out.push((s.time() * tscale, front / l));
+        }
+        let _ = dt;
+    }
+    out
+}
+
+/// Linear interpolation of a sampled curve.
+pub fn interp(curve: &[(f64, f64)], t: f64) -> f64 {
+    for w in curve.windows(2) {
+        if t >= w[0].0 && t <= w[1].0 {
+            let f = (t - w[0].0) / (w[1].0 - w[0].0);
+            return w[0].1 + f * (w[1].1 - w[0].1);
+        }
+    }
+    curve.last().map(|c| c.1).unwrap_or(f64::NAN)
+}
+
+/// Dam break against Koshizuka & Oka 1996 and Martin & Moyce 1952 for
+/// T ≤ 3: worst relative error of the front over the reference points.
+pub fn dam_break() -> (Check, Vec<(f64, f64)>) {
+    let scene = Scene::builtin("dam_break_tall").expect("built-in");
+    let t_end = 3.0;
+    let curve = dam_break_front(&scene, t_end);
+    let mut worst: f64 = 0.0;
+    let mut n = 0;
+    for (_, t, z) in dam_break_reference() {
+        if t > 0.0 && t <= t_end {
+            let m = interp(&curve, t);
+            worst = worst.max((m - z).abs() / z);
+            n += 1;
+        }
+    }
+    (
+        Check::new(
+            "dam break: worst front error",
+            100.0 * worst,
+            0.0,
+            15.0,
+            "%",
+            format!("{n} reference points with T <= {t_end}, dam_break_tall"),
+        ),
+        curve,
+    )
+}
+
+/// No walls, no gravity: a block with seeded random velocities; total
+/// momentum after 0.2 s against the initial (relative to Σ m|v|), and mass.
+pub fn conservation() -> Vec<Check> {
+    let text = "name: conservation\ncontainer: {min: [-5,-5,-5], max: [5,5,5]}\nfluid:\n  spacing: 0.05\n  blocks:\n    - {min: [0,0,0], max: [0.5,0.5,0.5]}\nterms: {gravity: false, boundaries: false}\nsolver: {viscosity: 0.05}\n";
+    let scene = Scene::from_yaml(text, "conservation").expect("valid");
+    let mut s = Solver::new(&scene).expect("valid");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for v in s.fluid.vel.iter_mut() {
+        *v = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+    }
+    let p0 = s.momentum();
+    let m0 = s.total_mass();
+    let scale: f64 = s.fluid.mass.iter().zip(&s.fluid.vel).map(|(m, v)| m * v.norm()).sum();
+    for _ in 0..200 {
+        s.step().expect("stable");
+    }
+    let dp = (s.momentum() - p0).norm() / scale;
+    let dm = (s.total_mass() - m0).abs() / m0;
+    vec![
+        Check::new("conservation: momentum drift", dp, 0.0, 1e-9, "rel", "no walls, no gravity, random velocities, 200 steps"),
+        Check::new("conservation: mass drift", dm, 0.0, 0.0, "rel", "exact"),
+    ]
+}
+
+/// Runs a shipped scene for `duration` s: non-finite and escaped counts.
+pub fn scene_survives(name: &str, duration: f64) -> Check {
+    let scene = Scene::builtin(name).expect("built-in");
+    match run::run_scene(&scene, duration) {
+        Ok((_, r)) => {
+            let bad = r.non_finite as f64 + r.escaped as f64 + if r.mass_drift_rel > 1e-12 { 1.0 } else { 0.0 };
+            Check::new(
+                &format!("scene {name}: {duration} s, no NaN, no escape"),
+                bad,
+                0.0,
+                0.0,
+                "count",
+                format!("{} particles, max density error {:.1} %", r.particles, r.density_error_max_pct),
+            )
+        }
+        Err(e) => {
+            let mut c = Check::new(&format!("scene {name}: {duration} s"), f64::NAN, 0.0, 0.0, "count", e.to_string());
+            c.pass = false;
+            c
+        }
+    }
+}
+
+/// Every validation case, in order.
+pub fn all(scene_seconds: f64) -> Vec<Check> {
+    let mut v = vec![kernel_integral(), kernel_gradient(), kernel_support(), resting_lattice(), hydrostatic()];
+    v.push(dam_break().0);
+    v.extend(conservation());
+    for (name, _) in crate::scene::BUILTIN_SCENES {
+        v.push(scene_survives(name, scene_seconds));
+    }
+    v
+}

@@ -1,0 +1,72 @@
+//! The `sph` command as a user runs it.
+
+use std::process::Command;
+
+fn sph() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_sph"))
+}
+
+/// `sph run --json` prints one JSON object on one line with the keys the
+/// issue lists.
+#[test]
+fn run_json_has_the_summary_keys() {
+    let out = sph()
+        .args(["run", "--scene", "paper_box", "--duration", "0.05", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.trim().lines().count(), 1);
+    let v: serde_json::Value = serde_json::from_str(text.trim()).unwrap();
+    for key in [
+        "scene",
+        "particles",
+        "steps",
+        "wall_s",
+        "particle_steps_per_s",
+        "density_error_mean_pct",
+        "density_error_max_pct",
+        "kinetic_energy",
+        "escaped",
+        "non_finite",
+        "mass_drift_rel",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key} in {text}");
+    }
+    assert_eq!(v["particles"], 800);
+    assert_eq!(v["steps"], 50);
+    assert_eq!(v["escaped"], 0);
+}
+
+/// A bad scene file: a clear error naming the field, non-zero exit.
+#[test]
+fn bad_scene_file_is_reported() {
+    let dir = std::env::temp_dir().join(format!("sph-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bad.yaml");
+    std::fs::write(
+        &path,
+        "name: bad\ncontainer: {min: [0,0,0], max: [1,1,1]}\nfluid:\n  spacing: -0.1\n  blocks:\n    - {min: [0,0,0], max: [0.5,0.5,0.5]}\n",
+    )
+    .unwrap();
+    let out = sph().args(["run", "--scene", path.to_str().unwrap(), "--duration", "0.01"]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("fluid.spacing"), "{err}");
+    let out = sph().args(["run", "--scene", "no_such_scene", "--duration", "0.01"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown scene"));
+}
+
+/// `--snapshot` writes an SVG.
+#[test]
+fn snapshot_writes_svg() {
+    let path = std::env::temp_dir().join(format!("sph-snap-{}.svg", std::process::id()));
+    let out = sph()
+        .args(["run", "--scene", "paper_box", "--duration", "0.02", "--snapshot", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let svg = std::fs::read_to_string(&path).unwrap();
+    assert!(svg.starts_with("<svg") && svg.matches("<circle").count() >= 800);
+}

@@ -1,0 +1,162 @@
+//! Solver behaviour: determinism, CFL handling, quarantine, tool coupling.
+
+use adaptive_sph::params::SolverParams;
+use adaptive_sph::{Scene, Solver, StepError};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+fn scene(extra: &str) -> Scene {
+    let text = format!(
+        "name: t\ncontainer: {{min: [0,0,0], max: [0.6,0.4,0.6]}}\nfluid:\n  spacing: 0.04\n  blocks:\n    - {{min: [0,0,0], max: [0.32,0.4,0.32]}}\n{extra}"
+    );
+    Scene::from_yaml(&text, "t").unwrap()
+}
+
+fn run(mut s: Solver, steps: usize) -> Solver {
+    for _ in 0..steps {
+        s.step().unwrap();
+    }
+    s
+}
+
+fn state_bits(s: &Solver) -> Vec<u64> {
+    let f = s.fluid();
+    let mut v = Vec::new();
+    // Compare in id order: particles are re-sorted every step.
+    let mut idx: Vec<usize> = (0..f.len()).collect();
+    idx.sort_by_key(|&i| f.id[i]);
+    for i in idx {
+        for a in 0..3 {
+            v.push(f.pos[i][a].to_bits());
+            v.push(f.vel[i][a].to_bits());
+        }
+    }
+    v
+}
+
+/// Two runs with the same thread count give the same bits.
+#[test]
+fn same_threads_bitwise_identical() {
+    let sc = scene("solver: {threads: 2}\n");
+    let a = run(Solver::new(&sc).unwrap(), 150);
+    let b = run(Solver::new(&sc).unwrap(), 150);
+    assert_eq!(state_bits(&a), state_bits(&b));
+}
+
+/// Serial and parallel agree; the documented tolerance is zero (every
+/// parallel loop is a per-particle gather in a fixed order, reductions are
+/// serial), so this asserts bitwise equality.
+#[test]
+fn serial_and_parallel_identical() {
+    let s1 = run(Solver::new(&scene("solver: {threads: 1}\n")).unwrap(), 150);
+    let s2 = run(Solver::new(&scene("solver: {threads: 2}\n")).unwrap(), 150);
+    assert_eq!(s1.threads(), 1);
+    assert_eq!(state_bits(&s1), state_bits(&s2));
+}
+
+/// dt over the CFL bound: sub-steps are taken (CFL number per sub-step ≤ cfl_max).
+#[test]
+fn cfl_violation_substeps() {
+    let sc = scene("solver: {dt: 0.004, max_substeps: 16}\n");
+    let mut s = Solver::new(&sc).unwrap();
+    let r = s.step().unwrap();
+    assert!(r.cfl > sc.solver.cfl_max, "cfl {}", r.cfl);
+    assert!(r.substeps >= 2);
+    assert!(r.cfl / r.substeps as f64 <= sc.solver.cfl_max + 1e-12);
+    let s = run(s, 100);
+    assert_eq!(s.quarantined_total(), 0);
+}
+
+/// dt far beyond the bound with few sub-steps allowed: refused, state kept.
+#[test]
+fn cfl_violation_refused_when_substeps_exhausted() {
+    let sc = scene("solver: {dt: 0.05, max_substeps: 2}\n");
+    let mut s = Solver::new(&sc).unwrap();
+    let before = state_bits(&s);
+    match s.step() {
+        Err(StepError::Cfl { needed, max_substeps, .. }) => {
+            assert!(needed > max_substeps as u64);
+        }
+        other => panic!("expected a CFL refusal, got {other:?}"),
+    }
+    assert_eq!(state_bits(&s), before);
+    assert_eq!(s.time(), 0.0);
+}
+
+/// A non-finite particle is restored and counted, never propagated.
+#[test]
+fn non_finite_particle_is_quarantined() {
+    let sc = scene("");
+    let mut s = Solver::new(&sc).unwrap();
+    s.step().unwrap();
+    let mut p = s.params().clone();
+    p.viscosity = 0.01;
+    s.set_params(p).unwrap();
+    adaptive_sph::solver::testing::poison_velocity(&mut s, 0, f64::INFINITY);
+    let r = s.step().unwrap();
+    assert_eq!(r.quarantined, 1);
+    assert_eq!(s.quarantined_total(), 1);
+    let f = s.fluid();
+    assert!(f.pos.iter().chain(f.vel.iter()).all(|v| v.iter().all(|x| x.is_finite())));
+    let r = s.step().unwrap();
+    assert!(r.kinetic_energy.is_finite());
+}
+
+/// An invalid parameter set is refused with the field named, and nothing changes.
+#[test]
+fn bad_parameters_rejected_and_kept() {
+    let mut s = Solver::new(&scene("")).unwrap();
+    let old = s.params().clone();
+    let bad = SolverParams {
+        stiffness: -5.0,
+        ..old.clone()
+    };
+    let e = s.set_params(bad).unwrap_err();
+    assert_eq!(e.field, "stiffness");
+    assert_eq!(s.params(), &old);
+    let ro = SolverParams { h_factor: 3.0, ..old.clone() };
+    assert!(s.set_params(ro).unwrap_err().reason.contains("read-only"));
+}
+
+fn tool_scene() -> Scene {
+    let text = "name: tool\ncontainer: {min: [-2,-2,-2], max: [2,2,2]}\nfluid:\n  spacing: 0.04\n  blocks:\n    - {min: [0,0,0], max: [0.4,0.4,0.4]}\nterms: {gravity: false}\ntools:\n  - {name: probe, shape: {type: sphere, radius: 0.08}, position: [0.2, 0.2, 0.55]}\n";
+    Scene::from_yaml(text, "tool").unwrap()
+}
+
+/// A sphere pushed down into the fluid: fluid near it is displaced
+/// downwards, and the fluid's force on the tool points up (opposing the
+/// motion). Coupling is momentum consistent: with walls far away and no
+/// gravity, the fluid's momentum change equals the impulse of the force the
+/// tool exerts, −Σ wrench·dt, to round-off (1e-9 relative).
+#[test]
+fn tool_pushes_fluid_and_feels_it() {
+    let sc = tool_scene();
+    let mut s = Solver::new(&sc).unwrap();
+    let k = s.tool_index("probe").unwrap();
+    let target = Isometry3::from_parts(Translation3::new(0.2, 0.2, 0.25), UnitQuaternion::identity());
+    s.set_tool_target(k, target).unwrap();
+    let p0 = s.momentum();
+    let mut impulse = Vector3::zeros();
+    let mut max_up: f64 = 0.0;
+    let dt = s.params().dt;
+    for _ in 0..150 {
+        let r = s.step().unwrap();
+        // Walls of the far container never touch this small block.
+        assert_eq!(r.wall_clamps, 0);
+        let w = s.tools()[k].wrench;
+        impulse -= w.force * dt;
+        max_up = max_up.max(w.force.z);
+    }
+    assert!(max_up > 1.0, "upward force on the tool: {max_up} N");
+    let dp = s.momentum() - p0;
+    assert!(dp.z < 0.0, "fluid pushed down: {dp}");
+    let scale: f64 = impulse.norm().max(1e-12);
+    assert!((dp - impulse).norm() / scale < 1e-9, "dp {dp} impulse {impulse}");
+}
+
+/// A non-finite tool pose is refused.
+#[test]
+fn non_finite_tool_pose_refused() {
+    let mut s = Solver::new(&tool_scene()).unwrap();
+    let bad = Isometry3::from_parts(Translation3::new(f64::NAN, 0.0, 0.0), UnitQuaternion::identity());
+    assert!(s.set_tool_target(0, bad).is_err());
+}

@@ -1,0 +1,59 @@
+//! The validation cases of `sph validate`, asserted. References and
+//! tolerances are in src/validate.rs beside each case.
+
+use adaptive_sph::validate;
+
+fn assert_pass(c: &validate::Check) {
+    assert!(
+        c.pass,
+        "{}: measured {} {} vs reference {} ± {} ({})",
+        c.name, c.measured, c.unit, c.reference, c.tolerance, c.note
+    );
+}
+
+#[test]
+fn kernel_cases() {
+    assert_pass(&validate::kernel_integral());
+    assert_pass(&validate::kernel_gradient());
+    assert_pass(&validate::kernel_support());
+}
+
+/// Interior density within 1 % of ρ0 after 0.5 s (issue 2).
+#[test]
+fn resting_lattice_density() {
+    assert_pass(&validate::resting_lattice());
+}
+
+/// Pressure against ρ0·g·depth at 10 probes within 5 % (issue 2).
+#[test]
+fn hydrostatic_pressure() {
+    let r = validate::hydrostatic_run();
+    assert_eq!(r.probes.len(), 10);
+    for (depth, m, refp) in &r.probes {
+        assert!((m - refp).abs() / refp <= 0.05, "depth {depth}: {m} Pa vs {refp} Pa");
+    }
+}
+
+/// Front against Koshizuka & Oka 1996 / Martin & Moyce 1952 within 15 %.
+#[test]
+fn dam_break_front() {
+    let (c, curve) = validate::dam_break();
+    assert!(curve.len() > 10);
+    assert_pass(&c);
+}
+
+/// Momentum to 1e-9 relative, mass exact, with no walls and no gravity.
+#[test]
+fn conservation() {
+    for c in validate::conservation() {
+        assert_pass(&c);
+    }
+}
+
+/// Every shipped scene runs 5 s simulated with no NaN, no escape and exact mass.
+#[test]
+fn every_scene_runs_five_seconds() {
+    for (name, _) in adaptive_sph::scene::BUILTIN_SCENES {
+        assert_pass(&validate::scene_survives(name, 5.0));
+    }
+}
