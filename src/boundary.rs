@@ -24,14 +24,20 @@ pub fn sample_container(lo: Vector3<f64>, hi: Vector3<f64>, dx: f64) -> Vec<Vect
 pub fn sample_box_surface(a: Vector3<f64>, b: Vector3<f64>, dx: f64) -> Vec<Vector3<f64>> {
     let ext = b - a;
     let n = [0, 1, 2].map(|k| ((ext[k] / dx).round() as usize).max(1));
-    let step = Vector3::new(ext.x / n[0] as f64, ext.y / n[1] as f64, ext.z / n[2] as f64);
+    let step = Vector3::new(
+        ext.x / n[0] as f64,
+        ext.y / n[1] as f64,
+        ext.z / n[2] as f64,
+    );
     let mut out = Vec::new();
     for k in 0..=n[2] {
         for j in 0..=n[1] {
             for i in 0..=n[0] {
                 let on = i == 0 || i == n[0] || j == 0 || j == n[1] || k == 0 || k == n[2];
                 if on {
-                    out.push(a + Vector3::new(i as f64 * step.x, j as f64 * step.y, k as f64 * step.z));
+                    out.push(
+                        a + Vector3::new(i as f64 * step.x, j as f64 * step.y, k as f64 * step.z),
+                    );
                 }
             }
         }
@@ -41,7 +47,13 @@ pub fn sample_box_surface(a: Vector3<f64>, b: Vector3<f64>, dx: f64) -> Vec<Vect
 
 /// Fibonacci points on a sphere (or, with `upper`/`lower`, a hemisphere
 /// shifted by `offset_z`), about one per dx².
-fn fibonacci_sphere(r: f64, dx: f64, hemi: Option<bool>, offset_z: f64, out: &mut Vec<Vector3<f64>>) {
+fn fibonacci_sphere(
+    r: f64,
+    dx: f64,
+    hemi: Option<bool>,
+    offset_z: f64,
+    out: &mut Vec<Vector3<f64>>,
+) {
     let full = ((4.0 * PI * r * r) / (dx * dx)).ceil().max(12.0) as usize;
     let golden = PI * (3.0 - 5f64.sqrt());
     for k in 0..full {
@@ -83,18 +95,34 @@ pub fn sample_tool(shape: &ToolShape, dx: f64) -> Vec<Vector3<f64>> {
             let h = Vector3::from(half_extents);
             out = sample_box_surface(-h, h, dx);
         }
-        ToolShape::Cylinder { radius, half_length } => {
+        ToolShape::Cylinder {
+            radius,
+            half_length,
+        } => {
             let nz = ((2.0 * half_length) / dx).round().max(1.0) as usize;
             for k in 1..nz {
-                rings(radius, dx, -half_length + 2.0 * half_length * k as f64 / nz as f64, &mut out);
+                rings(
+                    radius,
+                    dx,
+                    -half_length + 2.0 * half_length * k as f64 / nz as f64,
+                    &mut out,
+                );
             }
             disk(radius, dx, -half_length, &mut out);
             disk(radius, dx, half_length, &mut out);
         }
-        ToolShape::Capsule { radius, half_length } => {
+        ToolShape::Capsule {
+            radius,
+            half_length,
+        } => {
             let nz = ((2.0 * half_length) / dx).round().max(1.0) as usize;
             for k in 0..=nz {
-                rings(radius, dx, -half_length + 2.0 * half_length * k as f64 / nz as f64, &mut out);
+                rings(
+                    radius,
+                    dx,
+                    -half_length + 2.0 * half_length * k as f64 / nz as f64,
+                    &mut out,
+                );
             }
             fibonacci_sphere(radius, dx, Some(true), half_length, &mut out);
             fibonacci_sphere(radius, dx, Some(false), -half_length, &mut out);
@@ -108,10 +136,14 @@ pub fn tool_contains(shape: &ToolShape, p: &Vector3<f64>, margin: f64) -> bool {
     match *shape {
         ToolShape::Sphere { radius } => p.norm() < radius + margin,
         ToolShape::Box { half_extents } => (0..3).all(|a| p[a].abs() < half_extents[a] + margin),
-        ToolShape::Cylinder { radius, half_length } => {
-            p.z.abs() < half_length + margin && (p.x * p.x + p.y * p.y).sqrt() < radius + margin
-        }
-        ToolShape::Capsule { radius, half_length } => {
+        ToolShape::Cylinder {
+            radius,
+            half_length,
+        } => p.z.abs() < half_length + margin && (p.x * p.x + p.y * p.y).sqrt() < radius + margin,
+        ToolShape::Capsule {
+            radius,
+            half_length,
+        } => {
             let z = p.z.clamp(-half_length, half_length);
             (p - Vector3::new(0.0, 0.0, z)).norm() < radius + margin
         }
@@ -176,9 +208,17 @@ mod tests {
         let dx = 0.02;
         for shape in [
             ToolShape::Sphere { radius: 0.1 },
-            ToolShape::Box { half_extents: [0.05, 0.1, 0.02] },
-            ToolShape::Cylinder { radius: 0.05, half_length: 0.1 },
-            ToolShape::Capsule { radius: 0.05, half_length: 0.1 },
+            ToolShape::Box {
+                half_extents: [0.05, 0.1, 0.02],
+            },
+            ToolShape::Cylinder {
+                radius: 0.05,
+                half_length: 0.1,
+            },
+            ToolShape::Capsule {
+                radius: 0.05,
+                half_length: 0.1,
+            },
         ] {
             let pts = sample_tool(&shape, dx);
             assert!(pts.len() > 20, "{shape:?}");

@@ -11,60 +11,65 @@ pub enum CompensationMode {
     /// No compensation: the paper's previous method.
     Off,
     /// Eq (14) as literally as the paper allows: a_i += Σ_j −2 (ṁ_j/m_j)(v_i − v_j)
-    /// over the neighbours j within h, unweighted; ṁ_j/m_j regularised as
-    /// ṁ_j / max(m_j, 0.1·m_j,start) so it stays finite as m_j → 0.
+    /// over the neighbours j within h, unweighted, ṁ_j and m_j of the
+    /// neighbour. The term is only defined while m_j stays away from 0: for a
+    /// vanishing neighbour ṁ_j/m_j → −∞ (−1/(T_b − t) on a linear ramp), so
+    /// this reading sums over the neighbours whose mass grows or holds
+    /// (ṁ_j ≥ 0). `paper_all` keeps the vanishing ones too.
     Paper,
+    /// Eq (14) over every neighbour, vanishing ones included, with ṁ_j/m_j
+    /// kept finite as ṁ_j / max(m_j, 0.1·m_j,start). For ṁ_j < 0 the term
+    /// anti-damps the relative velocity; measured, it diverges (see
+    /// docs/reproduction.md). Kept to document that reading.
+    PaperAll,
+    /// `paper` plus extra artificial viscosity α = `VISCOUS_ALPHA` (on top of
+    /// the scene's and of `transition_viscosity`) while the transition runs:
+    /// the paper's own suggested next step. The best mode measured (docs/
+    /// reproduction.md), and the default.
+    #[default]
+    PaperViscous,
     /// Kernel-weighted eq (14): a_i += −2 Σ_j V_j w_ij (ṁ_j/m_j)(v_i − v_j)
     /// with V_j = m_j/ρ_j, i.e. −2 Σ_j (ṁ_j/ρ_j) w_ij (v_i − v_j): finite as
     /// m_j → 0 with no regularisation, and independent of the neighbour count.
     Kernel,
-    /// Density offset: the density change that is not caused by motion,
-    /// S_i = Σ_j ṁ_j w_ij + Σ_j m_j (∂w/∂h) ḣ, is integrated into a
-    /// per-particle offset δ_i (δ̇_i = S_i − δ_i/τ) and removed from the
-    /// density the equation of state sees, P_i = P(ρ_i − δ_i). The mass
-    /// re-labelling then makes no pressure; the offset fades with time
-    /// constant τ, so the fluid evens out the remaining imbalance slowly.
-    #[default]
-    Offset,
-    /// `offset` and `kernel` together.
-    OffsetKernel,
 }
 
 impl CompensationMode {
     pub const ALL: [CompensationMode; 5] = [
         CompensationMode::Off,
         CompensationMode::Paper,
+        CompensationMode::PaperAll,
+        CompensationMode::PaperViscous,
         CompensationMode::Kernel,
-        CompensationMode::Offset,
-        CompensationMode::OffsetKernel,
     ];
 
     pub fn name(&self) -> &'static str {
         match self {
             CompensationMode::Off => "off",
             CompensationMode::Paper => "paper",
+            CompensationMode::PaperAll => "paper_all",
+            CompensationMode::PaperViscous => "paper_viscous",
             CompensationMode::Kernel => "kernel",
-            CompensationMode::Offset => "offset",
-            CompensationMode::OffsetKernel => "offset_kernel",
         }
     }
 
     pub fn parse(s: &str) -> Option<CompensationMode> {
-        CompensationMode::ALL.iter().copied().find(|m| m.name() == s)
+        CompensationMode::ALL
+            .iter()
+            .copied()
+            .find(|m| m.name() == s)
     }
 
     /// Whether the mode adds a velocity term to the force pass.
     pub fn velocity_term(&self) -> VelocityTerm {
         match self {
-            CompensationMode::Paper => VelocityTerm::Unweighted,
-            CompensationMode::Kernel | CompensationMode::OffsetKernel => VelocityTerm::KernelWeighted,
+            CompensationMode::Paper | CompensationMode::PaperViscous => {
+                VelocityTerm::Unweighted { vanishing: false }
+            }
+            CompensationMode::PaperAll => VelocityTerm::Unweighted { vanishing: true },
+            CompensationMode::Kernel => VelocityTerm::KernelWeighted,
             _ => VelocityTerm::None,
         }
-    }
-
-    /// Whether the mode keeps a density offset.
-    pub fn uses_offset(&self) -> bool {
-        matches!(self, CompensationMode::Offset | CompensationMode::OffsetKernel)
     }
 }
 
@@ -72,8 +77,25 @@ impl CompensationMode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum VelocityTerm {
     None,
-    Unweighted,
+    /// Unweighted sum; `vanishing`: include neighbours with ṁ_j < 0.
+    Unweighted {
+        vanishing: bool,
+    },
     KernelWeighted,
+}
+
+/// Extra artificial-viscosity α of `paper_viscous` during a transition.
+pub const VISCOUS_ALPHA: f64 = 0.3;
+
+impl CompensationMode {
+    /// Artificial-viscosity α this mode adds while a transition runs.
+    pub fn extra_viscosity(&self) -> f64 {
+        if *self == CompensationMode::PaperViscous {
+            VISCOUS_ALPHA
+        } else {
+            0.0
+        }
+    }
 }
 
 /// Floor of m_j in ṁ_j/m_j for the unweighted (paper) reading, as a fraction
@@ -87,10 +109,6 @@ pub struct TransitionTerms {
     pub active: bool,
     /// Compensation mode.
     pub mode: CompensationMode,
-    /// ḣ [m/s].
-    pub h_rate: f64,
-    /// Relaxation time τ of the density offset [s].
-    pub offset_relax_time: f64,
     /// Artificial-viscosity α added while a transition runs [-].
     pub extra_viscosity: f64,
 }
@@ -100,8 +118,6 @@ impl Default for TransitionTerms {
         TransitionTerms {
             active: false,
             mode: CompensationMode::Off,
-            h_rate: 0.0,
-            offset_relax_time: 1.0,
             extra_viscosity: 0.0,
         }
     }

@@ -16,7 +16,11 @@ pub struct CellGrid {
     /// Point indices in cell order.
     sorted: Vec<u32>,
     keys: Vec<u32>,
+    /// Write cursors of the counting sort (kept to avoid allocation).
+    next: Vec<u32>,
     cell: f64,
+    /// Cells scanned on each side of a point's cell (≥ 1).
+    reach: usize,
 }
 
 impl CellGrid {
@@ -29,7 +33,26 @@ impl CellGrid {
 
     /// Changes the domain or the cell size; keeps allocations.
     pub fn reshape(&mut self, lo: Vector3<f64>, hi: Vector3<f64>, cell: f64) {
+        self.reshape_with_reach(lo, hi, cell, 1);
+    }
+
+    /// Like `reshape`, with cells of `radius / reach`: a scan then visits
+    /// (2·reach + 1)³ cells, a tighter superset of the ball of `radius`
+    /// than 27 cells of size `radius` (for reach 2: 15.6 r³ instead of 27 r³).
+    pub fn reshape_for_radius(
+        &mut self,
+        lo: Vector3<f64>,
+        hi: Vector3<f64>,
+        radius: f64,
+        reach: usize,
+    ) {
+        let reach = reach.max(1);
+        self.reshape_with_reach(lo, hi, radius / reach as f64, reach);
+    }
+
+    fn reshape_with_reach(&mut self, lo: Vector3<f64>, hi: Vector3<f64>, cell: f64, reach: usize) {
         assert!(cell > 0.0 && cell.is_finite(), "cell size must be positive");
+        self.reach = reach;
         let ext = hi - lo;
         let dim = |e: f64| ((e / cell).floor().max(0.0) as usize + 1).min(1 << 10);
         // Cells cover at least [lo, hi]; capped at 1024 per axis (beyond, cells
@@ -50,6 +73,11 @@ impl CellGrid {
     /// Cell size actually used (≥ the requested one).
     pub fn cell_size(&self) -> f64 {
         self.cell
+    }
+
+    /// Radius within which the scans find every point: reach × cell size.
+    pub fn scan_radius(&self) -> f64 {
+        self.cell * self.reach as f64
     }
 
     pub fn dims(&self) -> [usize; 3] {
@@ -98,16 +126,13 @@ impl CellGrid {
         }
         self.sorted.clear();
         self.sorted.resize(points.len(), 0);
-        // `keys` reused as a write cursor per point: fill in order.
-        let mut cursor: Vec<u32> = Vec::new();
-        std::mem::swap(&mut cursor, &mut self.keys);
-        let mut next = self.cell_start.clone();
-        for (i, &k) in cursor.iter().enumerate() {
-            let slot = &mut next[k as usize];
+        self.next.clear();
+        self.next.extend_from_slice(&self.cell_start);
+        for (i, &k) in self.keys.iter().enumerate() {
+            let slot = &mut self.next[k as usize];
             self.sorted[*slot as usize] = i as u32;
             *slot += 1;
         }
-        std::mem::swap(&mut cursor, &mut self.keys);
     }
 
     /// Declares that the points were permuted into `sorted()` order, so the
@@ -128,8 +153,33 @@ impl CellGrid {
         &self.keys
     }
 
+    /// Calls `f(a, b)` for each run `sorted()[a..b]` of points in the cells
+    /// within `reach` cells of `p`'s: one run per (z, y) row of cells, in the
+    /// order of `for_each_candidate`.
+    #[inline]
+    pub fn for_each_row(&self, p: &Vector3<f64>, mut f: impl FnMut(usize, usize)) {
+        if self.sorted.is_empty() {
+            return;
+        }
+        let c = self.cell_of(p);
+        let r = self.reach.max(1);
+        let lo = |a: usize| c[a].saturating_sub(r);
+        let hi = |a: usize| (c[a] + r).min(self.dims[a] - 1);
+        for z in lo(2)..=hi(2) {
+            for y in lo(1)..=hi(1) {
+                let row = self.dims[0] * (y + self.dims[1] * z);
+                let a = self.cell_start[row + lo(0)] as usize;
+                let b = self.cell_start[row + hi(0) + 1] as usize;
+                if a < b {
+                    f(a, b);
+                }
+            }
+        }
+    }
+
     /// Calls `f(j)` for every point j of the last `build` whose cell is
-    /// within one cell of `p`'s (a superset of the points within `cell_size`).
+    /// within `reach` cells of `p`'s (a superset of the points within
+    /// `scan_radius`).
     /// Cells are visited in a fixed order (z, then y, then x), points in
     /// `sorted()` order: the visiting order is deterministic.
     #[inline]
@@ -138,8 +188,9 @@ impl CellGrid {
             return;
         }
         let c = self.cell_of(p);
-        let lo = |a: usize| c[a].saturating_sub(1);
-        let hi = |a: usize| (c[a] + 1).min(self.dims[a] - 1);
+        let r = self.reach.max(1);
+        let lo = |a: usize| c[a].saturating_sub(r);
+        let hi = |a: usize| (c[a] + r).min(self.dims[a] - 1);
         for z in lo(2)..=hi(2) {
             for y in lo(1)..=hi(1) {
                 let row = self.dims[0] * (y + self.dims[1] * z);
@@ -163,7 +214,13 @@ mod tests {
     fn grid_matches_brute_force() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let pts: Vec<Vector3<f64>> = (0..600)
-            .map(|_| Vector3::new(rng.gen_range(-0.1..1.1), rng.gen_range(0.0..0.5), rng.gen_range(0.0..0.7)))
+            .map(|_| {
+                Vector3::new(
+                    rng.gen_range(-0.1..1.1),
+                    rng.gen_range(0.0..0.5),
+                    rng.gen_range(0.0..0.7),
+                )
+            })
             .collect();
         let h = 0.11;
         let mut g = CellGrid::new(Vector3::zeros(), Vector3::new(1.0, 0.5, 0.7), h);
@@ -176,14 +233,54 @@ mod tests {
                 }
             });
             found.sort();
-            let brute: Vec<usize> = (0..pts.len()).filter(|&j| (pts[j] - p).norm() < h).collect();
+            let brute: Vec<usize> = (0..pts.len())
+                .filter(|&j| (pts[j] - p).norm() < h)
+                .collect();
+            assert_eq!(found, brute, "point {i}");
+        }
+    }
+
+    /// With cells of r/2 (reach 2) the rows still cover every pair within r.
+    #[test]
+    fn reach_two_rows_match_brute_force() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let pts: Vec<Vector3<f64>> = (0..800)
+            .map(|_| {
+                Vector3::new(
+                    rng.gen_range(-0.1..1.1),
+                    rng.gen_range(0.0..0.5),
+                    rng.gen_range(0.0..0.7),
+                )
+            })
+            .collect();
+        let r = 0.13;
+        let mut g = CellGrid::default();
+        g.reshape_for_radius(Vector3::zeros(), Vector3::new(1.0, 0.5, 0.7), r, 2);
+        assert!(g.scan_radius() >= r);
+        g.build(&pts);
+        for (i, p) in pts.iter().enumerate() {
+            let mut found = Vec::new();
+            g.for_each_row(p, |a, b| {
+                for &j in &g.sorted()[a..b] {
+                    if (pts[j as usize] - p).norm() < r {
+                        found.push(j as usize);
+                    }
+                }
+            });
+            found.sort();
+            let brute: Vec<usize> = (0..pts.len())
+                .filter(|&j| (pts[j] - p).norm() < r)
+                .collect();
             assert_eq!(found, brute, "point {i}");
         }
     }
 
     #[test]
     fn non_finite_points_do_not_panic() {
-        let pts = vec![Vector3::new(f64::NAN, 0.0, f64::INFINITY), Vector3::new(-1e300, 1e300, 0.0)];
+        let pts = vec![
+            Vector3::new(f64::NAN, 0.0, f64::INFINITY),
+            Vector3::new(-1e300, 1e300, 0.0),
+        ];
         let mut g = CellGrid::new(Vector3::zeros(), Vector3::repeat(1.0), 0.1);
         g.build(&pts);
         let mut n = 0;

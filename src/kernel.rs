@@ -24,18 +24,6 @@ pub fn dw_dr(r: f64, h: f64) -> f64 {
     -45.0 / (PI * h * h * h * h) * q * q
 }
 
-/// Derivative with respect to the support radius:
-/// ∂w/∂h = 45/(π h⁶) · (h − r)² · (2r/h − 1) for r < h, else 0.
-/// Used by the ∂w/∂h·ḣ compensation while h ramps.
-#[inline]
-pub fn dw_dh(r: f64, h: f64) -> f64 {
-    if r >= h {
-        return 0.0;
-    }
-    let d = h - r;
-    45.0 / (PI * h.powi(6)) * d * d * (2.0 * r / h - 1.0)
-}
-
 /// Distance below which the gradient direction is undefined (coincident
 /// particles); the gradient is taken as zero there, by symmetry.
 pub const R_EPS: f64 = 1e-12;
@@ -185,17 +173,6 @@ mod tests {
         let kk = gradient_gain(dx, h);
         assert!((a + g * kk).norm() < 1e-9 * g.norm(), "a = {a}, K = {kk}");
         assert!(kk > 0.5 && kk < 1.0);
-    }
-
-    #[test]
-    fn dw_dh_matches_finite_difference() {
-        let h = 0.1;
-        for &r in &[0.0, 0.01, 0.03, 0.05, 0.07, 0.099] {
-            let e = 1e-7;
-            let fd = (w(r, h + e) - w(r, h - e)) / (2.0 * e);
-            let a = dw_dh(r, h);
-            assert!((fd - a).abs() <= 1e-5 * a.abs().max(1.0), "r={r}: {fd} vs {a}");
-        }
     }
 
     proptest::proptest! {

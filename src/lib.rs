@@ -6,16 +6,21 @@
 #![allow(clippy::needless_range_loop)] // xyz-axis index loops read best as they are
 
 pub mod adapt;
+pub mod bench;
 pub mod boundary;
 pub mod compensation;
 pub mod grid;
 pub mod kernel;
 pub mod params;
+pub mod reproduce;
 pub mod run;
 pub mod scene;
+pub mod sim;
 pub mod snapshot;
 pub mod solver;
 pub mod validate;
 
 pub use scene::Scene;
+pub use sim::{SimReport, Simulation};
 pub use solver::{Solver, StepError, StepReport};
+pub mod ros;

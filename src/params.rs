@@ -96,14 +96,20 @@ impl Default for SolverParams {
 
 fn positive(field: &str, v: f64) -> Result<(), ParamError> {
     if !v.is_finite() || v <= 0.0 {
-        return Err(ParamError::new(field, format!("must be a finite number > 0, got {v}")));
+        return Err(ParamError::new(
+            field,
+            format!("must be a finite number > 0, got {v}"),
+        ));
     }
     Ok(())
 }
 
 fn non_negative(field: &str, v: f64) -> Result<(), ParamError> {
     if !v.is_finite() || v < 0.0 {
-        return Err(ParamError::new(field, format!("must be a finite number >= 0, got {v}")));
+        return Err(ParamError::new(
+            field,
+            format!("must be a finite number >= 0, got {v}"),
+        ));
     }
     Ok(())
 }
@@ -127,7 +133,10 @@ impl SolverParams {
         }
         positive("dt", self.dt)?;
         if self.dt > 0.1 {
-            return Err(ParamError::new("dt", format!("must be <= 0.1 s, got {}", self.dt)));
+            return Err(ParamError::new(
+                "dt",
+                format!("must be <= 0.1 s, got {}", self.dt),
+            ));
         }
         non_negative("viscosity", self.viscosity)?;
         if self.viscosity_model == ViscosityModel::Xsph && self.viscosity > 1.0 {
@@ -139,7 +148,10 @@ impl SolverParams {
         non_negative("boundary_friction", self.boundary_friction)?;
         positive("cfl_max", self.cfl_max)?;
         if self.cfl_max > 2.0 {
-            return Err(ParamError::new("cfl_max", format!("must be <= 2, got {}", self.cfl_max)));
+            return Err(ParamError::new(
+                "cfl_max",
+                format!("must be <= 2, got {}", self.cfl_max),
+            ));
         }
         if self.max_substeps == 0 || self.max_substeps > 1000 {
             return Err(ParamError::new(

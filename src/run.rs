@@ -89,7 +89,11 @@ pub fn run_solver(
         simulated_s: solver.time(),
         wall_s: wall,
         particle_steps_per_s: if wall > 0.0 { psteps / wall } else { 0.0 },
-        density_error_mean_pct: if steps > 0 { err_sum / steps as f64 } else { 0.0 },
+        density_error_mean_pct: if steps > 0 {
+            err_sum / steps as f64
+        } else {
+            0.0
+        },
         density_error_max_pct: err_max,
         kinetic_energy: last.kinetic_energy,
         max_speed: last.max_speed,

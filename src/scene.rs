@@ -13,9 +13,18 @@ pub const BUILTIN_SCENES: &[(&str, &str)] = &[
     ("default", include_str!("../config/scenes/default.yaml")),
     ("paper_box", include_str!("../config/scenes/paper_box.yaml")),
     ("dam_break", include_str!("../config/scenes/dam_break.yaml")),
-    ("dam_break_27k", include_str!("../config/scenes/dam_break_27k.yaml")),
-    ("dam_break_tall", include_str!("../config/scenes/dam_break_tall.yaml")),
-    ("hydrostatic", include_str!("../config/scenes/hydrostatic.yaml")),
+    (
+        "dam_break_27k",
+        include_str!("../config/scenes/dam_break_27k.yaml"),
+    ),
+    (
+        "dam_break_tall",
+        include_str!("../config/scenes/dam_break_tall.yaml"),
+    ),
+    (
+        "hydrostatic",
+        include_str!("../config/scenes/hydrostatic.yaml"),
+    ),
 ];
 
 /// Why a scene could not be loaded.
@@ -24,10 +33,16 @@ pub enum SceneError {
     /// The text is not a valid scene document (syntax, unknown or
     /// mistyped field); the message names the field and the location.
     #[error("{source_name}: {message}")]
-    Parse { source_name: String, message: String },
+    Parse {
+        source_name: String,
+        message: String,
+    },
     /// A field has a value outside its valid range.
     #[error("{source_name}: {error}")]
-    Invalid { source_name: String, error: ParamError },
+    Invalid {
+        source_name: String,
+        error: ParamError,
+    },
     #[error("cannot read scene file {path}: {message}")]
     Io { path: String, message: String },
     #[error("unknown scene `{0}`: not a built-in scene ({1}) and no such file")]
@@ -164,21 +179,38 @@ impl ToolSpec {
         match self.shape {
             ToolShape::Sphere { radius } => radius,
             ToolShape::Box { half_extents } => Vector3::from(half_extents).norm(),
-            ToolShape::Capsule { radius, half_length } => radius + half_length,
-            ToolShape::Cylinder { radius, half_length } => (radius * radius + half_length * half_length).sqrt(),
+            ToolShape::Capsule {
+                radius,
+                half_length,
+            } => radius + half_length,
+            ToolShape::Cylinder {
+                radius,
+                half_length,
+            } => (radius * radius + half_length * half_length).sqrt(),
         }
     }
 
     fn validate(&self, k: usize) -> Result<(), ParamError> {
         let f = |s: &str| format!("tools[{k}].{s}");
-        if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-            return Err(err(f("name"), format!("must be letters, digits or _, got `{}`", self.name)));
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
+            return Err(err(
+                f("name"),
+                format!("must be letters, digits or _, got `{}`", self.name),
+            ));
         }
         let pos = |field: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(err(f(field), format!("must be a finite number > 0, got {v}")))
+                Err(err(
+                    f(field),
+                    format!("must be a finite number > 0, got {v}"),
+                ))
             }
         };
         match self.shape {
@@ -188,11 +220,17 @@ impl ToolSpec {
                     pos("shape.half_extents", v)?;
                 }
             }
-            ToolShape::Capsule { radius, half_length } => {
+            ToolShape::Capsule {
+                radius,
+                half_length,
+            } => {
                 pos("shape.radius", radius)?;
                 pos("shape.half_length", half_length)?;
             }
-            ToolShape::Cylinder { radius, half_length } => {
+            ToolShape::Cylinder {
+                radius,
+                half_length,
+            } => {
                 pos("shape.radius", radius)?;
                 pos("shape.half_length", half_length)?;
             }
@@ -201,7 +239,10 @@ impl ToolSpec {
         let q = self.orientation;
         let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
         if !n.is_finite() || n < 1e-6 {
-            return Err(err(f("orientation"), format!("cannot be normalised: {q:?}")));
+            return Err(err(
+                f("orientation"),
+                format!("cannot be normalised: {q:?}"),
+            ));
         }
         Ok(())
     }
@@ -242,7 +283,10 @@ impl Scene {
         let path = Path::new(name_or_path);
         if !path.exists() {
             let names: Vec<&str> = BUILTIN_SCENES.iter().map(|(n, _)| *n).collect();
-            return Err(SceneError::Unknown(name_or_path.to_string(), names.join(", ")));
+            return Err(SceneError::Unknown(
+                name_or_path.to_string(),
+                names.join(", "),
+            ));
         }
         let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
             path: name_or_path.to_string(),
@@ -284,7 +328,11 @@ impl Scene {
 
     /// Number of fluid particles the scene starts with.
     pub fn particle_count(&self) -> usize {
-        self.fluid.blocks.iter().map(|b| self.block_counts(b).iter().product::<usize>()).sum()
+        self.fluid
+            .blocks
+            .iter()
+            .map(|b| self.block_counts(b).iter().product::<usize>())
+            .sum()
     }
 
     /// Checks every field; the first failure names it and says why.
@@ -294,12 +342,18 @@ impl Scene {
         finite3("container.max", &c.max)?;
         for a in 0..3 {
             if c.max[a] <= c.min[a] {
-                return Err(err("container", format!("max must exceed min on every axis, got {c:?}")));
+                return Err(err(
+                    "container",
+                    format!("max must exceed min on every axis, got {c:?}"),
+                ));
             }
         }
         let dx = self.fluid.spacing;
         if !dx.is_finite() || dx <= 0.0 {
-            return Err(err("fluid.spacing", format!("must be a finite number > 0, got {dx}")));
+            return Err(err(
+                "fluid.spacing",
+                format!("must be a finite number > 0, got {dx}"),
+            ));
         }
         if self.fluid.blocks.is_empty() {
             return Err(err("fluid.blocks", "at least one block is required"));
@@ -311,14 +365,21 @@ impl Scene {
             finite3(&format!("{f}.max"), &b.max)?;
             for a in 0..3 {
                 if b.max[a] - b.min[a] < dx * 0.5 {
-                    return Err(err(&f, format!("must be at least one spacing ({dx} m) wide on every axis")));
+                    return Err(err(
+                        &f,
+                        format!("must be at least one spacing ({dx} m) wide on every axis"),
+                    ));
                 }
                 if b.min[a] < c.min[a] - tol || b.max[a] > c.max[a] + tol {
-                    return Err(err(&f, format!("fluid outside the container: block {b:?}, container {c:?}")));
+                    return Err(err(
+                        &f,
+                        format!("fluid outside the container: block {b:?}, container {c:?}"),
+                    ));
                 }
             }
             for (m, o) in self.fluid.blocks.iter().enumerate().take(k) {
-                let overlap = (0..3).all(|a| b.min[a] < o.max[a] - tol && o.min[a] < b.max[a] - tol);
+                let overlap =
+                    (0..3).all(|a| b.min[a] < o.max[a] - tol && o.min[a] < b.max[a] - tol);
                 if overlap {
                     return Err(err(&f, format!("overlaps fluid.blocks[{m}]")));
                 }
@@ -326,22 +387,36 @@ impl Scene {
         }
         let n = self.particle_count();
         if n == 0 {
-            return Err(err("fluid.blocks", "the blocks hold no particle at this spacing"));
+            return Err(err(
+                "fluid.blocks",
+                "the blocks hold no particle at this spacing",
+            ));
         }
         if n > 20_000_000 {
-            return Err(err("fluid.blocks", format!("{n} particles is more than the 20 million supported")));
+            return Err(err(
+                "fluid.blocks",
+                format!("{n} particles is more than the 20 million supported"),
+            ));
         }
         let cells = (0..3).map(|a| (c.max[a] - c.min[a]) / dx).product::<f64>();
         if cells > 1e9 {
-            return Err(err("fluid.spacing", "container holds more than 1e9 spacings³: spacing too small"));
+            return Err(err(
+                "fluid.spacing",
+                "container holds more than 1e9 spacings³: spacing too small",
+            ));
         }
-        self.solver.validate().map_err(|e| err(format!("solver.{}", e.field), e.reason))?;
+        self.solver
+            .validate()
+            .map_err(|e| err(format!("solver.{}", e.field), e.reason))?;
         finite3("gravity", &self.gravity)?;
         let mut names = std::collections::HashSet::new();
         for (k, t) in self.tools.iter().enumerate() {
             t.validate(k)?;
             if !names.insert(t.name.clone()) {
-                return Err(err(format!("tools[{k}].name"), format!("duplicate tool name `{}`", t.name)));
+                return Err(err(
+                    format!("tools[{k}].name"),
+                    format!("duplicate tool name `{}`", t.name),
+                ));
             }
         }
         self.adaptation
@@ -388,7 +463,8 @@ mod tests {
         let e = Scene::from_yaml(&format!("{}spacng: 3\n", base()), "x.yaml").unwrap_err();
         let m = e.to_string();
         assert!(m.contains("unknown field `spacng`"), "{m}");
-        let e = Scene::from_yaml(&format!("{}solver: {{stifness: 3}}\n", base()), "x.yaml").unwrap_err();
+        let e = Scene::from_yaml(&format!("{}solver: {{stifness: 3}}\n", base()), "x.yaml")
+            .unwrap_err();
         assert!(e.to_string().contains("stifness"), "{e}");
     }
 
@@ -414,7 +490,10 @@ mod tests {
 
     #[test]
     fn bad_tool_is_named() {
-        let t = format!("{}tools:\n  - {{name: a, shape: {{type: sphere, radius: -1}}}}\n", base());
+        let t = format!(
+            "{}tools:\n  - {{name: a, shape: {{type: sphere, radius: -1}}}}\n",
+            base()
+        );
         let e = Scene::from_yaml(&t, "x.yaml").unwrap_err();
         assert!(e.to_string().contains("tools[0].shape.radius"), "{e}");
         let t = format!("{}tools:\n  - {{name: a, shape: {{type: sphere, radius: 0.1}}, orientation: [0,0,0,0]}}\n", base());

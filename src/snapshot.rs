@@ -49,7 +49,11 @@ pub fn write_svg(solver: &Solver, path: &Path, title: &str) -> anyhow::Result<()
             .y_desc(label)
             .disable_mesh()
             .draw()?;
-        chart.draw_series(tools.iter().map(|p| Circle::new((p.x, p[ay]), 2, RGBColor(120, 120, 120).filled())))?;
+        chart.draw_series(
+            tools
+                .iter()
+                .map(|p| Circle::new((p.x, p[ay]), 2, RGBColor(120, 120, 120).filled())),
+        )?;
         chart.draw_series(
             f.pos
                 .iter()

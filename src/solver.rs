@@ -42,8 +42,6 @@ pub struct FluidParticles {
     pub mass_target: Vec<f64>,
     /// ṁ [kg/s], set by the adaptation before each step.
     pub mass_rate: Vec<f64>,
-    /// Density offset δ of the `offset` compensation [kg/m³].
-    pub density_offset: Vec<f64>,
     /// Density from the last step [kg/m³].
     pub density: Vec<f64>,
     /// Pressure from the last step [Pa].
@@ -70,7 +68,6 @@ impl FluidParticles {
         self.mass_start.push(mass);
         self.mass_target.push(mass);
         self.mass_rate.push(0.0);
-        self.density_offset.push(0.0);
         self.density.push(0.0);
         self.pressure.push(0.0);
         self.acc.push(V3::zeros());
@@ -95,7 +92,6 @@ impl FluidParticles {
         f(&mut self.mass_start, keep);
         f(&mut self.mass_target, keep);
         f(&mut self.mass_rate, keep);
-        f(&mut self.density_offset, keep);
         f(&mut self.density, keep);
         f(&mut self.pressure, keep);
         f(&mut self.acc, keep);
@@ -115,7 +111,6 @@ impl FluidParticles {
         p(&mut self.mass_start, perm, s1);
         p(&mut self.mass_target, perm, s1);
         p(&mut self.mass_rate, perm, s1);
-        p(&mut self.density_offset, perm, s1);
         p(&mut self.density, perm, s1);
         p(&mut self.pressure, perm, s1);
         p(&mut self.id, perm, su);
@@ -240,7 +235,23 @@ pub struct Tool {
 /// Largest rotation rate of a tool approaching its commanded orientation [rad/s].
 pub const MAX_TOOL_ANGULAR_SPEED: f64 = 20.0;
 
-/// Neighbour lists of one chunk of fluid particles (CSR).
+/// Lanes of the neighbour loops: every particle's lists are padded to a
+/// multiple of this with a phantom neighbour (index n for fluid, n_b for
+/// boundary) that sits far away with zero mass, so its terms are exactly 0.
+const LANES: usize = 4;
+
+/// Verlet skin as a fraction of h: lists hold pairs closer than h·(1 + SKIN)
+/// and are reused until a particle may have moved (or h grown) into the skin.
+const SKIN: f64 = 0.2;
+
+/// Cells scanned on each side in the list build (cells of R / REACH):
+/// reach 2 (125 cells of R/2) measured no faster than 27 cells of R here.
+const REACH: usize = 1;
+
+/// Coordinate of the phantom neighbour [m].
+const PHANTOM_POS: f64 = 1e30;
+
+/// Neighbour lists of one chunk of fluid particles (CSR), padded to LANES.
 #[derive(Debug, Clone, Default)]
 struct NbrChunk {
     start: usize,
@@ -248,6 +259,130 @@ struct NbrChunk {
     f_idx: Vec<u32>,
     b_off: Vec<u32>,
     b_idx: Vec<u32>,
+    /// 1 + the largest index in `f_idx` / `b_idx` (0 if empty).
+    f_bound: u32,
+    b_bound: u32,
+}
+
+/// What the current neighbour lists were built for.
+#[derive(Debug, Clone, Default)]
+struct ListState {
+    valid: bool,
+    /// List radius R = h·(1 + SKIN) at the build [m].
+    radius: f64,
+    n: usize,
+    nb: usize,
+    nw: usize,
+    boundaries: bool,
+    /// Fluid positions at the build.
+    ref_pos: Vec<V3>,
+    /// Tool particle positions at the build.
+    ref_tool: Vec<V3>,
+    /// Cell size the fluid and wall grids were shaped for.
+    grid_cell: f64,
+    wall_cell: f64,
+    rebuilds: u64,
+}
+
+/// Appends to `out`, in slot order, the points of slots `run` (mapped to
+/// indices by `map` = (sorted list, offset), or the identity) closer than
+/// √r2 to `q`, except index `skip`. Branch-free: every candidate is written
+/// and the length only advances for the accepted ones.
+#[inline(always)]
+fn scan_run(
+    rec: &[R4],
+    run: std::ops::Range<usize>,
+    map: Option<(&[u32], u32)>,
+    q: [f64; 3],
+    r2: f64,
+    skip: usize,
+    out: &mut Vec<u32>,
+) {
+    out.reserve(run.len());
+    let base = out.len();
+    let dst = out.spare_capacity_mut();
+    let mut k = 0;
+    for s in run {
+        let j = match map {
+            Some((sorted, off)) => (sorted[s] + off) as usize,
+            None => s,
+        };
+        let p = &rec[j].0;
+        let (dx, dy, dz) = (q[0] - p[0], q[1] - p[1], q[2] - p[2]);
+        let d2 = dx * dx + dy * dy + dz * dz;
+        dst[k].write(j as u32);
+        k += (d2 < r2 && j != skip) as usize;
+    }
+    // SAFETY: the first k spare slots were written above.
+    unsafe { out.set_len(base + k) };
+}
+
+/// Four f64 on a 32-byte boundary: one particle's record in the kernels.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(32))]
+struct R4([f64; 4]);
+
+/// Particle data in the layout of the neighbour kernels, with one phantom
+/// entry at the end: `a` = (x, y, z, m), `b` = (vx, vy, vz, P/ρ²/K) for
+/// fluid, (vx, vy, vz, 0) for boundary, where m is the mass or Ψ.
+#[derive(Debug, Clone, Default)]
+struct Soa {
+    a: Vec<R4>,
+    b: Vec<R4>,
+    rho: Vec<f64>,
+    /// Boundary generation the wall part was copied at.
+    gen: u64,
+}
+
+impl Soa {
+    fn resize(&mut self, len: usize) {
+        self.a.resize(len, R4::default());
+        self.b.resize(len, R4::default());
+        self.rho.resize(len, 0.0);
+    }
+    fn len(&self) -> usize {
+        self.a.len().min(self.b.len()).min(self.rho.len())
+    }
+    fn set_phantom(&mut self, k: usize) {
+        self.a[k] = R4([PHANTOM_POS, PHANTOM_POS, PHANTOM_POS, 0.0]);
+        self.b[k] = R4([0.0; 4]);
+        self.rho[k] = 1.0;
+    }
+}
+
+/// The spiky kernel's constants for one h, in the form the kernels use:
+/// q = max(1 − r/h, 0), w = wc·q³, dw/dr = dwc·q².
+#[derive(Debug, Clone, Copy)]
+struct KernelConsts {
+    inv_h: f64,
+    wc: f64,
+    dwc: f64,
+}
+
+impl KernelConsts {
+    fn new(h: f64) -> Self {
+        KernelConsts {
+            inv_h: 1.0 / h,
+            wc: 15.0 / (std::f64::consts::PI * h * h * h),
+            dwc: -45.0 / (std::f64::consts::PI * h * h * h * h),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct ForceConsts {
+    k: KernelConsts,
+    g: V3,
+    alpha: f64,
+    /// 2αhc.
+    knu: f64,
+    eps_xsph: f64,
+    /// 2ε (XSPH).
+    e2: f64,
+    alpha_b: f64,
+    /// α_b·h·c.
+    knu_b: f64,
+    eta2: f64,
 }
 
 /// Boundary particles: the container's (static, first) then the tools'.
@@ -263,7 +398,6 @@ struct Boundary {
     wall_volumes: Vec<f64>,
     wall_grid: CellGrid,
     tool_grid: CellGrid,
-    tool_pos: Vec<V3>,
     /// h the volumes were computed for.
     volumes_h: f64,
 }
@@ -286,6 +420,13 @@ pub struct Solver {
     bnd: Boundary,
     grid: CellGrid,
     nbrs: Vec<NbrChunk>,
+    nl: ListState,
+    fsoa: Soa,
+    bsoa: Soa,
+    /// Bumped whenever boundary Ψ or wall data change.
+    bnd_gen: u64,
+    /// Run the AVX2 build of the neighbour loops.
+    simd: bool,
     xsph: Vec<V3>,
     perm: Vec<u32>,
     s3: Vec<V3>,
@@ -304,7 +445,9 @@ fn build_pool(threads: usize) -> rayon::ThreadPool {
     if threads > 0 {
         b = b.num_threads(threads);
     }
-    b.thread_name(|i| format!("sph-worker-{i}")).build().expect("thread pool")
+    b.thread_name(|i| format!("sph-worker-{i}"))
+        .build()
+        .expect("thread pool")
 }
 
 impl Solver {
@@ -341,9 +484,13 @@ impl Solver {
         let mut next_id = 0;
         for x in scene.fluid_positions() {
             // Fluid that would start inside a tool is not created.
-            let inside = tools
-                .iter()
-                .any(|t| boundary::tool_contains(&t.spec.shape, &t.pose.inverse_transform_point(&x.into()).coords, dx * 0.5));
+            let inside = tools.iter().any(|t| {
+                boundary::tool_contains(
+                    &t.spec.shape,
+                    &t.pose.inverse_transform_point(&x.into()).coords,
+                    dx * 0.5,
+                )
+            });
             if !inside {
                 fluid.push(x, V3::zeros(), rest_mass, next_id);
                 next_id += 1;
@@ -373,6 +520,11 @@ impl Solver {
             tools,
             bnd,
             nbrs: Vec::new(),
+            nl: ListState::default(),
+            fsoa: Soa::default(),
+            bsoa: Soa::default(),
+            bnd_gen: 1,
+            simd: lanes::detect(),
             xsph: Vec::new(),
             perm: Vec::new(),
             s3: Vec::new(),
@@ -440,6 +592,11 @@ impl Solver {
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()
     }
+    /// Neighbour-list builds since the start (the lists are reused between
+    /// steps while no particle can have entered another's support).
+    pub fn neighbour_rebuilds(&self) -> u64 {
+        self.nl.rebuilds
+    }
     /// Particles quarantined since the start.
     pub fn quarantined_total(&self) -> u64 {
         self.quarantined_total
@@ -458,7 +615,11 @@ impl Solver {
     }
     /// Total momentum Σ m_i v_i [kg·m/s].
     pub fn momentum(&self) -> V3 {
-        self.fluid.mass.iter().zip(&self.fluid.vel).fold(V3::zeros(), |a, (m, v)| a + v * *m)
+        self.fluid
+            .mass
+            .iter()
+            .zip(&self.fluid.vel)
+            .fold(V3::zeros(), |a, (m, v)| a + v * *m)
     }
 
     /// Effective speed of sound √(βγ/(ρ0 K)) at the current β [m/s]: the
@@ -487,7 +648,10 @@ impl Solver {
     pub fn set_params(&mut self, p: SolverParams) -> Result<(), ParamError> {
         p.validate()?;
         if p.h_factor != self.params.h_factor {
-            return Err(ParamError::new("h_factor", "read-only at run time: it fixes the scene's resolution"));
+            return Err(ParamError::new(
+                "h_factor",
+                "read-only at run time: it fixes the scene's resolution",
+            ));
         }
         if p.threads != self.params.threads {
             self.pool = build_pool(p.threads);
@@ -507,7 +671,10 @@ impl Solver {
     /// Sets gravity [m/s²]; rejects non-finite values.
     pub fn set_gravity(&mut self, g: V3) -> Result<(), ParamError> {
         if !g.iter().all(|x| x.is_finite()) {
-            return Err(ParamError::new("gravity", format!("must be finite, got {g:?}")));
+            return Err(ParamError::new(
+                "gravity",
+                format!("must be finite, got {g:?}"),
+            ));
         }
         self.gravity = g;
         Ok(())
@@ -516,6 +683,22 @@ impl Solver {
     /// Switches terms on or off between steps.
     pub fn set_terms(&mut self, t: Terms) {
         self.terms = t;
+    }
+
+    /// Restores a saved fluid state, h, β and time (checkpoints of the
+    /// reproduction: every arm starts from the same settled state).
+    pub(crate) fn restore_state(
+        &mut self,
+        fluid: &FluidParticles,
+        h: f64,
+        stiffness: f64,
+        time: f64,
+    ) {
+        self.fluid = fluid.clone();
+        self.h = h;
+        self.stiffness = stiffness;
+        self.time = time;
+        self.compute_density_only();
     }
 
     /// Sets the shared kernel radius h and stiffness β (the adaptation's
@@ -533,7 +716,8 @@ impl Solver {
             .tools
             .get_mut(tool)
             .ok_or_else(|| ParamError::new("tool", format!("no tool with index {tool}")))?;
-        let ok = pose.translation.vector.iter().all(|x| x.is_finite()) && pose.rotation.coords.iter().all(|x| x.is_finite());
+        let ok = pose.translation.vector.iter().all(|x| x.is_finite())
+            && pose.rotation.coords.iter().all(|x| x.is_finite());
         if !ok {
             return Err(ParamError::new("pose", "non-finite pose"));
         }
@@ -554,9 +738,11 @@ impl Solver {
     /// layer (the initial lattice then has ρ0 next to flat walls, instead of
     /// ~8 % over-density and a pressure burst at t = 0).
     fn refresh_psi(&mut self) {
-        let kappa = kernel::plane_lattice_sum(self.spacing, self.h) / kernel::lattice_sum(self.spacing, self.h);
+        let kappa = kernel::plane_lattice_sum(self.spacing, self.h)
+            / kernel::lattice_sum(self.spacing, self.h);
         let rho0 = self.params.rest_density * kappa;
         let nw = self.bnd.n_walls;
+        self.bnd_gen += 1;
         for b in 0..nw {
             self.bnd.psi[b] = rho0 * self.bnd.wall_volumes[b];
         }
@@ -577,9 +763,6 @@ impl Solver {
         let mut wv = std::mem::take(&mut self.bnd.wall_volumes);
         boundary::akinci_volumes(&walls, h, &mut wv);
         self.bnd.wall_volumes = wv;
-        let margin = V3::repeat(2.0 * h + self.spacing);
-        self.bnd.wall_grid.reshape(self.lo - margin, self.hi + margin, h);
-        self.bnd.wall_grid.build(&walls);
         let nt: usize = self.tools.iter().map(|t| t.local_points.len()).sum();
         for t in &mut self.tools {
             let mut v = std::mem::take(&mut t.volumes);
@@ -592,14 +775,15 @@ impl Solver {
         self.bnd.owner.truncate(nw);
         for (k, t) in self.tools.iter().enumerate() {
             for p in &t.local_points {
-                self.bnd.pos.push(t.pose.rotation * p + t.pose.translation.vector);
+                self.bnd
+                    .pos
+                    .push(t.pose.rotation * p + t.pose.translation.vector);
                 self.bnd.vel.push(V3::zeros());
                 self.bnd.owner.push(k as u16 + 1);
             }
         }
         self.refresh_psi();
         self.bnd.volumes_h = h;
-        self.grid.reshape(self.lo - margin, self.hi + margin, h);
     }
 
     /// Moves tools one sub-step of length `dt` toward their targets and
@@ -613,7 +797,11 @@ impl Solver {
             if dt > 0.0 {
                 let d = t.target.translation.vector - t.pose.translation.vector;
                 let dist = d.norm();
-                let step = if dist > vmax * dt { d * (vmax * dt / dist) } else { d };
+                let step = if dist > vmax * dt {
+                    d * (vmax * dt / dist)
+                } else {
+                    d
+                };
                 let rel: UnitQuaternion<f64> = t.target.rotation * t.pose.rotation.inverse();
                 let angle = rel.angle();
                 let max_a = MAX_TOOL_ANGULAR_SPEED * dt;
@@ -635,15 +823,12 @@ impl Solver {
             for p in &t.local_points {
                 let world = t.pose.rotation * p + t.pose.translation.vector;
                 self.bnd.pos[k] = world;
-                self.bnd.vel[k] = t.velocity + t.angular_velocity.cross(&(world - t.pose.translation.vector));
+                self.bnd.vel[k] = t.velocity
+                    + t.angular_velocity
+                        .cross(&(world - t.pose.translation.vector));
                 k += 1;
             }
         }
-        let margin = V3::repeat(2.0 * self.h + self.spacing);
-        self.bnd.tool_grid.reshape(self.lo - margin, self.hi + margin, self.h);
-        self.bnd.tool_pos.clear();
-        self.bnd.tool_pos.extend_from_slice(&self.bnd.pos[nw..]);
-        self.bnd.tool_grid.build(&self.bnd.tool_pos);
     }
 
     // ----- the step --------------------------------------------------------
@@ -670,13 +855,21 @@ impl Solver {
         // Speed (CFL) and force criteria: dt_sub·(c+v)/h ≤ cfl_max and
         // dt_sub ≤ 0.25·√(h/a_max) (Monaghan 1992).
         let by_speed = (cfl / self.params.cfl_max).ceil();
-        let by_force = if amax > 0.0 { (dt / (0.25 * (self.h / amax).sqrt())).ceil() } else { 1.0 };
+        let by_force = if amax > 0.0 {
+            (dt / (0.25 * (self.h / amax).sqrt())).ceil()
+        } else {
+            1.0
+        };
         let needed = by_speed.max(by_force).max(1.0);
         if !needed.is_finite() || needed > self.params.max_substeps as f64 {
             return Err(StepError::Cfl {
                 cfl,
                 cfl_max: self.params.cfl_max,
-                needed: if needed.is_finite() { needed as u64 } else { u64::MAX },
+                needed: if needed.is_finite() {
+                    needed as u64
+                } else {
+                    u64::MAX
+                },
                 max_substeps: self.params.max_substeps,
             });
         }
@@ -776,24 +969,111 @@ impl Solver {
         }
     }
 
-    /// Sorts particles by cell and builds the neighbour lists.
+    /// Makes the neighbour lists valid for the current state: reuses them
+    /// (Verlet lists with a skin) unless a particle may have come within h
+    /// of one not in its list, the particle set or h outgrew the lists.
     fn neighbour_search(&mut self) {
+        if !self.lists_valid() {
+            self.rebuild_lists();
+        }
+    }
+
+    /// True if the lists built at radius R still hold every pair closer than
+    /// the current h: h + 2·max fluid displacement < R (fluid–fluid and
+    /// fluid–wall), h + max fluid + max tool displacement < R (fluid–tool).
+    fn lists_valid(&self) -> bool {
+        let nl = &self.nl;
+        let n = self.fluid.len();
+        if !nl.valid
+            || nl.n != n
+            || nl.boundaries != self.terms.boundaries
+            || nl.nb != self.bnd.pos.len()
+            || nl.nw != self.bnd.n_walls
+            || nl.ref_pos.len() != n
+        {
+            return false;
+        }
+        let pos = &self.fluid.pos;
+        let refp = &nl.ref_pos;
+        // Max of squared displacements (NaN → infinite: rebuild).
+        let max_d2 = |a: &[V3], b: &[V3]| -> f64 {
+            a.iter().zip(b).fold(0.0f64, |m, (p, q)| {
+                let d2 = (p - q).norm_squared();
+                if d2.is_nan() {
+                    f64::INFINITY
+                } else {
+                    m.max(d2)
+                }
+            })
+        };
+        let df2 = self.pool.install(|| {
+            pos.par_chunks(4 * CHUNK)
+                .zip(refp.par_chunks(4 * CHUNK))
+                .map(|(a, b)| max_d2(a, b))
+                .reduce(|| 0.0, f64::max)
+        });
+        let df = df2.sqrt();
+        let lim = nl.radius * (1.0 - 1e-9);
+        // (NaN displacements were mapped to ∞ above, so ≥ also catches them.)
+        if self.h + 2.0 * df >= lim {
+            return false;
+        }
+        if self.terms.boundaries && self.bnd.pos.len() > self.bnd.n_walls {
+            let dt = max_d2(&self.bnd.pos[self.bnd.n_walls..], &nl.ref_tool).sqrt();
+            if self.h + df + dt >= lim {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Sorts particles by cell (radius R = h·(1 + skin)) and builds the
+    /// padded neighbour lists of all pairs closer than R.
+    fn rebuild_lists(&mut self) {
+        let h = self.h;
+        let rad = h * (1.0 + SKIN);
+        let r2 = rad * rad;
+        let margin = V3::repeat(2.0 * rad + self.spacing);
+        let (glo, ghi) = (self.lo - margin, self.hi + margin);
+        if self.nl.grid_cell != rad {
+            self.grid.reshape_for_radius(glo, ghi, rad, REACH);
+            self.nl.grid_cell = rad;
+        }
         self.grid.build(&self.fluid.pos);
         self.perm.clear();
         self.perm.extend_from_slice(self.grid.sorted());
-        self.fluid.permute(&self.perm, &mut self.s3, &mut self.s1, &mut self.su);
+        self.fluid
+            .permute(&self.perm, &mut self.s3, &mut self.s1, &mut self.su);
         self.grid.assume_sorted();
+        let use_bnd = self.terms.boundaries;
+        let nw = self.bnd.n_walls;
+        let nb = self.bnd.pos.len();
+        if use_bnd {
+            if self.nl.wall_cell != rad || self.nl.nw != nw {
+                self.bnd.wall_grid.reshape_for_radius(glo, ghi, rad, REACH);
+                self.bnd.wall_grid.build(&self.bnd.pos[..nw]);
+                self.nl.wall_cell = rad;
+            }
+            self.bnd.tool_grid.reshape_for_radius(glo, ghi, rad, REACH);
+            self.bnd.tool_grid.build(&self.bnd.pos[nw..]);
+        }
         let n = self.fluid.len();
         let nchunks = n.div_ceil(CHUNK);
         self.nbrs.resize_with(nchunks, NbrChunk::default);
         self.nbrs.truncate(nchunks);
-        let h = self.h;
-        let h2 = h * h;
+        // Positions in the kernels' layout (the density pass refreshes them).
+        self.fsoa.resize(n + 1);
+        for (r, p) in self.fsoa.a.iter_mut().zip(&self.fluid.pos) {
+            *r = R4([p.x, p.y, p.z, 0.0]);
+        }
+        self.fsoa.set_phantom(n);
+        self.refresh_boundary_soa();
         let pos = &self.fluid.pos;
+        let (frec, brec) = (&self.fsoa.a, &self.bsoa.a);
         let grid = &self.grid;
         let bnd = &self.bnd;
-        let use_bnd = self.terms.boundaries;
-        let nw = bnd.n_walls as u32;
+        let (fpad, bpad) = (n as u32, nb as u32);
+        let simd = self.simd;
         self.pool.install(|| {
             self.nbrs.par_iter_mut().enumerate().for_each(|(c, nc)| {
                 let start = c * CHUNK;
@@ -807,91 +1087,111 @@ impl Solver {
                 nc.b_off.push(0);
                 for i in start..end {
                     let p = pos[i];
-                    grid.for_each_candidate(&p, |j| {
-                        if j as usize != i && (pos[j as usize] - p).norm_squared() < h2 {
-                            nc.f_idx.push(j);
-                        }
+                    let f0 = nc.f_idx.len();
+                    let q = [p.x, p.y, p.z];
+                    // Fluid is in cell order: slots are indices.
+                    grid.for_each_row(&p, |a, b| {
+                        lanes::scan_identity(simd, frec, a..b, q, r2, i, &mut nc.f_idx)
                     });
+                    while (nc.f_idx.len() - f0) % LANES != 0 {
+                        nc.f_idx.push(fpad);
+                    }
                     nc.f_off.push(nc.f_idx.len() as u32);
                     if use_bnd {
-                        bnd.wall_grid.for_each_candidate(&p, |b| {
-                            if (bnd.pos[b as usize] - p).norm_squared() < h2 {
-                                nc.b_idx.push(b);
-                            }
+                        let b0 = nc.b_idx.len();
+                        let walls = Some((bnd.wall_grid.sorted(), 0));
+                        bnd.wall_grid.for_each_row(&p, |a, b| {
+                            scan_run(brec, a..b, walls, q, r2, usize::MAX, &mut nc.b_idx)
                         });
-                        bnd.tool_grid.for_each_candidate(&p, |b| {
-                            let b = b + nw;
-                            if (bnd.pos[b as usize] - p).norm_squared() < h2 {
-                                nc.b_idx.push(b);
-                            }
+                        let tools = Some((bnd.tool_grid.sorted(), nw as u32));
+                        bnd.tool_grid.for_each_row(&p, |a, b| {
+                            scan_run(brec, a..b, tools, q, r2, usize::MAX, &mut nc.b_idx)
                         });
+                        while (nc.b_idx.len() - b0) % LANES != 0 {
+                            nc.b_idx.push(bpad);
+                        }
                     }
                     nc.b_off.push(nc.b_idx.len() as u32);
                 }
+                nc.f_bound = nc.f_idx.iter().max().map_or(0, |&j| j + 1);
+                nc.b_bound = nc.b_idx.iter().max().map_or(0, |&j| j + 1);
             });
         });
+        let nl = &mut self.nl;
+        nl.ref_pos.clear();
+        nl.ref_pos.extend_from_slice(&self.fluid.pos);
+        nl.ref_tool.clear();
+        nl.ref_tool.extend_from_slice(&self.bnd.pos[nw..]);
+        nl.radius = rad;
+        nl.n = n;
+        nl.nb = nb;
+        nl.nw = nw;
+        nl.boundaries = use_bnd;
+        nl.valid = true;
+        nl.rebuilds += 1;
+    }
+
+    /// Copies the boundary particles into the kernels' layout (walls only
+    /// when they or their Ψ changed; tools every sub-step), plus the phantom.
+    fn refresh_boundary_soa(&mut self) {
+        let nb = self.bnd.pos.len();
+        let nw = self.bnd.n_walls;
+        let b = &mut self.bsoa;
+        let from = if b.gen == self.bnd_gen && b.len() == nb + 1 {
+            nw
+        } else {
+            0
+        };
+        b.resize(nb + 1);
+        for k in from..nb {
+            let (p, v) = (self.bnd.pos[k], self.bnd.vel[k]);
+            b.a[k] = R4([p.x, p.y, p.z, self.bnd.psi[k]]);
+            b.b[k] = R4([v.x, v.y, v.z, 0.0]);
+            b.rho[k] = 1.0;
+        }
+        b.set_phantom(nb);
+        b.gen = self.bnd_gen;
     }
 
     /// Density (eq 3, with the boundary's Ψ) and pressure (eq 5).
-    fn density_pass(&mut self, dt: f64) {
+    fn density_pass(&mut self) {
         let h = self.h;
         let w0 = kernel::w(0.0, h);
         let rho0 = self.params.rest_density;
         let beta = self.stiffness;
         let gamma = self.params.exponent;
         let clamp = self.params.clamp_negative_pressure;
-        let tr = self.transition;
-        let offset = tr.active && tr.mode.uses_offset() || self.fluid.density_offset.iter().any(|&d| d != 0.0);
-        let relax = tr.offset_relax_time.max(1e-9);
+        let n = self.fluid.len();
+        debug_assert_eq!(self.nl.n, n);
+        self.refresh_boundary_soa();
+        {
+            let s = &mut self.fsoa;
+            s.resize(n + 1);
+            let f = &self.fluid;
+            for i in 0..n {
+                let p = f.pos[i];
+                s.a[i] = R4([p.x, p.y, p.z, f.mass[i]]);
+            }
+            s.set_phantom(n);
+        }
+        let kc = KernelConsts::new(h);
         let f = &mut self.fluid;
-        let (pos, mass, rate) = (&f.pos, &f.mass, &f.mass_rate);
-        let bnd = &self.bnd;
+        let (fs, bs) = (&self.fsoa, &self.bsoa);
         let nbrs = &self.nbrs;
-        let (density, pressure, doff) = (&mut f.density, &mut f.pressure, &mut f.density_offset);
+        let simd = self.simd;
+        let (density, pressure) = (&mut f.density, &mut f.pressure);
         self.pool.install(|| {
             density
                 .par_chunks_mut(CHUNK)
                 .zip(pressure.par_chunks_mut(CHUNK))
-                .zip(doff.par_chunks_mut(CHUNK))
                 .zip(nbrs.par_iter())
-                .for_each(|(((rho_c, p_c), d_c), nc)| {
+                .for_each(|((rho_c, p_c), nc)| {
+                    lanes::density_chunk(simd, nc, fs, bs, &kc, w0, rho_c);
                     for li in 0..rho_c.len() {
-                        let i = nc.start + li;
-                        let pi = pos[i];
-                        let mut rho = mass[i] * w0;
-                        let mut source = 0.0;
-                        let fr = nc.f_off[li] as usize..nc.f_off[li + 1] as usize;
-                        for &j in &nc.f_idx[fr] {
-                            let j = j as usize;
-                            let r = (pi - pos[j]).norm();
-                            rho += mass[j] * kernel::w(r, h);
-                            if offset && tr.active {
-                                source += rate[j] * kernel::w(r, h) + mass[j] * kernel::dw_dh(r, h) * tr.h_rate;
-                            }
-                        }
-                        if offset && tr.active {
-                            source += rate[i] * w0 + mass[i] * kernel::dw_dh(0.0, h) * tr.h_rate;
-                        }
-                        let br = nc.b_off[li] as usize..nc.b_off[li + 1] as usize;
-                        for &b in &nc.b_idx[br] {
-                            let b = b as usize;
-                            rho += bnd.psi[b] * kernel::w((pi - bnd.pos[b]).norm(), h);
-                        }
                         // A particle of vanishing mass alone could have ρ → 0.
-                        let rho = rho.max(1e-6 * rho0);
+                        let rho = rho_c[li].max(1e-6 * rho0);
                         rho_c[li] = rho;
-                        let mut rho_eos = rho;
-                        if offset {
-                            let d = &mut d_c[li];
-                            // δ̇ = S − δ/τ, integrated exactly for the decay.
-                            let decay = (-dt / relax).exp();
-                            *d = *d * decay + source * dt;
-                            if d.abs() < 1e-12 * rho0 {
-                                *d = 0.0;
-                            }
-                            rho_eos = (rho - *d).max(1e-6 * rho0);
-                        }
-                        let mut p = beta * ((rho_eos / rho0).powf(gamma) - 1.0);
+                        let mut p = beta * ((rho / rho0).powf(gamma) - 1.0);
                         if clamp && p < 0.0 {
                             p = 0.0;
                         }
@@ -903,29 +1203,67 @@ impl Solver {
 
     /// Accelerations: pressure (eq 4), boundary pressure (mirrored),
     /// viscosity, gravity, compensation; XSPH velocity correction.
-    fn force_pass(&mut self) {
+    fn force_pass(&mut self, dt: f64) {
         let h = self.h;
-        let rho0 = self.params.rest_density;
         let c = self.sound_speed();
-        let g = if self.terms.gravity { self.gravity } else { V3::zeros() };
+        let g = if self.terms.gravity {
+            self.gravity
+        } else {
+            V3::zeros()
+        };
         let visc_on = self.terms.viscosity;
         let model = self.params.viscosity_model;
         let tr = self.transition;
-        let mut alpha = if visc_on && model == ViscosityModel::Artificial { self.params.viscosity } else { 0.0 };
+        let mut alpha = if visc_on && model == ViscosityModel::Artificial {
+            self.params.viscosity
+        } else {
+            0.0
+        };
         if tr.active {
             alpha += tr.extra_viscosity;
         }
-        let eps_xsph = if visc_on && model == ViscosityModel::Xsph { self.params.viscosity } else { 0.0 };
+        let eps_xsph = if visc_on && model == ViscosityModel::Xsph {
+            self.params.viscosity
+        } else {
+            0.0
+        };
         let alpha_b = self.params.boundary_friction;
-        let vterm = if tr.active { tr.mode.velocity_term() } else { VelocityTerm::None };
-        let eta2 = 0.01 * h * h;
+        let vterm = if tr.active {
+            tr.mode.velocity_term()
+        } else {
+            VelocityTerm::None
+        };
+        let h2 = h * h;
         let inv_k = 1.0 / self.grad_gain;
         let n = self.fluid.len();
+        debug_assert_eq!(self.nl.n, n);
         self.xsph.resize(n, V3::zeros());
+        {
+            let s = &mut self.fsoa;
+            let f = &self.fluid;
+            for i in 0..n {
+                let (v, ri) = (f.vel[i], f.density[i]);
+                s.b[i] = R4([v.x, v.y, v.z, f.pressure[i] / (ri * ri) * inv_k]);
+                s.rho[i] = ri;
+            }
+        }
+        let fc = ForceConsts {
+            k: KernelConsts::new(h),
+            g,
+            alpha,
+            knu: 2.0 * alpha * h * c,
+            eps_xsph,
+            e2: eps_xsph * 2.0,
+            alpha_b,
+            knu_b: alpha_b * h * c,
+            eta2: 0.01 * h * h,
+        };
         let f = &mut self.fluid;
-        let (pos, vel, mass, rho, prs, rate, mstart) = (&f.pos, &f.vel, &f.mass, &f.density, &f.pressure, &f.mass_rate, &f.mass_start);
-        let bnd = &self.bnd;
+        let (pos, vel, mass, rho) = (&f.pos, &f.vel, &f.mass, &f.density);
+        let (rate, mstart, mtarget) = (&f.mass_rate, &f.mass_start, &f.mass_target);
+        let (fs, bs) = (&self.fsoa, &self.bsoa);
         let nbrs = &self.nbrs;
+        let simd = self.simd;
         let acc = &mut f.acc;
         let xsph = &mut self.xsph;
         self.pool.install(|| {
@@ -933,72 +1271,59 @@ impl Solver {
                 .zip(xsph.par_chunks_mut(CHUNK))
                 .zip(nbrs.par_iter())
                 .for_each(|((a_c, x_c), nc)| {
+                    lanes::force_chunk(simd, nc, fs, bs, &fc, a_c, x_c);
+                    if vterm == VelocityTerm::None {
+                        return;
+                    }
                     for li in 0..a_c.len() {
                         let i = nc.start + li;
-                        let (pi, vi, ri) = (pos[i], vel[i], rho[i]);
-                        let pr_i = prs[i] / (ri * ri) * inv_k;
-                        let mut a = g;
-                        let mut dv = V3::zeros();
+                        let (pi, vi) = (pos[i], vel[i]);
+                        let mut comp = V3::zeros();
+                        let mut comp_rate = 0.0;
                         let fr = nc.f_off[li] as usize..nc.f_off[li + 1] as usize;
                         for &j in &nc.f_idx[fr] {
                             let j = j as usize;
+                            if j >= n {
+                                continue;
+                            }
                             let d = pi - pos[j];
                             let r2 = d.norm_squared();
+                            if r2 >= h2 {
+                                continue;
+                            }
                             let r = r2.sqrt();
-                            let grad = if r > kernel::R_EPS { d * (kernel::dw_dr(r, h) / r) } else { V3::zeros() };
-                            let rj = rho[j];
-                            let mut coef = pr_i + prs[j] / (rj * rj) * inv_k;
                             let vij = vi - vel[j];
-                            if alpha > 0.0 {
-                                let vr = vij.dot(&d);
-                                if vr < 0.0 {
-                                    let nu = 2.0 * alpha * h * c / (ri + rj);
-                                    coef += -nu * vr / (r2 + eta2);
-                                }
-                            }
-                            a -= grad * (mass[j] * coef);
-                            if eps_xsph > 0.0 {
-                                dv -= vij * (eps_xsph * 2.0 * mass[j] / (ri + rj) * kernel::w(r, h));
-                            }
                             match vterm {
                                 VelocityTerm::None => {}
-                                VelocityTerm::Unweighted => {
-                                    let m = mass[j].max(PAPER_MASS_FLOOR * mstart[j]);
-                                    if m > 0.0 {
-                                        a -= vij * (2.0 * rate[j] / m);
+                                VelocityTerm::Unweighted { vanishing } => {
+                                    // Growing neighbours always; shrinking ones only in
+                                    // the `paper_all` reading (see compensation.rs).
+                                    if rate[j] >= 0.0 || vanishing {
+                                        let m = mass[j]
+                                            .max(PAPER_MASS_FLOOR * mstart[j].max(mtarget[j]));
+                                        if m > 0.0 {
+                                            let k = 2.0 * rate[j] / m;
+                                            comp -= vij * k;
+                                            comp_rate += k.abs();
+                                        }
                                     }
                                 }
                                 VelocityTerm::KernelWeighted => {
-                                    a -= vij * (2.0 * rate[j] / rj * kernel::w(r, h));
+                                    let k = 2.0 * rate[j] / rho[j] * kernel::w(r, h);
+                                    comp -= vij * k;
+                                    comp_rate += k.abs();
                                 }
                             }
                         }
-                        let br = nc.b_off[li] as usize..nc.b_off[li + 1] as usize;
-                        for &b in &nc.b_idx[br] {
-                            let b = b as usize;
-                            let d = pi - bnd.pos[b];
-                            let r2 = d.norm_squared();
-                            let r = r2.sqrt();
-                            if r <= kernel::R_EPS {
-                                continue;
-                            }
-                            let grad = d * (kernel::dw_dr(r, h) / r);
-                            let mut coef = BOUNDARY_PRESSURE_FACTOR * pr_i;
-                            if alpha_b > 0.0 {
-                                let vr = (vi - bnd.vel[b]).dot(&d);
-                                if vr < 0.0 {
-                                    let nu = alpha_b * h * c / ri;
-                                    coef += -nu * vr / (r2 + eta2);
-                                }
-                            }
-                            a -= grad * (bnd.psi[b] * coef);
+                        // Explicit stability limit of the velocity compensation:
+                        // its rate Σ|k| times dt is kept ≤ 0.5.
+                        if comp_rate * dt > 0.5 {
+                            comp *= 0.5 / (comp_rate * dt);
                         }
-                        a_c[li] = a;
-                        x_c[li] = dv;
+                        a_c[li] += comp;
                     }
                 });
         });
-        let _ = rho0;
     }
 
     /// Fluid's wrench on each tool: minus the sum of the boundary forces the
@@ -1010,29 +1335,35 @@ impl Solver {
             return;
         }
         let h = self.h;
+        let h2 = h * h;
         let c = self.sound_speed();
         let alpha_b = self.params.boundary_friction;
         let eta2 = 0.01 * h * h;
         let nw = self.bnd.n_walls as u32;
+        let nb = self.bnd.pos.len() as u32;
         let f = &self.fluid;
         for nc in &self.nbrs {
             for li in 0..nc.b_off.len() - 1 {
                 let br = nc.b_off[li] as usize..nc.b_off[li + 1] as usize;
                 let i = nc.start + li;
                 for &b in &nc.b_idx[br] {
-                    if b < nw {
+                    if b < nw || b >= nb {
                         continue;
                     }
                     let b = b as usize;
                     let d = f.pos[i] - self.bnd.pos[b];
                     let r2 = d.norm_squared();
+                    if r2 >= h2 {
+                        continue;
+                    }
                     let r = r2.sqrt();
                     if r <= kernel::R_EPS {
                         continue;
                     }
                     let ri = f.density[i];
                     let grad = d * (kernel::dw_dr(r, h) / r);
-                    let mut coef = BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / self.grad_gain;
+                    let mut coef =
+                        BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / self.grad_gain;
                     if alpha_b > 0.0 {
                         let vr = (f.vel[i] - self.bnd.vel[b]).dot(&d);
                         if vr < 0.0 {
@@ -1044,7 +1375,8 @@ impl Solver {
                     let k = self.bnd.owner[b] as usize - 1;
                     let t = &mut self.tools[k];
                     t.wrench.force += force_on_tool;
-                    t.wrench.torque += (self.bnd.pos[b] - t.pose.translation.vector).cross(&force_on_tool);
+                    t.wrench.torque +=
+                        (self.bnd.pos[b] - t.pose.translation.vector).cross(&force_on_tool);
                 }
             }
         }
@@ -1097,9 +1429,7 @@ impl Solver {
                     }
                     (q, cl)
                 })
-                .collect::<Vec<_>>()
-                .into_iter()
-                .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+                .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
         })
     }
 
@@ -1114,10 +1444,10 @@ impl Solver {
         self.neighbour_search();
         let t2 = Instant::now();
         ph.neighbours += (t2 - t1).as_secs_f64() * 1e3;
-        self.density_pass(dt);
+        self.density_pass();
         let t3 = Instant::now();
         ph.density += (t3 - t2).as_secs_f64() * 1e3;
-        self.force_pass();
+        self.force_pass(dt);
         let t4 = Instant::now();
         ph.forces += (t4 - t3).as_secs_f64() * 1e3;
         self.wrench_pass(wrench_weight);
@@ -1135,8 +1465,568 @@ impl Solver {
             self.refresh_boundary_volumes();
         }
         self.neighbour_search();
-        // dt = 0: the density offset is left as it is.
-        self.density_pass(0.0);
+        self.density_pass();
+    }
+}
+
+/// The density and force loops over padded neighbour lists, LANES pairs at
+/// a time with per-lane partial sums (added in a fixed order), written so
+/// the compiler vectorises them; compiled twice, for AVX2 (chosen at run
+/// time) and for the baseline target. Both builds do the same IEEE
+/// operations in the same order (no FMA contraction), so they agree bitwise.
+mod lanes {
+    use super::{
+        ForceConsts, KernelConsts, NbrChunk, Soa, BOUNDARY_PRESSURE_FACTOR, LANES, R4, V3,
+    };
+    use crate::kernel::R_EPS;
+
+    /// True if this CPU runs the AVX2 build (`ADAPTIVE_SPH_SIMD=0` forbids it).
+    pub(super) fn detect() -> bool {
+        if std::env::var("ADAPTIVE_SPH_SIMD").is_ok_and(|v| v == "0") {
+            return false;
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::is_x86_feature_detected!("avx2")
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    }
+
+    #[inline(always)]
+    fn sum(a: [f64; LANES]) -> f64 {
+        (a[0] + a[1]) + (a[2] + a[3])
+    }
+
+    fn check(nc: &NbrChunk, fs: &Soa, bs: &Soa) {
+        // Every list index is below the bounds recorded at the build, so the
+        // unchecked loads below stay in bounds.
+        assert!(nc.f_bound as usize <= fs.len() && nc.b_bound as usize <= bs.len());
+        assert!(nc.start + nc.f_off.len() - 1 <= fs.len());
+    }
+
+    // ----- portable build: LANES partial sums ----------------------------
+
+    /// Σ_j m_j w(r_ij) over one padded list.
+    ///
+    /// # Safety
+    /// Every index in `list` is < `s.len()`.
+    #[inline(always)]
+    unsafe fn kernel_sum(
+        list: &[u32],
+        s: &Soa,
+        k: &KernelConsts,
+        xi: f64,
+        yi: f64,
+        zi: f64,
+    ) -> f64 {
+        let mut acc = [0.0; LANES];
+        for blk in list.chunks_exact(LANES) {
+            for l in 0..LANES {
+                let j = *blk.get_unchecked(l) as usize;
+                let pa = &s.a.get_unchecked(j).0;
+                let dx = xi - pa[0];
+                let dy = yi - pa[1];
+                let dz = zi - pa[2];
+                let r = (dx * dx + dy * dy + dz * dz).sqrt();
+                let q = (1.0 - r * k.inv_h).max(0.0);
+                acc[l] += pa[3] * (k.wc * q * q * q);
+            }
+        }
+        sum(acc)
+    }
+
+    /// # Safety
+    /// List indices are < `fs.len()` (fluid) and < `bs.len()` (boundary).
+    unsafe fn density_scalar(
+        nc: &NbrChunk,
+        fs: &Soa,
+        bs: &Soa,
+        k: &KernelConsts,
+        w0: f64,
+        rho_c: &mut [f64],
+    ) {
+        for li in 0..rho_c.len() {
+            let i = nc.start + li;
+            let [xi, yi, zi, mi] = fs.a[i].0;
+            let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
+            let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
+            let mut rho = mi * w0 + kernel_sum(fl, fs, k, xi, yi, zi);
+            if !bl.is_empty() {
+                rho += kernel_sum(bl, bs, k, xi, yi, zi);
+            }
+            rho_c[li] = rho;
+        }
+    }
+
+    /// # Safety
+    /// As `density_scalar`.
+    unsafe fn force_scalar<const VISC: bool, const XS: bool, const BF: bool>(
+        nc: &NbrChunk,
+        fs: &Soa,
+        bs: &Soa,
+        c: &ForceConsts,
+        a_c: &mut [V3],
+        x_c: &mut [V3],
+    ) {
+        let k = &c.k;
+        for li in 0..a_c.len() {
+            let i = nc.start + li;
+            let [xi, yi, zi, _] = fs.a[i].0;
+            let [vxi, vyi, vzi, pri] = fs.b[i].0;
+            let ri = fs.rho[i];
+            let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
+            let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
+            let (mut ax, mut ay, mut az) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+            let (mut ux, mut uy, mut uz) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+            for blk in fl.chunks_exact(LANES) {
+                for l in 0..LANES {
+                    let j = *blk.get_unchecked(l) as usize;
+                    let pa = &fs.a.get_unchecked(j).0;
+                    let pb = &fs.b.get_unchecked(j).0;
+                    let dx = xi - pa[0];
+                    let dy = yi - pa[1];
+                    let dz = zi - pa[2];
+                    let r2 = dx * dx + dy * dy + dz * dz;
+                    let r = r2.sqrt();
+                    let q = (1.0 - r * k.inv_h).max(0.0);
+                    // dw/dr / r (zero for coincident particles)
+                    let gs = if r > R_EPS { k.dwc * q * q / r } else { 0.0 };
+                    let rj = *fs.rho.get_unchecked(j);
+                    let mj = pa[3];
+                    let mut coef = pri + pb[3];
+                    let vx = vxi - pb[0];
+                    let vy = vyi - pb[1];
+                    let vz = vzi - pb[2];
+                    if VISC {
+                        // −ν·min(v·d, 0)/(r² + η²) with ν = 2αhc/(ρi + ρj), one division
+                        let vr = vx * dx + vy * dy + vz * dz;
+                        coef += -c.knu * vr.min(0.0) / ((ri + rj) * (r2 + c.eta2));
+                    }
+                    let f = mj * coef;
+                    ax[l] -= dx * gs * f;
+                    ay[l] -= dy * gs * f;
+                    az[l] -= dz * gs * f;
+                    if XS {
+                        let s = c.e2 * mj / (ri + rj) * (k.wc * q * q * q);
+                        ux[l] -= vx * s;
+                        uy[l] -= vy * s;
+                        uz[l] -= vz * s;
+                    }
+                }
+            }
+            let mut a = c.g + V3::new(sum(ax), sum(ay), sum(az));
+            if !bl.is_empty() {
+                let (mut bx, mut by, mut bz) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+                let pbf = BOUNDARY_PRESSURE_FACTOR * pri;
+                let nu = c.knu_b / ri;
+                for blk in bl.chunks_exact(LANES) {
+                    for l in 0..LANES {
+                        let b = *blk.get_unchecked(l) as usize;
+                        let pa = &bs.a.get_unchecked(b).0;
+                        let pb = &bs.b.get_unchecked(b).0;
+                        let dx = xi - pa[0];
+                        let dy = yi - pa[1];
+                        let dz = zi - pa[2];
+                        let r2 = dx * dx + dy * dy + dz * dz;
+                        let r = r2.sqrt();
+                        let q = (1.0 - r * k.inv_h).max(0.0);
+                        let gs = if r > R_EPS { k.dwc * q * q / r } else { 0.0 };
+                        let mut coef = pbf;
+                        if BF {
+                            let vr = (vxi - pb[0]) * dx + (vyi - pb[1]) * dy + (vzi - pb[2]) * dz;
+                            coef += -nu * vr.min(0.0) / (r2 + c.eta2);
+                        }
+                        let f = pa[3] * coef;
+                        bx[l] -= dx * gs * f;
+                        by[l] -= dy * gs * f;
+                        bz[l] -= dz * gs * f;
+                    }
+                }
+                a += V3::new(sum(bx), sum(by), sum(bz));
+            }
+            a_c[li] = a;
+            x_c[li] = V3::new(sum(ux), sum(uy), sum(uz));
+        }
+    }
+
+    // ----- AVX2 build: the same operations, one lane per pair ------------
+
+    #[cfg(target_arch = "x86_64")]
+    mod avx2 {
+        use super::super::{
+            ForceConsts, KernelConsts, NbrChunk, Soa, BOUNDARY_PRESSURE_FACTOR, LANES, R4, V3,
+        };
+        use crate::kernel::R_EPS;
+        use std::arch::x86_64::*;
+
+        /// Lane sum in the portable build's order: (l0 + l1) + (l2 + l3).
+        #[inline(always)]
+        unsafe fn hsum(v: __m256d) -> f64 {
+            let mut a = [0.0; LANES];
+            _mm256_storeu_pd(a.as_mut_ptr(), v);
+            (a[0] + a[1]) + (a[2] + a[3])
+        }
+
+        /// Loads the records of four indices and transposes them into
+        /// (field 0, field 1, field 2, field 3), each with one lane per index.
+        #[inline(always)]
+        unsafe fn load4(recs: *const R4, j: &[u32]) -> [__m256d; 4] {
+            let r0 = _mm256_load_pd(recs.add(*j.get_unchecked(0) as usize) as *const f64);
+            let r1 = _mm256_load_pd(recs.add(*j.get_unchecked(1) as usize) as *const f64);
+            let r2 = _mm256_load_pd(recs.add(*j.get_unchecked(2) as usize) as *const f64);
+            let r3 = _mm256_load_pd(recs.add(*j.get_unchecked(3) as usize) as *const f64);
+            let t0 = _mm256_unpacklo_pd(r0, r1); // x0 x1 z0 z1
+            let t1 = _mm256_unpackhi_pd(r0, r1); // y0 y1 m0 m1
+            let t2 = _mm256_unpacklo_pd(r2, r3);
+            let t3 = _mm256_unpackhi_pd(r2, r3);
+            [
+                _mm256_permute2f128_pd::<0x20>(t0, t2),
+                _mm256_permute2f128_pd::<0x20>(t1, t3),
+                _mm256_permute2f128_pd::<0x31>(t0, t2),
+                _mm256_permute2f128_pd::<0x31>(t1, t3),
+            ]
+        }
+
+        /// `scan_run` with the identity map, four candidates at a time; the
+        /// same distance arithmetic, so the same lists.
+        ///
+        /// # Safety
+        /// AVX2 present; `run.end <= rec.len()`.
+        #[target_feature(enable = "avx2")]
+        pub(in super::super) unsafe fn scan_identity(
+            rec: &[R4],
+            run: std::ops::Range<usize>,
+            q: [f64; 3],
+            r2: f64,
+            skip: usize,
+            out: &mut Vec<u32>,
+        ) {
+            out.reserve(run.len());
+            let base = out.len();
+            let dst = out.as_mut_ptr().add(base);
+            let mut k = 0usize;
+            let (qx, qy, qz) = (
+                _mm256_set1_pd(q[0]),
+                _mm256_set1_pd(q[1]),
+                _mm256_set1_pd(q[2]),
+            );
+            let r2v = _mm256_set1_pd(r2);
+            let mut s = run.start;
+            let ptr = rec.as_ptr();
+            while s + LANES <= run.end {
+                let r0 = _mm256_load_pd(ptr.add(s) as *const f64);
+                let r1 = _mm256_load_pd(ptr.add(s + 1) as *const f64);
+                let r2_ = _mm256_load_pd(ptr.add(s + 2) as *const f64);
+                let r3 = _mm256_load_pd(ptr.add(s + 3) as *const f64);
+                let t0 = _mm256_unpacklo_pd(r0, r1);
+                let t1 = _mm256_unpackhi_pd(r0, r1);
+                let t2 = _mm256_unpacklo_pd(r2_, r3);
+                let t3 = _mm256_unpackhi_pd(r2_, r3);
+                let x = _mm256_permute2f128_pd::<0x20>(t0, t2);
+                let y = _mm256_permute2f128_pd::<0x20>(t1, t3);
+                let z = _mm256_permute2f128_pd::<0x31>(t0, t2);
+                let dx = _mm256_sub_pd(qx, x);
+                let dy = _mm256_sub_pd(qy, y);
+                let dz = _mm256_sub_pd(qz, z);
+                let d2 = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                    _mm256_mul_pd(dz, dz),
+                );
+                let mut m = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d2, r2v)) as u32;
+                if skip >= s && skip < s + LANES {
+                    m &= !(1u32 << (skip - s));
+                }
+                for l in 0..LANES {
+                    *dst.add(k) = (s + l) as u32;
+                    k += ((m >> l) & 1) as usize;
+                }
+                s += LANES;
+            }
+            out.set_len(base + k);
+            super::super::scan_run(rec, s..run.end, None, q, r2, skip, out);
+        }
+
+        #[inline(always)]
+        unsafe fn gather(v: *const f64, j: &[u32]) -> __m256d {
+            let idx = _mm_loadu_si128(j.as_ptr() as *const __m128i);
+            _mm256_i32gather_pd::<8>(v, idx)
+        }
+
+        #[inline(always)]
+        unsafe fn kernel_sum(
+            list: &[u32],
+            s: &Soa,
+            k: &KernelConsts,
+            xi: __m256d,
+            yi: __m256d,
+            zi: __m256d,
+        ) -> f64 {
+            let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
+            let (inv_h, wc) = (_mm256_set1_pd(k.inv_h), _mm256_set1_pd(k.wc));
+            let mut acc = zero;
+            for blk in list.chunks_exact(LANES) {
+                let [x, y, z, m] = load4(s.a.as_ptr(), blk);
+                let dx = _mm256_sub_pd(xi, x);
+                let dy = _mm256_sub_pd(yi, y);
+                let dz = _mm256_sub_pd(zi, z);
+                let r2 = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                    _mm256_mul_pd(dz, dz),
+                );
+                let r = _mm256_sqrt_pd(r2);
+                let q = _mm256_max_pd(_mm256_sub_pd(one, _mm256_mul_pd(r, inv_h)), zero);
+                let w = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(wc, q), q), q);
+                acc = _mm256_add_pd(acc, _mm256_mul_pd(m, w));
+            }
+            hsum(acc)
+        }
+
+        /// # Safety
+        /// AVX2 present; list indices in bounds (see `check`).
+        #[target_feature(enable = "avx2")]
+        pub(in super::super) unsafe fn density(
+            nc: &NbrChunk,
+            fs: &Soa,
+            bs: &Soa,
+            k: &KernelConsts,
+            w0: f64,
+            rho_c: &mut [f64],
+        ) {
+            for li in 0..rho_c.len() {
+                let i = nc.start + li;
+                let [xi, yi, zi, mi] = fs.a[i].0;
+                let (x, y, z) = (_mm256_set1_pd(xi), _mm256_set1_pd(yi), _mm256_set1_pd(zi));
+                let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
+                let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
+                let mut rho = mi * w0 + kernel_sum(fl, fs, k, x, y, z);
+                if !bl.is_empty() {
+                    rho += kernel_sum(bl, bs, k, x, y, z);
+                }
+                rho_c[li] = rho;
+            }
+        }
+
+        /// # Safety
+        /// AVX2 present; list indices in bounds (see `check`).
+        #[target_feature(enable = "avx2")]
+        pub(in super::super) unsafe fn force<const VISC: bool, const XS: bool, const BF: bool>(
+            nc: &NbrChunk,
+            fs: &Soa,
+            bs: &Soa,
+            c: &ForceConsts,
+            a_c: &mut [V3],
+            x_c: &mut [V3],
+        ) {
+            let k = &c.k;
+            let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
+            let (inv_h, wc, dwc) = (
+                _mm256_set1_pd(k.inv_h),
+                _mm256_set1_pd(k.wc),
+                _mm256_set1_pd(k.dwc),
+            );
+            let reps = _mm256_set1_pd(R_EPS);
+            let (knu, eta2, e2) = (
+                _mm256_set1_pd(c.knu),
+                _mm256_set1_pd(c.eta2),
+                _mm256_set1_pd(c.e2),
+            );
+            let sign = _mm256_set1_pd(-0.0);
+            for li in 0..a_c.len() {
+                let i = nc.start + li;
+                let [xi, yi, zi, _] = fs.a[i].0;
+                let [vxi, vyi, vzi, pri] = fs.b[i].0;
+                let ri = fs.rho[i];
+                let (xiv, yiv, ziv) = (_mm256_set1_pd(xi), _mm256_set1_pd(yi), _mm256_set1_pd(zi));
+                let (vxiv, vyiv, vziv) = (
+                    _mm256_set1_pd(vxi),
+                    _mm256_set1_pd(vyi),
+                    _mm256_set1_pd(vzi),
+                );
+                let (riv, priv_) = (_mm256_set1_pd(ri), _mm256_set1_pd(pri));
+                let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
+                let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
+                let (mut ax, mut ay, mut az) = (zero, zero, zero);
+                let (mut ux, mut uy, mut uz) = (zero, zero, zero);
+                for blk in fl.chunks_exact(LANES) {
+                    let [x, y, z, mj] = load4(fs.a.as_ptr(), blk);
+                    let [vx, vy, vz, ptj] = load4(fs.b.as_ptr(), blk);
+                    let dx = _mm256_sub_pd(xiv, x);
+                    let dy = _mm256_sub_pd(yiv, y);
+                    let dz = _mm256_sub_pd(ziv, z);
+                    let r2 = _mm256_add_pd(
+                        _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                        _mm256_mul_pd(dz, dz),
+                    );
+                    let r = _mm256_sqrt_pd(r2);
+                    let q = _mm256_max_pd(_mm256_sub_pd(one, _mm256_mul_pd(r, inv_h)), zero);
+                    let gs = _mm256_div_pd(_mm256_mul_pd(_mm256_mul_pd(dwc, q), q), r);
+                    let gs = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(r, reps), gs);
+                    let mut coef = _mm256_add_pd(priv_, ptj);
+                    let vx = _mm256_sub_pd(vxiv, vx);
+                    let vy = _mm256_sub_pd(vyiv, vy);
+                    let vz = _mm256_sub_pd(vziv, vz);
+                    let mut rirj = zero;
+                    if VISC || XS {
+                        rirj = _mm256_add_pd(riv, gather(fs.rho.as_ptr(), blk));
+                    }
+                    if VISC {
+                        let vr = _mm256_add_pd(
+                            _mm256_add_pd(_mm256_mul_pd(vx, dx), _mm256_mul_pd(vy, dy)),
+                            _mm256_mul_pd(vz, dz),
+                        );
+                        let den = _mm256_mul_pd(rirj, _mm256_add_pd(r2, eta2));
+                        let t = _mm256_div_pd(
+                            _mm256_mul_pd(_mm256_xor_pd(knu, sign), _mm256_min_pd(vr, zero)),
+                            den,
+                        );
+                        coef = _mm256_add_pd(coef, t);
+                    }
+                    let f = _mm256_mul_pd(mj, coef);
+                    ax = _mm256_sub_pd(ax, _mm256_mul_pd(_mm256_mul_pd(dx, gs), f));
+                    ay = _mm256_sub_pd(ay, _mm256_mul_pd(_mm256_mul_pd(dy, gs), f));
+                    az = _mm256_sub_pd(az, _mm256_mul_pd(_mm256_mul_pd(dz, gs), f));
+                    if XS {
+                        let w = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(wc, q), q), q);
+                        let s = _mm256_mul_pd(_mm256_div_pd(_mm256_mul_pd(e2, mj), rirj), w);
+                        ux = _mm256_sub_pd(ux, _mm256_mul_pd(vx, s));
+                        uy = _mm256_sub_pd(uy, _mm256_mul_pd(vy, s));
+                        uz = _mm256_sub_pd(uz, _mm256_mul_pd(vz, s));
+                    }
+                }
+                let mut a = c.g + V3::new(hsum(ax), hsum(ay), hsum(az));
+                if !bl.is_empty() {
+                    let (mut bx, mut by, mut bz) = (zero, zero, zero);
+                    let pbf = _mm256_set1_pd(BOUNDARY_PRESSURE_FACTOR * pri);
+                    let nu = _mm256_set1_pd(c.knu_b / ri);
+                    for blk in bl.chunks_exact(LANES) {
+                        let [x, y, z, psi] = load4(bs.a.as_ptr(), blk);
+                        let dx = _mm256_sub_pd(xiv, x);
+                        let dy = _mm256_sub_pd(yiv, y);
+                        let dz = _mm256_sub_pd(ziv, z);
+                        let r2 = _mm256_add_pd(
+                            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                            _mm256_mul_pd(dz, dz),
+                        );
+                        let r = _mm256_sqrt_pd(r2);
+                        let q = _mm256_max_pd(_mm256_sub_pd(one, _mm256_mul_pd(r, inv_h)), zero);
+                        let gs = _mm256_div_pd(_mm256_mul_pd(_mm256_mul_pd(dwc, q), q), r);
+                        let gs = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(r, reps), gs);
+                        let mut coef = pbf;
+                        if BF {
+                            let [bvx, bvy, bvz, _] = load4(bs.b.as_ptr(), blk);
+                            let vr = _mm256_add_pd(
+                                _mm256_add_pd(
+                                    _mm256_mul_pd(_mm256_sub_pd(vxiv, bvx), dx),
+                                    _mm256_mul_pd(_mm256_sub_pd(vyiv, bvy), dy),
+                                ),
+                                _mm256_mul_pd(_mm256_sub_pd(vziv, bvz), dz),
+                            );
+                            let t = _mm256_div_pd(
+                                _mm256_mul_pd(_mm256_xor_pd(nu, sign), _mm256_min_pd(vr, zero)),
+                                _mm256_add_pd(r2, eta2),
+                            );
+                            coef = _mm256_add_pd(coef, t);
+                        }
+                        let f = _mm256_mul_pd(psi, coef);
+                        bx = _mm256_sub_pd(bx, _mm256_mul_pd(_mm256_mul_pd(dx, gs), f));
+                        by = _mm256_sub_pd(by, _mm256_mul_pd(_mm256_mul_pd(dy, gs), f));
+                        bz = _mm256_sub_pd(bz, _mm256_mul_pd(_mm256_mul_pd(dz, gs), f));
+                    }
+                    a += V3::new(hsum(bx), hsum(by), hsum(bz));
+                }
+                a_c[li] = a;
+                x_c[li] = V3::new(hsum(ux), hsum(uy), hsum(uz));
+            }
+        }
+    }
+
+    /// `scan_run` over slots that are indices (the fluid in cell order).
+    pub(super) fn scan_identity(
+        simd: bool,
+        rec: &[R4],
+        run: std::ops::Range<usize>,
+        q: [f64; 3],
+        r2: f64,
+        skip: usize,
+        out: &mut Vec<u32>,
+    ) {
+        assert!(run.end <= rec.len());
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: AVX2 detected at run time; run within rec (checked).
+            return unsafe { avx2::scan_identity(rec, run, q, r2, skip, out) };
+        }
+        let _ = simd;
+        super::scan_run(rec, run, None, q, r2, skip, out)
+    }
+
+    /// Summed density of one chunk (before the floor and the EOS).
+    pub(super) fn density_chunk(
+        simd: bool,
+        nc: &NbrChunk,
+        fs: &Soa,
+        bs: &Soa,
+        k: &KernelConsts,
+        w0: f64,
+        rho_c: &mut [f64],
+    ) {
+        check(nc, fs, bs);
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: AVX2 was detected at run time; indices checked above.
+            return unsafe { avx2::density(nc, fs, bs, k, w0, rho_c) };
+        }
+        let _ = simd;
+        // SAFETY: indices checked above.
+        unsafe { density_scalar(nc, fs, bs, k, w0, rho_c) }
+    }
+
+    fn force_one<const VISC: bool, const XS: bool, const BF: bool>(
+        simd: bool,
+        nc: &NbrChunk,
+        fs: &Soa,
+        bs: &Soa,
+        c: &ForceConsts,
+        a_c: &mut [V3],
+        x_c: &mut [V3],
+    ) {
+        check(nc, fs, bs);
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: AVX2 was detected at run time; indices checked above.
+            return unsafe { avx2::force::<VISC, XS, BF>(nc, fs, bs, c, a_c, x_c) };
+        }
+        let _ = simd;
+        // SAFETY: indices checked above.
+        unsafe { force_scalar::<VISC, XS, BF>(nc, fs, bs, c, a_c, x_c) }
+    }
+
+    /// Accelerations (without the compensation terms) and the XSPH
+    /// correction of one chunk.
+    pub(super) fn force_chunk(
+        simd: bool,
+        nc: &NbrChunk,
+        fs: &Soa,
+        bs: &Soa,
+        c: &ForceConsts,
+        a_c: &mut [V3],
+        x_c: &mut [V3],
+    ) {
+        match (c.alpha > 0.0, c.eps_xsph > 0.0, c.alpha_b > 0.0) {
+            (false, false, false) => {
+                force_one::<false, false, false>(simd, nc, fs, bs, c, a_c, x_c)
+            }
+            (false, false, true) => force_one::<false, false, true>(simd, nc, fs, bs, c, a_c, x_c),
+            (false, true, false) => force_one::<false, true, false>(simd, nc, fs, bs, c, a_c, x_c),
+            (false, true, true) => force_one::<false, true, true>(simd, nc, fs, bs, c, a_c, x_c),
+            (true, false, false) => force_one::<true, false, false>(simd, nc, fs, bs, c, a_c, x_c),
+            (true, false, true) => force_one::<true, false, true>(simd, nc, fs, bs, c, a_c, x_c),
+            (true, true, false) => force_one::<true, true, false>(simd, nc, fs, bs, c, a_c, x_c),
+            (true, true, true) => force_one::<true, true, true>(simd, nc, fs, bs, c, a_c, x_c),
+        }
     }
 }
 

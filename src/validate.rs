@@ -24,7 +24,14 @@ pub struct Check {
 }
 
 impl Check {
-    fn new(name: &str, measured: f64, reference: f64, tolerance: f64, unit: &str, note: impl Into<String>) -> Check {
+    fn new(
+        name: &str,
+        measured: f64,
+        reference: f64,
+        tolerance: f64,
+        unit: &str,
+        note: impl Into<String>,
+    ) -> Check {
         let pass = measured.is_finite() && (measured - reference).abs() <= tolerance;
         Check {
             name: name.into(),
@@ -48,7 +55,14 @@ pub fn kernel_integral() -> Check {
     for k in 1..n {
         s += f(k as f64 * dr) * if k % 2 == 1 { 4.0 } else { 2.0 };
     }
-    Check::new("kernel: integral of w", s * dr / 3.0, 1.0, 1e-4, "-", "radial Simpson, h = 0.1 m")
+    Check::new(
+        "kernel: integral of w",
+        s * dr / 3.0,
+        1.0,
+        1e-4,
+        "-",
+        "radial Simpson, h = 0.1 m",
+    )
 }
 
 /// Largest |∇w − central finite difference| over 2000 seeded points, relative
@@ -59,7 +73,11 @@ pub fn kernel_gradient() -> Check {
     let scale = 45.0 / (PI * h.powi(4));
     let mut worst: f64 = 0.0;
     for _ in 0..2000 {
-        let d = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * h;
+        let d = Vector3::new(
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+        ) * h;
         let r = d.norm();
         if r < 1e-3 * h || r > h * (1.0 - 1e-3) {
             continue;
@@ -74,14 +92,31 @@ pub fn kernel_gradient() -> Check {
             worst = worst.max((fd - g[a]).abs() / scale);
         }
     }
-    Check::new("kernel: gradient vs finite differences", worst, 0.0, 1e-5, "rel", "max over 2000 points, step 1e-6 h")
+    Check::new(
+        "kernel: gradient vs finite differences",
+        worst,
+        0.0,
+        1e-5,
+        "rel",
+        "max over 2000 points, step 1e-6 h",
+    )
 }
 
 /// w at r = h and beyond.
 pub fn kernel_support() -> Check {
     let h = 0.1;
-    let m = [1.0, 1.0001, 1.5, 10.0].iter().map(|f| kernel::w(f * h, h).abs()).fold(0.0, f64::max);
-    Check::new("kernel: w = 0 from r = h on", m, 0.0, 0.0, "1/m3", "r/h in {1, 1.0001, 1.5, 10}")
+    let m = [1.0, 1.0001, 1.5, 10.0]
+        .iter()
+        .map(|f| kernel::w(f * h, h).abs())
+        .fold(0.0, f64::max);
+    Check::new(
+        "kernel: w = 0 from r = h on",
+        m,
+        0.0,
+        0.0,
+        "1/m3",
+        "r/h in {1, 1.0001, 1.5, 10}",
+    )
 }
 
 /// A scene with the given solver settings, built in code.
@@ -181,7 +216,12 @@ pub fn hydrostatic_run() -> Hydrostatic {
         }
         let f = s.fluid();
         let top = f.pos.iter().map(|p| p.z).fold(f64::MIN, f64::max);
-        let layer: Vec<f64> = f.pos.iter().map(|p| p.z).filter(|z| *z > top - 0.5 * dx).collect();
+        let layer: Vec<f64> = f
+            .pos
+            .iter()
+            .map(|p| p.z)
+            .filter(|z| *z > top - 0.5 * dx)
+            .collect();
         let zs = layer.iter().sum::<f64>() / layer.len() as f64 + 0.5 * dx;
         surface += zs;
         let _ = k;
@@ -202,7 +242,10 @@ pub fn hydrostatic_run() -> Hydrostatic {
         worst = worst.max((measured - reference).abs() / reference);
         probes.push((depth, measured, reference));
     }
-    Hydrostatic { probes, worst_rel: worst }
+    Hydrostatic {
+        probes,
+        worst_rel: worst,
+    }
 }
 
 pub fn hydrostatic() -> Check {
@@ -213,7 +256,10 @@ pub fn hydrostatic() -> Check {
         0.0,
         5.0,
         "%",
-        format!("{} probes, 0.15-0.85 of depth, averaged 2.0-2.5 s", r.probes.len()),
+        format!(
+            "{} probes, 0.15-0.85 of depth, averaged 2.0-2.5 s",
+            r.probes.len()
+        ),
     )
 }
 
@@ -311,18 +357,35 @@ pub fn conservation() -> Vec<Check> {
     let mut s = Solver::new(&scene).expect("valid");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     for v in s.fluid.vel.iter_mut() {
-        *v = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+        *v = Vector3::new(
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+        );
     }
     let p0 = s.momentum();
     let m0 = s.total_mass();
-    let scale: f64 = s.fluid.mass.iter().zip(&s.fluid.vel).map(|(m, v)| m * v.norm()).sum();
+    let scale: f64 = s
+        .fluid
+        .mass
+        .iter()
+        .zip(&s.fluid.vel)
+        .map(|(m, v)| m * v.norm())
+        .sum();
     for _ in 0..200 {
         s.step().expect("stable");
     }
     let dp = (s.momentum() - p0).norm() / scale;
     let dm = (s.total_mass() - m0).abs() / m0;
     vec![
-        Check::new("conservation: momentum drift", dp, 0.0, 1e-9, "rel", "no walls, no gravity, random velocities, 200 steps"),
+        Check::new(
+            "conservation: momentum drift",
+            dp,
+            0.0,
+            1e-9,
+            "rel",
+            "no walls, no gravity, random velocities, 200 steps",
+        ),
         Check::new("conservation: mass drift", dm, 0.0, 0.0, "rel", "exact"),
     ]
 }
@@ -332,18 +395,30 @@ pub fn scene_survives(name: &str, duration: f64) -> Check {
     let scene = Scene::builtin(name).expect("built-in");
     match run::run_scene(&scene, duration) {
         Ok((_, r)) => {
-            let bad = r.non_finite as f64 + r.escaped as f64 + if r.mass_drift_rel > 1e-12 { 1.0 } else { 0.0 };
+            let bad = r.non_finite as f64
+                + r.escaped as f64
+                + if r.mass_drift_rel > 1e-12 { 1.0 } else { 0.0 };
             Check::new(
                 &format!("scene {name}: {duration} s, no NaN, no escape"),
                 bad,
                 0.0,
                 0.0,
                 "count",
-                format!("{} particles, max density error {:.1} %", r.particles, r.density_error_max_pct),
+                format!(
+                    "{} particles, max density error {:.1} %",
+                    r.particles, r.density_error_max_pct
+                ),
             )
         }
         Err(e) => {
-            let mut c = Check::new(&format!("scene {name}: {duration} s"), f64::NAN, 0.0, 0.0, "count", e.to_string());
+            let mut c = Check::new(
+                &format!("scene {name}: {duration} s"),
+                f64::NAN,
+                0.0,
+                0.0,
+                "count",
+                e.to_string(),
+            );
             c.pass = false;
             c
         }
@@ -352,7 +427,13 @@ pub fn scene_survives(name: &str, duration: f64) -> Check {
 
 /// Every validation case, in order.
 pub fn all(scene_seconds: f64) -> Vec<Check> {
-    let mut v = vec![kernel_integral(), kernel_gradient(), kernel_support(), resting_lattice(), hydrostatic()];
+    let mut v = vec![
+        kernel_integral(),
+        kernel_gradient(),
+        kernel_support(),
+        resting_lattice(),
+        hydrostatic(),
+    ];
     v.push(dam_break().0);
     v.extend(conservation());
     for (name, _) in crate::scene::BUILTIN_SCENES {

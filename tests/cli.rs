@@ -11,10 +11,21 @@ fn sph() -> Command {
 #[test]
 fn run_json_has_the_summary_keys() {
     let out = sph()
-        .args(["run", "--scene", "paper_box", "--duration", "0.05", "--json"])
+        .args([
+            "run",
+            "--scene",
+            "paper_box",
+            "--duration",
+            "0.05",
+            "--json",
+        ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     assert_eq!(text.trim().lines().count(), 1);
     let v: serde_json::Value = serde_json::from_str(text.trim()).unwrap();
@@ -49,11 +60,23 @@ fn bad_scene_file_is_reported() {
         "name: bad\ncontainer: {min: [0,0,0], max: [1,1,1]}\nfluid:\n  spacing: -0.1\n  blocks:\n    - {min: [0,0,0], max: [0.5,0.5,0.5]}\n",
     )
     .unwrap();
-    let out = sph().args(["run", "--scene", path.to_str().unwrap(), "--duration", "0.01"]).output().unwrap();
+    let out = sph()
+        .args([
+            "run",
+            "--scene",
+            path.to_str().unwrap(),
+            "--duration",
+            "0.01",
+        ])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("fluid.spacing"), "{err}");
-    let out = sph().args(["run", "--scene", "no_such_scene", "--duration", "0.01"]).output().unwrap();
+    let out = sph()
+        .args(["run", "--scene", "no_such_scene", "--duration", "0.01"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown scene"));
 }
@@ -63,10 +86,22 @@ fn bad_scene_file_is_reported() {
 fn snapshot_writes_svg() {
     let path = std::env::temp_dir().join(format!("sph-snap-{}.svg", std::process::id()));
     let out = sph()
-        .args(["run", "--scene", "paper_box", "--duration", "0.02", "--snapshot", path.to_str().unwrap()])
+        .args([
+            "run",
+            "--scene",
+            "paper_box",
+            "--duration",
+            "0.02",
+            "--snapshot",
+            path.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let svg = std::fs::read_to_string(&path).unwrap();
     assert!(svg.starts_with("<svg") && svg.matches("<circle").count() >= 800);
 }

@@ -73,7 +73,11 @@ fn cfl_violation_refused_when_substeps_exhausted() {
     let mut s = Solver::new(&sc).unwrap();
     let before = state_bits(&s);
     match s.step() {
-        Err(StepError::Cfl { needed, max_substeps, .. }) => {
+        Err(StepError::Cfl {
+            needed,
+            max_substeps,
+            ..
+        }) => {
             assert!(needed > max_substeps as u64);
         }
         other => panic!("expected a CFL refusal, got {other:?}"),
@@ -96,7 +100,11 @@ fn non_finite_particle_is_quarantined() {
     assert_eq!(r.quarantined, 1);
     assert_eq!(s.quarantined_total(), 1);
     let f = s.fluid();
-    assert!(f.pos.iter().chain(f.vel.iter()).all(|v| v.iter().all(|x| x.is_finite())));
+    assert!(f
+        .pos
+        .iter()
+        .chain(f.vel.iter())
+        .all(|v| v.iter().all(|x| x.is_finite())));
     let r = s.step().unwrap();
     assert!(r.kinetic_energy.is_finite());
 }
@@ -113,7 +121,10 @@ fn bad_parameters_rejected_and_kept() {
     let e = s.set_params(bad).unwrap_err();
     assert_eq!(e.field, "stiffness");
     assert_eq!(s.params(), &old);
-    let ro = SolverParams { h_factor: 3.0, ..old.clone() };
+    let ro = SolverParams {
+        h_factor: 3.0,
+        ..old.clone()
+    };
     assert!(s.set_params(ro).unwrap_err().reason.contains("read-only"));
 }
 
@@ -132,7 +143,10 @@ fn tool_pushes_fluid_and_feels_it() {
     let sc = tool_scene();
     let mut s = Solver::new(&sc).unwrap();
     let k = s.tool_index("probe").unwrap();
-    let target = Isometry3::from_parts(Translation3::new(0.2, 0.2, 0.25), UnitQuaternion::identity());
+    let target = Isometry3::from_parts(
+        Translation3::new(0.2, 0.2, 0.25),
+        UnitQuaternion::identity(),
+    );
     s.set_tool_target(k, target).unwrap();
     let p0 = s.momentum();
     let mut impulse = Vector3::zeros();
@@ -150,13 +164,19 @@ fn tool_pushes_fluid_and_feels_it() {
     let dp = s.momentum() - p0;
     assert!(dp.z < 0.0, "fluid pushed down: {dp}");
     let scale: f64 = impulse.norm().max(1e-12);
-    assert!((dp - impulse).norm() / scale < 1e-9, "dp {dp} impulse {impulse}");
+    assert!(
+        (dp - impulse).norm() / scale < 1e-9,
+        "dp {dp} impulse {impulse}"
+    );
 }
 
 /// A non-finite tool pose is refused.
 #[test]
 fn non_finite_tool_pose_refused() {
     let mut s = Solver::new(&tool_scene()).unwrap();
-    let bad = Isometry3::from_parts(Translation3::new(f64::NAN, 0.0, 0.0), UnitQuaternion::identity());
+    let bad = Isometry3::from_parts(
+        Translation3::new(f64::NAN, 0.0, 0.0),
+        UnitQuaternion::identity(),
+    );
     assert!(s.set_tool_target(0, bad).is_err());
 }

@@ -30,7 +30,10 @@ fn hydrostatic_pressure() {
     let r = validate::hydrostatic_run();
     assert_eq!(r.probes.len(), 10);
     for (depth, m, refp) in &r.probes {
-        assert!((m - refp).abs() / refp <= 0.05, "depth {depth}: {m} Pa vs {refp} Pa");
+        assert!(
+            (m - refp).abs() / refp <= 0.05,
+            "depth {depth}: {m} Pa vs {refp} Pa"
+        );
     }
 }
 

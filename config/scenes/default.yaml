@@ -25,5 +25,5 @@ adaptation:
   enabled: true
   min_particles: 500
   transition_time: 2.0
-  compensation: offset
+  compensation: paper_viscous
 seed: 1

@@ -1,7 +1,8 @@
 //! `sph`: offline work with the solver — run, validate, reproduce, bench.
 
+use adaptive_sph::compensation::CompensationMode;
 use adaptive_sph::run::{run_solver, RunSummary};
-use adaptive_sph::{snapshot, validate, Scene, Solver};
+use adaptive_sph::{reproduce, snapshot, validate, Scene, Solver};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -9,7 +10,10 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "sph", about = "adaptive_sph offline tools: run, validate, reproduce, bench")]
+#[command(
+    name = "sph",
+    about = "adaptive_sph offline tools: run, validate, reproduce, bench"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -44,8 +48,54 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Reproduces the paper: `one-dof` (§3, Figs. 5–7) or `paper` (§4, Table 1).
+    Reproduce {
+        #[command(subcommand)]
+        what: Reproduce,
+    },
     /// Lists the built-in scenes.
     Scenes,
+    /// Times the solver on a scene: warm-up, then repeats (median, spread).
+    Bench {
+        /// Built-in scene name or path to a scene YAML file.
+        #[arg(long, default_value = "dam_break")]
+        scene: String,
+        /// Timed steps per repeat.
+        #[arg(long, default_value_t = 300)]
+        steps: usize,
+        /// Untimed warm-up steps before each repeat.
+        #[arg(long, default_value_t = 20)]
+        warmup: usize,
+        /// Timed repeats, each from a fresh solver.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Worker threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Scale the scene's box and fluid to about this many particles.
+        #[arg(long)]
+        particles: Option<usize>,
+        /// Print one JSON object on one line.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum Reproduce {
+    /// The 1-DOF model of §3: CSV and SVG of x_i, Σv and kinetic energy.
+    OneDof {
+        #[arg(long, default_value = "out/one_dof")]
+        out: PathBuf,
+    },
+    /// §4: 800 → 600 and 600 → 800 in paper_box for T_b in {1, 2, 4, 8} s and every mode.
+    Paper {
+        #[arg(long, default_value = "out/paper")]
+        out: PathBuf,
+        /// Comma-separated compensation modes (default: all).
+        #[arg(long)]
+        modes: Option<String>,
+    },
 }
 
 fn progress(steps: u64) -> Option<ProgressBar> {
@@ -53,7 +103,12 @@ fn progress(steps: u64) -> Option<ProgressBar> {
         return None;
     }
     let pb = ProgressBar::new(steps);
-    pb.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} steps {elapsed_precise} eta {eta} {msg}").ok()?);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} steps {elapsed_precise} eta {eta} {msg}",
+        )
+        .ok()?,
+    );
     Some(pb)
 }
 
@@ -61,14 +116,20 @@ fn print_summary(r: &RunSummary) {
     println!("scene               {}", r.scene);
     println!("particles           {}", r.particles);
     println!("threads             {}", r.threads);
-    println!("steps               {} ({:.3} s simulated)", r.steps, r.simulated_s);
+    println!(
+        "steps               {} ({:.3} s simulated)",
+        r.steps, r.simulated_s
+    );
     println!("wall time           {:.3} s", r.wall_s);
     println!("particle-steps/s    {:.3e}", r.particle_steps_per_s);
     println!(
         "density error       mean {:.3} %, max {:.3} %",
         r.density_error_mean_pct, r.density_error_max_pct
     );
-    println!("kinetic energy      {:.4e} J (max speed {:.3} m/s)", r.kinetic_energy, r.max_speed);
+    println!(
+        "kinetic energy      {:.4e} J (max speed {:.3} m/s)",
+        r.kinetic_energy, r.max_speed
+    );
     println!("escaped/non-finite  {} / {}", r.escaped, r.non_finite);
     println!("mass drift          {:.3e} (relative)", r.mass_drift_rel);
     println!("max sub-steps       {}", r.substeps_max);
@@ -114,19 +175,31 @@ fn main() -> anyhow::Result<()> {
                 print_summary(&r);
             }
             if let Some(path) = snap {
-                let title = format!("{} at t = {:.2} s, {} particles (colour: speed)", sc.name, solver.time(), r.particles);
-                snapshot::write_svg(&solver, &path, &title).with_context(|| format!("writing {}", path.display()))?;
+                let title = format!(
+                    "{} at t = {:.2} s, {} particles (colour: speed)",
+                    sc.name,
+                    solver.time(),
+                    r.particles
+                );
+                snapshot::write_svg(&solver, &path, &title)
+                    .with_context(|| format!("writing {}", path.display()))?;
                 if !json {
                     println!("snapshot            {}", path.display());
                 }
             }
         }
-        Cmd::Validate { scene_seconds, json } => {
+        Cmd::Validate {
+            scene_seconds,
+            json,
+        } => {
             let rows = validate::all(scene_seconds);
             if json {
                 println!("{}", serde_json::to_string(&rows)?);
             } else {
-                println!("{:<48} {:>12} {:>10} {:>10} {:>6}  result  note", "case", "measured", "reference", "tolerance", "unit");
+                println!(
+                    "{:<48} {:>12} {:>10} {:>10} {:>6}  result  note",
+                    "case", "measured", "reference", "tolerance", "unit"
+                );
                 for c in &rows {
                     println!(
                         "{:<48} {:>12.4e} {:>10} {:>10} {:>6}  {}    {}",
@@ -146,10 +219,76 @@ fn main() -> anyhow::Result<()> {
                 std::process::exit(1);
             }
         }
+        Cmd::Reproduce { what } => match what {
+            Reproduce::OneDof { out } => {
+                let rows = reproduce::reproduce_one_dof(&out)?;
+                for r in rows {
+                    println!(
+                        "{:<10} peak KE {:.4e} J at t = {:.2} s: {}",
+                        r.mode,
+                        r.peak_kinetic_energy,
+                        r.peak_time_s,
+                        if r.peak_before_vanished {
+                            "before k has vanished (the paper's finding holds)"
+                        } else {
+                            "after k has vanished"
+                        }
+                    );
+                }
+                println!("wrote {}", out.display());
+            }
+            Reproduce::Paper { out, modes } => {
+                let modes: Vec<CompensationMode> = match modes {
+                    None => CompensationMode::ALL.to_vec(),
+                    Some(s) => s
+                        .split(',')
+                        .map(|m| {
+                            CompensationMode::parse(m.trim())
+                                .ok_or_else(|| anyhow::anyhow!("unknown mode `{m}`"))
+                        })
+                        .collect::<anyhow::Result<_>>()?,
+                };
+                if !modes.contains(&CompensationMode::Off) {
+                    anyhow::bail!("--modes must include `off` (ratios are taken to it)");
+                }
+                reproduce::reproduce_paper(&out, &modes)?;
+                print!("{}", std::fs::read_to_string(out.join("table1.md"))?);
+                println!("wrote {}", out.display());
+            }
+        },
+        Cmd::Bench {
+            scene,
+            steps,
+            warmup,
+            repeats,
+            threads,
+            particles,
+            json,
+        } => {
+            let sc = Scene::load(&scene)?;
+            let opt = adaptive_sph::bench::BenchOptions {
+                steps,
+                warmup,
+                repeats,
+                threads,
+                particles,
+            };
+            let r = adaptive_sph::bench::run(&sc, &opt)?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                adaptive_sph::bench::print(&r);
+            }
+        }
         Cmd::Scenes => {
             for (name, _) in adaptive_sph::scene::BUILTIN_SCENES {
                 let s = Scene::builtin(name).expect("built-in");
-                println!("{:<16} {:>7} particles  {}", name, s.particle_count(), s.description);
+                println!(
+                    "{:<16} {:>7} particles  {}",
+                    name,
+                    s.particle_count(),
+                    s.description
+                );
             }
         }
     }

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# DDS tests of adaptive_sph_node. Every DDS run happens inside a private
+# network namespace (`unshare -n`, only `lo` up), so no packet leaves the
+# machine. Runs:
+#   1. the in-process ros2-client peer tests (tests/ros_node.rs, #[ignore]d
+#      in a plain `cargo test`);
+#   2. the rosbags/cyclonedds byte-layout check of every published type;
+#   3. the independent Cyclone DDS python peer against the node binary.
+# Installs cyclonedds==11.0.1 and rosbags with pip into a venv if missing.
+# Env: CARGO_TARGET_DIR (default target), SPH_VENV (default ~/.cache/adaptive_sph/venv).
+set -euo pipefail
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$ROOT"
+TARGET="${CARGO_TARGET_DIR:-$ROOT/target}"
+export CARGO_TARGET_DIR="$TARGET"
+VENV="${SPH_VENV:-$HOME/.cache/adaptive_sph/venv}"
+JOBS="${CARGO_BUILD_JOBS:-2}"
+export ROS_DISTRO=jazzy
+
+# python peer dependencies (network access for pip happens here, outside the namespace)
+if ! "$VENV/bin/python" -c 'import cyclonedds, rosbags, numpy; assert cyclonedds.__version__ == "11.0.1"' 2>/dev/null; then
+  python3 -m venv "$VENV"
+  "$VENV/bin/pip" install --quiet "cyclonedds==11.0.1" rosbags numpy
+fi
+
+echo "== build"
+cargo build --release -j"$JOBS" --bin adaptive_sph_node
+cargo test --release -j"$JOBS" --test ros_node --no-run
+
+echo "== layout check (rosbags Jazzy + cyclonedds)"
+CDR="$(mktemp -d)"
+trap 'rm -rf "$CDR"' EXIT
+"$TARGET/release/adaptive_sph_node" --dump-cdr "$CDR"
+(cd tests/python && "$VENV/bin/python" layout_check.py "$CDR")
+
+echo "== in-process ros2-client peer tests (unshare -n)"
+unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --test ros_node -- --ignored --test-threads=1'
+
+echo "== Cyclone DDS python peer (unshare -n)"
+LOG="$CDR/node.log"
+unshare -n bash -c '
+set -u
+ip link set lo up
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "$1/release/adaptive_sph_node" --scene default \
+  > "$2" 2>&1 &
+NODE=$!
+cd tests/python && "$3/bin/python" peer_test.py; RC=$?
+kill -TERM $NODE
+T0=$(date +%s%N)
+wait $NODE; NRC=$?
+MS=$(( ($(date +%s%N) - T0) / 1000000 ))
+echo "node exited with $NRC ${MS} ms after SIGTERM"
+if [ $NRC -ne 0 ] || [ $MS -gt 1000 ]; then echo "node did not shut down cleanly"; tail -20 "$2"; exit 1; fi
+[ $RC -eq 0 ] || { tail -20 "$2"; exit 1; }
+' _ "$TARGET" "$LOG" "$VENV"
+echo "== all ROS tests passed"

@@ -1,0 +1,320 @@
+//! The simulation thread: steps the engine on a wall-clock schedule and
+//! shares its state with the ROS thread. No DDS here.
+//!
+//! Each tick adds the wall time elapsed since the previous tick to a debt of
+//! simulated time and pays it in steps of dt, for at most one tick period of
+//! compute. A tick that ends with a debt of at least dt is a deadline miss;
+//! debt beyond `max_lag` is dropped (simulated time then falls behind).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Receiver;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Vector3};
+
+use super::engine::{Engine, EngineReport};
+use super::params::NodeParams;
+use crate::adapt::AdaptParams;
+use crate::solver::Wrench;
+use crate::Scene;
+
+/// What the ROS thread asks of the simulation.
+#[derive(Debug, Clone)]
+pub enum Command {
+    /// New parameter set (already validated), applied between steps.
+    Params(Box<NodeParams>),
+    /// Commanded pose of tool `idx`.
+    ToolTarget(usize, Isometry3<f64>),
+    /// Restart the scene from its initial state.
+    Reset,
+}
+
+/// A tool's state after the last step.
+#[derive(Debug, Clone)]
+pub struct ToolState {
+    pub name: String,
+    pub pose: Isometry3<f64>,
+    pub wrench: Wrench,
+}
+
+/// Figures the ROS thread publishes.
+#[derive(Debug, Clone, Default)]
+pub struct Status {
+    pub report: EngineReport,
+    pub sim_time: f64,
+    pub steps: u64,
+    pub ticks: u64,
+    /// Simulated time / wall time over the last full second.
+    pub real_time_factor: f64,
+    pub deadline_misses: u64,
+    /// Simulated time dropped because the debt exceeded max_lag [s].
+    pub dropped_time: f64,
+    pub quarantined_total: u64,
+    pub step_error: Option<String>,
+    pub tools: Vec<ToolState>,
+    pub resets: u64,
+    pub last_error: Option<String>,
+    /// The adaptation parameters in effect in the simulation.
+    pub adapt: AdaptParams,
+}
+
+/// Particle data for one cloud.
+#[derive(Debug, Clone, Default)]
+pub struct Frame {
+    pub pos: Vec<Vector3<f64>>,
+    pub vel: Vec<Vector3<f64>>,
+    pub density: Vec<f64>,
+    pub sim_time: f64,
+}
+
+/// State shared between the threads.
+#[derive(Default)]
+pub struct Shared {
+    pub status: Mutex<Status>,
+    pub frame: Mutex<Option<Frame>>,
+    pub want_frame: AtomicBool,
+    pub stop: AtomicBool,
+}
+
+/// Simulated-time debt bookkeeping (pure).
+#[derive(Debug, Clone, Default)]
+pub struct Debt {
+    pub debt: f64,
+    pub dropped: f64,
+}
+
+impl Debt {
+    /// Adds elapsed wall time; returns the time dropped by the lag cap.
+    pub fn add(&mut self, elapsed: f64, max_lag: f64, dt: f64) -> f64 {
+        self.debt += elapsed.max(0.0);
+        let cap = max_lag.max(dt);
+        if self.debt > cap {
+            let d = self.debt - cap;
+            self.debt = cap;
+            self.dropped += d;
+            d
+        } else {
+            0.0
+        }
+    }
+    /// Whether a step of `dt` is owed.
+    pub fn due(&self, dt: f64) -> bool {
+        self.debt >= dt * (1.0 - 1e-9)
+    }
+    pub fn pay(&mut self, dt: f64) {
+        self.debt -= dt;
+    }
+}
+
+fn scene_with(scene: &Scene, p: &NodeParams) -> Scene {
+    let mut s = scene.clone();
+    s.solver = p.solver.clone();
+    s.gravity = p.gravity;
+    s.adaptation = p.adapt.clone();
+    s.seed = p.seed;
+    s
+}
+
+/// Builds the engine for `scene` with parameters `p` (with `adaptive` false
+/// and a `target_particles`, the transition to it starts at once).
+pub fn build_engine(scene: &Scene, p: &NodeParams) -> Result<Engine, String> {
+    let mut e = Engine::new(&scene_with(scene, p)).map_err(|e| e.to_string())?;
+    e.apply(p).map_err(|e| e.to_string())?;
+    Ok(e)
+}
+
+fn tool_states(e: &Engine) -> Vec<ToolState> {
+    e.solver()
+        .tools()
+        .iter()
+        .map(|t| ToolState {
+            name: t.spec.name.clone(),
+            pose: t.pose,
+            wrench: t.wrench,
+        })
+        .collect()
+}
+
+/// Starts the simulation thread.
+pub fn spawn(
+    scene: Scene,
+    params: NodeParams,
+    engine: Engine,
+    shared: Arc<Shared>,
+    commands: Receiver<Command>,
+) -> std::io::Result<JoinHandle<()>> {
+    std::thread::Builder::new()
+        .name("sph_sim".into())
+        .spawn(move || sim_loop(scene, params, engine, shared, commands))
+}
+
+fn sim_loop(
+    scene: Scene,
+    mut params: NodeParams,
+    mut engine: Engine,
+    shared: Arc<Shared>,
+    commands: Receiver<Command>,
+) {
+    let mut debt = Debt::default();
+    let mut last = Instant::now();
+    let mut next_tick = last;
+    let (mut win_wall, mut win_sim) = (0.0f64, 0.0f64);
+    let mut st = Status {
+        real_time_factor: 1.0,
+        tools: tool_states(&engine),
+        report: engine.report(),
+        adapt: engine.adapt_params().clone(),
+        ..Default::default()
+    };
+    while !shared.stop.load(Ordering::SeqCst) {
+        for cmd in commands.try_iter() {
+            match cmd {
+                Command::Params(p) => {
+                    match engine.apply(&p) {
+                        Ok(()) => st.last_error = None,
+                        Err(e) => st.last_error = Some(format!("parameters not applied: {e}")),
+                    }
+                    params = *p;
+                }
+                Command::ToolTarget(i, pose) => {
+                    if let Err(e) = engine.solver_mut().set_tool_target(i, pose) {
+                        st.last_error = Some(e.to_string());
+                    }
+                }
+                Command::Reset => match build_engine(&scene, &params) {
+                    Ok(e) => {
+                        engine = e;
+                        debt = Debt::default();
+                        st.resets += 1;
+                        st.sim_time = 0.0;
+                        st.step_error = None;
+                        st.report = engine.report();
+                    }
+                    Err(e) => st.last_error = Some(format!("reset failed: {e}")),
+                },
+            }
+        }
+        let now = Instant::now();
+        let elapsed = (now - last).as_secs_f64();
+        last = now;
+        let dt = engine.solver().params().dt;
+        debt.add(elapsed, params.max_lag, dt);
+        let period = Duration::from_secs_f64(1.0 / params.tick_rate);
+        let tick_end = now + period;
+        let sim_before = st.sim_time;
+        while debt.due(dt) {
+            match engine.step() {
+                Ok(r) => {
+                    debt.pay(dt);
+                    st.sim_time += dt;
+                    st.steps += 1;
+                    st.quarantined_total += r.step.quarantined as u64;
+                    st.report = r;
+                    st.step_error = None;
+                }
+                Err(e) => {
+                    st.step_error = Some(e.to_string());
+                    debt = Debt {
+                        dropped: debt.dropped + debt.debt,
+                        debt: 0.0,
+                    };
+                    break;
+                }
+            }
+            if Instant::now() >= tick_end {
+                break;
+            }
+        }
+        st.ticks += 1;
+        if debt.due(dt) {
+            st.deadline_misses += 1;
+        }
+        st.dropped_time = debt.dropped;
+        win_wall += elapsed;
+        win_sim += st.sim_time - sim_before;
+        if win_wall >= 1.0 {
+            st.real_time_factor = win_sim / win_wall;
+            win_wall = 0.0;
+            win_sim = 0.0;
+        }
+        st.tools = tool_states(&engine);
+        st.adapt = engine.adapt_params().clone();
+        *shared.status.lock().unwrap() = st.clone();
+        if shared.want_frame.swap(false, Ordering::SeqCst) {
+            let f = engine.solver().fluid();
+            *shared.frame.lock().unwrap() = Some(Frame {
+                pos: f.pos.clone(),
+                vel: f.vel.clone(),
+                density: f.density.clone(),
+                sim_time: st.sim_time,
+            });
+        }
+        next_tick += period;
+        let now = Instant::now();
+        if next_tick < now {
+            next_tick = now;
+        }
+        while !shared.stop.load(Ordering::SeqCst) {
+            let now = Instant::now();
+            if now >= next_tick {
+                break;
+            }
+            std::thread::sleep((next_tick - now).min(Duration::from_millis(20)));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn debt_is_paid_in_steps_and_capped() {
+        let mut d = Debt::default();
+        assert_eq!(d.add(0.0105, 0.25, 0.001), 0.0);
+        let mut n = 0;
+        while d.due(0.001) {
+            d.pay(0.001);
+            n += 1;
+        }
+        assert_eq!(n, 10);
+        assert!((d.debt - 0.0005).abs() < 1e-9);
+        let dropped = d.add(1.0, 0.25, 0.001);
+        assert!((dropped - (1.0005 - 0.25)).abs() < 1e-9);
+        assert!((d.debt - 0.25).abs() < 1e-12);
+        // a cap below dt still allows one step
+        let mut d = Debt::default();
+        d.add(0.5, 0.0, 0.01);
+        assert!(d.due(0.01));
+    }
+
+    /// The thread keeps simulated time with wall time on a small scene and
+    /// applies commands between steps.
+    #[test]
+    fn thread_runs_and_stops() {
+        let scene = Scene::load("hydrostatic").unwrap_or_else(|_| Scene::default_scene());
+        let p = NodeParams::from_scene(&scene, "hydrostatic");
+        let engine = build_engine(&scene, &p).unwrap();
+        let shared = Arc::new(Shared::default());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let h = spawn(scene, p, engine, shared.clone(), rx).unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        shared.want_frame.store(true, Ordering::SeqCst);
+        tx.send(Command::Reset).unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        shared.stop.store(true, Ordering::SeqCst);
+        h.join().unwrap();
+        let st = shared.status.lock().unwrap().clone();
+        assert!(st.ticks > 5, "{st:?}");
+        assert!(st.steps > 0);
+        assert_eq!(st.resets, 1);
+        assert!(shared
+            .frame
+            .lock()
+            .unwrap()
+            .as_ref()
+            .is_some_and(|f| !f.pos.is_empty()));
+    }
+}

@@ -1,0 +1,539 @@
+//! `Simulation`: the solver with the adaptive particle count (method.md §2)
+//! and the mass-change compensation (§4). Pure, no ROS: the node and the
+//! offline tools drive it the same way.
+//!
+//! A change of count runs as a transition over T_b. Requests that arrive
+//! while one runs are queued: the newest request waits and starts when the
+//! running transition ends (earlier queued requests are replaced). The
+//! controller makes no decision while a transition runs.
+
+use crate::adapt::{morton3, AdaptParams, Controller, Ramp, Selection};
+use crate::boundary;
+use crate::compensation::TransitionTerms;
+use crate::params::ParamError;
+use crate::scene::Scene;
+use crate::solver::{Solver, StepError, StepReport};
+use nalgebra::Vector3;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::HashMap;
+use std::time::Instant;
+
+type V3 = Vector3<f64>;
+
+/// A clock in seconds, injectable so tests get deterministic timings.
+pub type Clock = Box<dyn FnMut() -> f64 + Send>;
+
+/// The wall clock.
+pub fn wall_clock() -> Clock {
+    let t0 = Instant::now();
+    Box::new(move || t0.elapsed().as_secs_f64())
+}
+
+/// A running change of the particle count.
+#[derive(Debug, Clone)]
+pub struct Transition {
+    /// Simulated time at the start [s].
+    pub t0: f64,
+    /// T_b [s].
+    pub duration: f64,
+    pub ramp: Ramp,
+    pub n_from: usize,
+    pub n_to: usize,
+    pub h_from: f64,
+    pub h_to: f64,
+    pub beta_from: f64,
+    pub beta_to: f64,
+}
+
+impl Transition {
+    /// Progress s ∈ [0, 1] at simulated time t.
+    pub fn progress(&self, t: f64) -> f64 {
+        if self.duration <= 0.0 {
+            1.0
+        } else {
+            ((t - self.t0) / self.duration).clamp(0.0, 1.0)
+        }
+    }
+}
+
+/// A saved fluid state (see `Simulation::checkpoint`).
+#[derive(Debug, Clone)]
+pub struct Checkpoint {
+    fluid: crate::solver::FluidParticles,
+    h: f64,
+    stiffness: f64,
+    time: f64,
+    m_max: f64,
+}
+
+impl Checkpoint {
+    /// Particles in the saved state.
+    pub fn particles(&self) -> usize {
+        self.fluid.len()
+    }
+}
+
+/// What one `Simulation::step` did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SimReport {
+    pub step: StepReport,
+    /// Count the fluid is heading to (the current count when no transition runs).
+    pub target_particles: usize,
+    /// Progress of the running transition, 1.0 when none runs.
+    pub transition_progress: f64,
+    /// Filtered compute time per step [s] (what the controller sees).
+    pub compute_time_s: f64,
+    /// This step's measured compute time [s].
+    pub step_compute_s: f64,
+}
+
+/// Solver + controller + transitions.
+pub struct Simulation {
+    solver: Solver,
+    scene: Scene,
+    params: AdaptParams,
+    controller: Controller,
+    transition: Option<Transition>,
+    queued: Option<usize>,
+    /// Total fluid mass m_max [kg].
+    m_max: f64,
+    transitions_started: u64,
+    clock: Clock,
+    n_max: usize,
+}
+
+impl Simulation {
+    /// A simulation of the scene on the wall clock.
+    pub fn new(scene: &Scene) -> Result<Simulation, ParamError> {
+        Simulation::with_clock(scene, wall_clock())
+    }
+
+    /// A simulation whose compute time is measured with `clock`.
+    pub fn with_clock(scene: &Scene, clock: Clock) -> Result<Simulation, ParamError> {
+        let solver = Solver::new(scene)?;
+        let n0 = scene.particle_count();
+        Ok(Simulation {
+            m_max: solver.total_mass(),
+            n_max: scene.adaptation.max_particles_for(n0),
+            solver,
+            scene: scene.clone(),
+            params: scene.adaptation.clone(),
+            controller: Controller::new(),
+            transition: None,
+            queued: None,
+            transitions_started: 0,
+            clock,
+        })
+    }
+
+    pub fn solver(&self) -> &Solver {
+        &self.solver
+    }
+    pub fn solver_mut(&mut self) -> &mut Solver {
+        &mut self.solver
+    }
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+    pub fn adapt_params(&self) -> &AdaptParams {
+        &self.params
+    }
+    pub fn transition(&self) -> Option<&Transition> {
+        self.transition.as_ref()
+    }
+    /// Count waiting for the running transition to end.
+    pub fn queued(&self) -> Option<usize> {
+        self.queued
+    }
+    /// m_max [kg].
+    pub fn total_mass_target(&self) -> f64 {
+        self.m_max
+    }
+    /// Upper bound of the count.
+    pub fn max_particles(&self) -> usize {
+        self.n_max
+    }
+
+    /// Count the fluid is heading to.
+    pub fn target_count(&self) -> usize {
+        self.transition
+            .as_ref()
+            .map(|t| t.n_to)
+            .unwrap_or(self.solver.fluid().len())
+    }
+
+    /// Progress of the running transition, 1.0 when none runs.
+    pub fn transition_progress(&self) -> f64 {
+        self.transition
+            .as_ref()
+            .map(|t| t.progress(self.solver.time()))
+            .unwrap_or(1.0)
+    }
+
+    /// Replaces the adaptation parameters between steps (validated against
+    /// the scene's initial count; on error nothing changes). A running
+    /// transition keeps its T_b and ramp; the compensation mode applies at once.
+    pub fn set_adapt_params(&mut self, p: AdaptParams) -> Result<(), ParamError> {
+        p.validate(self.scene.particle_count())?;
+        self.n_max = p.max_particles_for(self.scene.particle_count());
+        self.params = p;
+        Ok(())
+    }
+
+    /// Restarts the scene from its initial state (parameters changed at run
+    /// time are kept).
+    pub fn reset(&mut self) -> Result<(), ParamError> {
+        let mut scene = self.scene.clone();
+        scene.solver = self.solver.params().clone();
+        scene.adaptation = self.params.clone();
+        let mut s = Solver::new(&scene)?;
+        s.set_gravity(self.solver.gravity())?;
+        s.set_terms(*self.solver.terms());
+        self.solver = s;
+        self.m_max = self.solver.total_mass();
+        self.transition = None;
+        self.queued = None;
+        let now = (self.clock)();
+        self.controller.reset(now);
+        Ok(())
+    }
+
+    /// A copy of the fluid state (no transition may be running).
+    pub fn checkpoint(&self) -> Option<Checkpoint> {
+        if self.transition.is_some() {
+            return None;
+        }
+        let s = &self.solver;
+        Some(Checkpoint {
+            fluid: s.fluid.clone(),
+            h: s.h(),
+            stiffness: s.stiffness(),
+            time: s.time(),
+            m_max: self.m_max,
+        })
+    }
+
+    /// Restores a checkpoint taken from a simulation of the same scene.
+    pub fn restore(&mut self, c: &Checkpoint) {
+        self.solver
+            .restore_state(&c.fluid, c.h, c.stiffness, c.time);
+        self.solver.transition = TransitionTerms::default();
+        self.m_max = c.m_max;
+        self.transition = None;
+        self.queued = None;
+        let now = (self.clock)();
+        self.controller.reset(now);
+    }
+
+    /// Asks for `n` particles: starts a transition now, or queues it when
+    /// one runs. Refused outside [min_particles, max_particles].
+    pub fn request_count(&mut self, n: usize) -> Result<(), ParamError> {
+        if n < self.params.min_particles || n > self.n_max {
+            return Err(ParamError::new(
+                "target_particles",
+                format!(
+                    "must be in [{}, {}] (min_particles, max_particles), got {n}",
+                    self.params.min_particles, self.n_max
+                ),
+            ));
+        }
+        if self.transition.is_some() {
+            self.queued = Some(n);
+        } else {
+            self.start_transition(n);
+        }
+        Ok(())
+    }
+
+    /// One step: advance the running transition's ramps, step the solver,
+    /// time it, let the controller decide.
+    pub fn step(&mut self) -> Result<SimReport, StepError> {
+        self.apply_transition_state();
+        let t0 = (self.clock)();
+        let step = self.solver.step()?;
+        let t1 = (self.clock)();
+        let dtc = (t1 - t0).max(0.0);
+        if self.transition.is_none() {
+            self.controller.observe(dtc, t1, &self.params);
+        }
+        if self.transition.is_none() {
+            if let Some(n) = self.queued.take() {
+                if n != self.solver.fluid().len() {
+                    self.start_transition(n);
+                }
+            } else if self.params.enabled {
+                let n = self.solver.fluid().len();
+                if let Some(nn) =
+                    self.controller
+                        .decide(n, self.solver.params().dt, t1, &self.params, self.n_max)
+                {
+                    self.start_transition(nn);
+                }
+            }
+        }
+        Ok(SimReport {
+            target_particles: self.target_count(),
+            transition_progress: self.transition_progress(),
+            compute_time_s: self.controller.filtered().unwrap_or(dtc),
+            step_compute_s: dtc,
+            step,
+        })
+    }
+
+    /// Sets masses, ṁ, h, β for the current simulated time; finishes the
+    /// transition (exact targets, vanished particles removed) when s ≥ 1.
+    fn apply_transition_state(&mut self) {
+        let Some(tr) = self.transition.clone() else {
+            return;
+        };
+        let t = self.solver.time();
+        let s = tr.progress(t);
+        if s >= 1.0 {
+            self.finish_transition(&tr);
+            return;
+        }
+        let r = tr.ramp.value(s);
+        let rate = tr.ramp.rate(s) / tr.duration;
+        let h = tr.h_from + r * (tr.h_to - tr.h_from);
+        let beta = tr.beta_from * (h / tr.h_from).powi(2);
+        let f = &mut self.solver.fluid;
+        for i in 0..f.len() {
+            let dm = f.mass_target[i] - f.mass_start[i];
+            f.mass[i] = f.mass_start[i] + r * dm;
+            f.mass_rate[i] = rate * dm;
+        }
+        self.solver.set_h_and_stiffness(h, beta);
+        self.solver.transition = self.terms(true);
+    }
+
+    fn terms(&self, active: bool) -> TransitionTerms {
+        TransitionTerms {
+            active,
+            mode: self.params.compensation,
+            extra_viscosity: self.params.transition_viscosity
+                + self.params.compensation.extra_viscosity(),
+        }
+    }
+
+    fn finish_transition(&mut self, tr: &Transition) {
+        let f = &mut self.solver.fluid;
+        let keep: Vec<bool> = f.mass_target.iter().map(|&m| m > 0.0).collect();
+        for i in 0..f.len() {
+            f.mass[i] = f.mass_target[i];
+            f.mass_start[i] = f.mass_target[i];
+            f.mass_rate[i] = 0.0;
+        }
+        f.retain_by(&keep);
+        self.solver.set_h_and_stiffness(tr.h_to, tr.beta_to);
+        self.solver.transition = self.terms(false);
+        self.transition = None;
+        self.solver.compute_density_only();
+        let now = (self.clock)();
+        self.controller.reset(now);
+    }
+
+    /// Starts a transition from the current count to `n_to`.
+    fn start_transition(&mut self, n_to: usize) {
+        let n = self.solver.fluid().len();
+        if n_to == n || n == 0 {
+            return;
+        }
+        self.transitions_started += 1;
+        let seed = self.scene.seed ^ self.transitions_started.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let n_to = if n_to < n {
+            self.mark_vanishing(n - n_to, &mut rng);
+            n_to
+        } else {
+            n + self.insert_particles(n_to - n, &mut rng)
+        };
+        let m_n = self.m_max / n_to as f64;
+        let f = &mut self.solver.fluid;
+        for i in 0..f.len() {
+            f.mass_start[i] = f.mass[i];
+            if f.mass_target[i] != 0.0 || f.mass[i] == 0.0 {
+                // Survivors and new particles go to m_n (eq 8); a particle
+                // marked vanishing has mass_target = 0 and mass > 0.
+                f.mass_target[i] = m_n;
+            }
+        }
+        let h_from = self.solver.h();
+        let beta_from = self.solver.stiffness();
+        // eq (9) and eq (12)
+        let h_to = h_from * (n as f64 / n_to as f64).cbrt();
+        let beta_to = beta_from * (h_to / h_from).powi(2);
+        let tr = Transition {
+            t0: self.solver.time(),
+            duration: self.params.transition_time,
+            ramp: self.params.ramp,
+            n_from: n,
+            n_to,
+            h_from,
+            h_to,
+            beta_from,
+            beta_to,
+        };
+        self.transition = Some(tr.clone());
+        if tr.duration <= 0.0 {
+            self.finish_transition(&tr);
+        } else {
+            self.apply_transition_state();
+        }
+    }
+
+    /// Marks `k` particles vanishing (mass_target = 0); the rest keep a
+    /// non-zero mass_target.
+    fn mark_vanishing(&mut self, k: usize, rng: &mut ChaCha8Rng) {
+        let chosen = self.choose(k, rng);
+        let f = &mut self.solver.fluid;
+        for i in 0..f.len() {
+            f.mass_target[i] = 1.0;
+        }
+        for i in chosen {
+            f.mass_target[i] = 0.0;
+        }
+    }
+
+    /// Picks `k` distinct particle indices by the configured selection.
+    fn choose(&self, k: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
+        let f = self.solver.fluid();
+        let n = f.len();
+        let k = k.min(n);
+        // Index order is the solver's cell order; sort by id (or Morton
+        // code) so the choice does not depend on memory layout.
+        match self.params.selection {
+            Selection::Random => {
+                let mut idx: Vec<usize> = (0..n).collect();
+                idx.sort_by_key(|&i| f.id[i]);
+                let (chosen, _) = idx.partial_shuffle(rng, k);
+                chosen.to_vec()
+            }
+            Selection::Even => {
+                let (lo, _) = self.solver.container();
+                let cell = self.solver.h() * 0.5;
+                let mut keyed: Vec<(u64, u32, usize)> = (0..n)
+                    .map(|i| {
+                        let q = (f.pos[i] - lo) / cell;
+                        let c = |v: f64| v.clamp(0.0, 2_000_000.0) as u32;
+                        (morton3(c(q.x), c(q.y), c(q.z)), f.id[i], i)
+                    })
+                    .collect();
+                keyed.sort_unstable();
+                // Error diffusion along the curve: exactly k chosen.
+                let frac = k as f64 / n as f64;
+                let mut acc: f64 = rng.gen_range(0.0..1.0);
+                let mut out = Vec::with_capacity(k);
+                for (_, _, i) in keyed {
+                    acc += frac;
+                    if acc >= 1.0 && out.len() < k {
+                        acc -= 1.0;
+                        out.push(i);
+                    }
+                }
+                // Rounding can leave the count one short: fill from the end.
+                let mut j = n;
+                while out.len() < k && j > 0 {
+                    j -= 1;
+                    if !out.contains(&j) {
+                        out.push(j);
+                    }
+                }
+                out
+            }
+        }
+    }
+
+    /// Inserts up to `k` particles of mass 0 next to existing fluid: inside
+    /// the container, outside every tool, at least 0.35 spacing from every
+    /// particle. Returns how many were placed.
+    fn insert_particles(&mut self, k: usize, rng: &mut ChaCha8Rng) -> usize {
+        let n = self.solver.fluid().len();
+        // Current spacing: h / h_factor.
+        let dx = self.solver.h() / self.solver.params().h_factor;
+        let min_d = 0.35 * dx;
+        let (lo, hi) = self.solver.container();
+        let margin = 0.25 * dx;
+        let tools: Vec<_> = self
+            .solver
+            .tools()
+            .iter()
+            .map(|t| (t.spec.shape, t.pose))
+            .collect();
+        let key = |p: &V3| {
+            let q = p / min_d;
+            (q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64)
+        };
+        let mut hash: HashMap<(i64, i64, i64), Vec<V3>> = HashMap::new();
+        for p in &self.solver.fluid().pos {
+            hash.entry(key(p)).or_default().push(*p);
+        }
+        let free = |p: &V3, hash: &HashMap<(i64, i64, i64), Vec<V3>>| {
+            let (x, y, z) = key(p);
+            for a in -1..=1 {
+                for b in -1..=1 {
+                    for c in -1..=1 {
+                        if let Some(v) = hash.get(&(x + a, y + b, z + c)) {
+                            if v.iter().any(|q| (q - p).norm() < min_d) {
+                                return false;
+                            }
+                        }
+                    }
+                }
+            }
+            true
+        };
+        let mut hosts = self.choose(k.min(n), rng);
+        while hosts.len() < k {
+            hosts.push(rng.gen_range(0..n));
+        }
+        let mut placed = 0;
+        let mut new: Vec<(V3, V3)> = Vec::new();
+        for &host in &hosts {
+            let hp = self.solver.fluid().pos[host];
+            let hv = self.solver.fluid().vel[host];
+            for _attempt in 0..24 {
+                let u = loop {
+                    let v = V3::new(
+                        rng.gen_range(-1.0..1.0),
+                        rng.gen_range(-1.0..1.0),
+                        rng.gen_range(-1.0..1.0),
+                    );
+                    let l = v.norm();
+                    if l > 0.1 && l <= 1.0 {
+                        break v / l;
+                    }
+                };
+                let p = hp + u * (0.5 * dx);
+                let inside = (0..3).all(|a| p[a] > lo[a] + margin && p[a] < hi[a] - margin);
+                if !inside {
+                    continue;
+                }
+                let in_tool = tools.iter().any(|(shape, pose)| {
+                    boundary::tool_contains(
+                        shape,
+                        &pose.inverse_transform_point(&p.into()).coords,
+                        0.5 * dx,
+                    )
+                });
+                if in_tool || !free(&p, &hash) {
+                    continue;
+                }
+                hash.entry(key(&p)).or_default().push(p);
+                new.push((p, hv));
+                placed += 1;
+                break;
+            }
+        }
+        for (p, v) in new {
+            let id = self.solver.new_id();
+            let f = &mut self.solver.fluid;
+            f.push(p, v, 0.0, id);
+            let last = f.len() - 1;
+            f.mass_target[last] = 1.0; // marks "not vanishing"; set to m_n by the caller
+            f.density[last] = self.scene.solver.rest_density;
+        }
+        placed
+    }
+}

@@ -1,0 +1,195 @@
+//! Adaptation invariants (issue 3): mass, count, h and β through
+//! transitions; queued requests; the controller on a synthetic clock.
+
+use adaptive_sph::adapt::{Ramp, Selection};
+use adaptive_sph::compensation::CompensationMode;
+use adaptive_sph::{Scene, Simulation};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+fn paper_box(tb: f64) -> Scene {
+    let mut s = Scene::builtin("paper_box").unwrap();
+    s.adaptation.transition_time = tb;
+    s.adaptation.max_particles = 1000;
+    s
+}
+
+/// Steps until no transition runs, asserting at every step: total mass =
+/// m_max within 1e-12 relative (round-off of a sum of ~10³ terms is ~1e-13),
+/// everything finite, all particles share h. Returns the steps taken.
+fn run_transition(sim: &mut Simulation, max_steps: usize) -> usize {
+    let m = sim.total_mass_target();
+    for k in 0..max_steps {
+        let r = sim.step().unwrap();
+        let rel = (sim.solver().total_mass() - m).abs() / m;
+        assert!(rel < 1e-12, "step {k}: mass drift {rel:e}");
+        assert_eq!(r.step.quarantined, 0);
+        let f = sim.solver().fluid();
+        assert!(f
+            .pos
+            .iter()
+            .chain(&f.vel)
+            .all(|v| v.iter().all(|x| x.is_finite())));
+        assert!(f.mass.iter().all(|m| m.is_finite() && *m >= 0.0));
+        if sim.transition().is_none() && sim.queued().is_none() {
+            return k + 1;
+        }
+    }
+    panic!("transition did not end in {max_steps} steps");
+}
+
+#[test]
+fn decrease_800_to_600_ends_exactly() {
+    for sel in [Selection::Random, Selection::Even] {
+        let mut sc = paper_box(0.3);
+        sc.adaptation.selection = sel;
+        let mut sim = Simulation::new(&sc).unwrap();
+        let h0 = sim.solver().h();
+        let b0 = sim.solver().stiffness();
+        sim.request_count(600).unwrap();
+        assert_eq!(sim.target_count(), 600);
+        let steps = run_transition(&mut sim, 1000);
+        assert!(
+            (299..=302).contains(&steps),
+            "{steps} steps for T_b = 0.3 s"
+        );
+        assert_eq!(sim.solver().fluid().len(), 600);
+        // eq (9) and (12), computed here independently.
+        let h_to = h0 * (800.0f64 / 600.0).cbrt();
+        assert_eq!(sim.solver().h(), h_to);
+        assert_eq!(sim.solver().stiffness(), b0 * (h_to / h0).powi(2));
+        let m_n = sim.total_mass_target() / 600.0;
+        assert!(sim.solver().fluid().mass.iter().all(|&m| m == m_n));
+    }
+}
+
+#[test]
+fn increase_800_to_1000_inserts_where_the_fluid_is() {
+    let mut sim = Simulation::new(&paper_box(0.3)).unwrap();
+    let (lo, hi) = sim.solver().container();
+    let before: Vec<_> = sim.solver().fluid().pos.clone();
+    let dx = sim.solver().spacing();
+    sim.request_count(1000).unwrap();
+    let n_to = sim.target_count();
+    assert!(n_to > 950, "placed only {} of 200", n_to - 800);
+    // New particles (mass 0 at first) sit inside the container and not on
+    // top of any other particle.
+    let f = sim.solver().fluid();
+    let new: Vec<_> = (0..f.len())
+        .filter(|&i| f.mass[i] == 0.0)
+        .map(|i| f.pos[i])
+        .collect();
+    assert_eq!(new.len(), n_to - 800);
+    for p in &new {
+        assert!((0..3).all(|a| p[a] > lo[a] && p[a] < hi[a]));
+        assert!(before.iter().all(|q| (q - p).norm() >= 0.35 * dx - 1e-12));
+    }
+    run_transition(&mut sim, 1000);
+    assert_eq!(sim.solver().fluid().len(), n_to);
+    assert_eq!(
+        sim.solver().h(),
+        sim.solver().spacing() * 2.0 * (800.0 / n_to as f64).cbrt()
+    );
+}
+
+#[test]
+fn instant_transition_with_zero_tb() {
+    let mut sim = Simulation::new(&paper_box(0.0)).unwrap();
+    sim.request_count(500).unwrap();
+    assert!(sim.transition().is_none());
+    assert_eq!(sim.solver().fluid().len(), 500);
+    run_transition(&mut sim, 5);
+}
+
+/// A request during a transition is queued and runs after it.
+#[test]
+fn request_during_transition_is_queued() {
+    let mut sim = Simulation::new(&paper_box(0.2)).unwrap();
+    sim.request_count(700).unwrap();
+    for _ in 0..50 {
+        sim.step().unwrap();
+    }
+    sim.request_count(650).unwrap();
+    sim.request_count(600).unwrap(); // replaces 650
+    assert_eq!(sim.queued(), Some(600));
+    assert_eq!(sim.target_count(), 700);
+    run_transition(&mut sim, 2000);
+    assert_eq!(sim.solver().fluid().len(), 600);
+    assert!(sim.request_count(5).is_err(), "below min_particles");
+    assert!(sim.request_count(5000).is_err(), "above max_particles");
+}
+
+/// Every mode, ramp and selection keeps the invariants.
+#[test]
+fn all_modes_keep_invariants() {
+    // paper_all diverges by design (documented in compensation.rs): measured, not run here.
+    for mode in CompensationMode::ALL
+        .into_iter()
+        .filter(|m| *m != CompensationMode::PaperAll)
+    {
+        for ramp in [Ramp::Linear, Ramp::Smoothstep, Ramp::Smootherstep] {
+            let mut sc = paper_box(0.1);
+            sc.adaptation.compensation = mode;
+            sc.adaptation.ramp = ramp;
+            sc.adaptation.transition_viscosity = 0.05;
+            let mut sim = Simulation::new(&sc).unwrap();
+            sim.request_count(640).unwrap();
+            run_transition(&mut sim, 500);
+            sim.request_count(760).unwrap();
+            run_transition(&mut sim, 500);
+            let n = sim.solver().fluid().len();
+            assert!(n > 700 && n <= 760, "{mode:?} {ramp:?}: {n}");
+        }
+    }
+}
+
+/// The controller on a synthetic clock: a step costs 2.5 µs per particle,
+/// so with dt = 1 ms and budget 0.8 the sustainable count is 320. The
+/// controller walks down from 800 in steps of at most 25 % and settles
+/// within its 10 % dead band of 320, deterministically.
+#[test]
+fn controller_follows_synthetic_cost() {
+    let mut sc = paper_box(0.05);
+    sc.adaptation.enabled = true;
+    sc.adaptation.min_particles = 100;
+    sc.adaptation.decision_period = 0.05;
+    sc.adaptation.filter_time = 0.01;
+    let cost = Arc::new(AtomicU64::new(0));
+    let now = Arc::new(AtomicU64::new(0));
+    let (c2, n2) = (cost.clone(), now.clone());
+    let mut phase = false;
+    let clock = Box::new(move || {
+        // Alternate calls: before a step (advance by 1 µs), after a step
+        // (advance by the cost).
+        let add = if phase {
+            c2.load(Ordering::SeqCst)
+        } else {
+            1_000
+        };
+        phase = !phase;
+        (n2.fetch_add(add, Ordering::SeqCst) + add) as f64 * 1e-9
+    });
+    let run = |cost: &Arc<AtomicU64>, clock| {
+        let mut sim = Simulation::with_clock(&sc, clock).unwrap();
+        let mut counts = Vec::new();
+        for _ in 0..3000 {
+            cost.store(
+                (2.5e3 * sim.solver().fluid().len() as f64) as u64,
+                Ordering::SeqCst,
+            );
+            let r = sim.step().unwrap();
+            counts.push(r.step.particles);
+        }
+        counts
+    };
+    let counts = run(&cost, clock);
+    let last = *counts.last().unwrap();
+    assert!((288..=352).contains(&last), "settled at {last}");
+    assert!(counts.iter().all(|&n| n >= 100));
+    // Never a drop of more than 25 % per transition.
+    let mut prev = 800;
+    for &n in &counts {
+        assert!(n as f64 >= 0.75 * prev as f64 - 1.0);
+        prev = n;
+    }
+}

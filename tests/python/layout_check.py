@@ -1,0 +1,48 @@
+#!/usr/bin/env python3
+"""Byte layout check of the node's messages against rosbags' ROS 2 Jazzy
+definitions (and cyclonedds-python). No network.
+
+  adaptive_sph_node --dump-cdr DIR && python layout_check.py DIR
+"""
+import sys
+from pathlib import Path
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+import ros_types as T
+
+root = Path(__file__).resolve().parents[2]
+d = Path(sys.argv[1])
+ts = get_typestore(Stores.ROS2_JAZZY)
+# our interface, straight from msg/FluidState.msg
+ts.register(get_types_from_msg((root / "msg" / "FluidState.msg").read_text(), "adaptive_sph/msg/FluidState"))
+# Jazzy's store has no services: register the reply half as a message
+ts.register(get_types_from_msg("bool success\nstring message", "std_srvs/msg/Trigger_Response"))
+
+CASES = {
+    "PointCloud2": ("sensor_msgs/msg/PointCloud2", T.PointCloud2),
+    "UInt32": ("std_msgs/msg/UInt32", T.UInt32),
+    "Float64": ("std_msgs/msg/Float64", T.Float64),
+    "FluidState": ("adaptive_sph/msg/FluidState", T.FluidState),
+    "DiagnosticArray": ("diagnostic_msgs/msg/DiagnosticArray", T.DiagnosticArray),
+    "WrenchStamped": ("geometry_msgs/msg/WrenchStamped", T.WrenchStamped),
+    "Trigger_Response": ("std_srvs/msg/Trigger_Response", T.Trigger_Response),
+}
+bad = []
+for name, (rtype, idl) in CASES.items():
+    raw = (d / f"{name}.cdr").read_bytes()
+    msg = ts.deserialize_cdr(raw, rtype)
+    same_rb = bytes(ts.serialize_cdr(msg, rtype)) == raw
+    same_cy = idl.deserialize(raw).serialize(use_version_2=False) == raw
+    print(f"{name:18s} {len(raw):4d} B  rosbags {'same' if same_rb else 'DIFFERENT'}  "
+          f"cyclonedds {'same' if same_cy else 'DIFFERENT'}")
+    if not (same_rb and same_cy):
+        bad.append(name)
+st = ts.deserialize_cdr((d / "FluidState.cdr").read_bytes(), "adaptive_sph/msg/FluidState")
+if not (st.count == 4000 and st.target_count == 3000 and st.deadline_misses == 3 and st.transition_progress == 0.25):
+    bad.append("FluidState values")
+pc = ts.deserialize_cdr((d / "PointCloud2.cdr").read_bytes(), "sensor_msgs/msg/PointCloud2")
+if [f.name for f in pc.fields] != ["x", "y", "z", "speed", "density"] or pc.point_step != 20:
+    bad.append("PointCloud2 fields")
+print("OK" if not bad else f"FAILED: {bad}")
+sys.exit(1 if bad else 0)
