@@ -39,21 +39,26 @@ pub fn grad_w(d: &Vector3<f64>, h: f64) -> Vector3<f64> {
     d * (dw_dr(r, h) / r)
 }
 
-/// Σ_k w(|k·dx|, h) over an infinite cubic lattice of spacing `dx` (k ∈ ℤ³,
-/// including k = 0). The rest mass of a lattice particle is ρ0 / this sum,
-/// so that the summed density of the initial block is ρ0 (method.md §1).
-pub fn lattice_sum(dx: f64, h: f64) -> f64 {
+/// Σ_k f(|k·dx|) over the points k ∈ ℤ³ of a cubic lattice of spacing `dx`
+/// within the support h (and a margin), including k = 0.
+fn lattice_fold(dx: f64, h: f64, f: impl Fn(f64) -> f64) -> f64 {
     let n = (h / dx).ceil() as i64 + 1;
     let mut s = 0.0;
     for i in -n..=n {
         for j in -n..=n {
             for k in -n..=n {
-                let r = dx * ((i * i + j * j + k * k) as f64).sqrt();
-                s += w(r, h);
+                s += f(dx * ((i * i + j * j + k * k) as f64).sqrt());
             }
         }
     }
     s
+}
+
+/// Σ_k w(|k·dx|, h) over an infinite cubic lattice of spacing `dx` (k ∈ ℤ³,
+/// including k = 0). The rest mass of a lattice particle is ρ0 / this sum,
+/// so that the summed density of the initial block is ρ0 (method.md §1).
+pub fn lattice_sum(dx: f64, h: f64) -> f64 {
+    lattice_fold(dx, h, |r| w(r, h))
 }
 
 /// Σ_k w over a square 2-D lattice of spacing `dx` in a plane (k ∈ ℤ²).
@@ -74,17 +79,7 @@ pub fn plane_lattice_sum(dx: f64, h: f64) -> f64 {
 /// K ≠ 1 for the spiky kernel at h = 2 dx (about 0.75); the solver divides
 /// its pressure forces by K so a resting column carries ρ0·g·depth.
 pub fn gradient_gain(dx: f64, h: f64) -> f64 {
-    let n = (h / dx).ceil() as i64 + 1;
-    let mut s = 0.0;
-    for i in -n..=n {
-        for j in -n..=n {
-            for k in -n..=n {
-                let r = dx * ((i * i + j * j + k * k) as f64).sqrt();
-                s += r * dw_dr(r, h);
-            }
-        }
-    }
-    -s / (3.0 * lattice_sum(dx, h))
+    -lattice_fold(dx, h, |r| r * dw_dr(r, h)) / (3.0 * lattice_sum(dx, h))
 }
 
 #[cfg(test)]

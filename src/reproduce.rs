@@ -580,7 +580,14 @@ pub fn reproduce_paper(out: &Path, modes: &[CompensationMode]) -> anyhow::Result
         for tb in [1.0, 4.0] {
             let series: Vec<(String, Vec<(f64, f64)>)> = arms
                 .iter()
-                .filter(|a| a.direction == d && a.transition_time_s == tb && !a.diverged)
+                // paper_all's Σ|v|² is 10³–10⁴ times the others': it is in
+                // the table and the CSV, not in the plots.
+                .filter(|a| {
+                    a.direction == d
+                        && a.transition_time_s == tb
+                        && !a.diverged
+                        && a.mode != "paper_all"
+                })
                 .map(|a| (a.mode.clone(), a.series.clone()))
                 .collect();
             let name = format!("sum_v2_{d}_tb{tb}.svg");
