@@ -860,7 +860,12 @@ impl Solver {
         } else {
             1.0
         };
-        let needed = by_speed.max(by_force).max(1.0);
+        // Viscous criterion (Monaghan 1992, dt·0.6·α·c/h ≤ cfl_max): binds
+        // only for large α, where the explicit viscosity would otherwise blow up.
+        let by_visc = (dt * 0.6 * self.artificial_alpha() * self.sound_speed()
+            / (self.h * self.params.cfl_max))
+            .ceil();
+        let needed = by_speed.max(by_force).max(by_visc).max(1.0);
         if !needed.is_finite() || needed > self.params.max_substeps as f64 {
             return Err(StepError::Cfl {
                 cfl,
@@ -1201,6 +1206,21 @@ impl Solver {
         });
     }
 
+    /// α of the artificial viscosity between fluid particles this step
+    /// (the model's, plus the running transition's extra).
+    fn artificial_alpha(&self) -> f64 {
+        let mut alpha =
+            if self.terms.viscosity && self.params.viscosity_model == ViscosityModel::Artificial {
+                self.params.viscosity
+            } else {
+                0.0
+            };
+        if self.transition.active {
+            alpha += self.transition.extra_viscosity;
+        }
+        alpha
+    }
+
     /// Accelerations: pressure (eq 4), boundary pressure (mirrored),
     /// viscosity, gravity, compensation; XSPH velocity correction.
     fn force_pass(&mut self, dt: f64) {
@@ -1214,14 +1234,7 @@ impl Solver {
         let visc_on = self.terms.viscosity;
         let model = self.params.viscosity_model;
         let tr = self.transition;
-        let mut alpha = if visc_on && model == ViscosityModel::Artificial {
-            self.params.viscosity
-        } else {
-            0.0
-        };
-        if tr.active {
-            alpha += tr.extra_viscosity;
-        }
+        let alpha = self.artificial_alpha();
         let eps_xsph = if visc_on && model == ViscosityModel::Xsph {
             self.params.viscosity
         } else {
@@ -1458,14 +1471,17 @@ impl Solver {
         r
     }
 
-    /// Recomputes density and pressure for the current positions (no motion):
-    /// used at construction and after the adaptation adds or removes particles.
+    /// Recomputes density, pressure and accelerations for the current
+    /// positions (no motion): used at construction and after the adaptation
+    /// adds or removes particles. The accelerations feed the next step's
+    /// force criterion, which must see the state it will integrate.
     pub fn compute_density_only(&mut self) {
         if self.terms.boundaries && self.bnd.volumes_h != self.h {
             self.refresh_boundary_volumes();
         }
         self.neighbour_search();
         self.density_pass();
+        self.force_pass(self.params.dt);
     }
 }
 
@@ -2039,5 +2055,18 @@ pub mod testing {
     /// Sets every component of particle `i`'s velocity to `v`.
     pub fn poison_velocity(s: &mut Solver, i: usize, v: f64) {
         s.fluid.vel[i] = nalgebra::Vector3::repeat(v);
+    }
+
+    /// Moves every fluid particle to `place(id)` (any point, even on top of
+    /// another particle), at rest, and recomputes density and pressure.
+    pub fn place_particles(s: &mut Solver, place: impl Fn(u32) -> nalgebra::Vector3<f64>) {
+        let f = &mut s.fluid;
+        for i in 0..f.len() {
+            f.pos[i] = place(f.id[i]);
+            f.vel[i] = nalgebra::Vector3::zeros();
+            f.acc[i] = nalgebra::Vector3::zeros();
+        }
+        s.nl.valid = false;
+        s.compute_density_only();
     }
 }
