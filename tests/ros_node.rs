@@ -246,31 +246,7 @@ fn cloud_layout_and_values() {
 fn parameters_get_set_and_reject() {
     let _node = start_node(42, &[]);
     let mut p = peer(42);
-    let q = QosProfile::publisher_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-        .history(History::KeepLast { depth: 1 });
-    let get = p
-        .node
-        .create_client::<GetParametersRequest, GetParametersResponse>(
-            ServiceMapping::Enhanced,
-            &Name::new("/adaptive_sph", "get_parameters").unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
-            q.clone(),
-            q.clone(),
-        )
-        .unwrap();
-    let set = p
-        .node
-        .create_client::<SetParametersRequest, SetParametersResponse>(
-            ServiceMapping::Enhanced,
-            &Name::new("/adaptive_sph", "set_parameters").unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
-            q.clone(),
-            q,
-        )
-        .unwrap();
+    let (get, set) = param_clients(&mut p);
     let get_vals = |names: &[&str]| -> Vec<ros2_client::ParameterValue> {
         let r = call(
             &get,
