@@ -446,13 +446,18 @@ impl Simulation {
     }
 
     /// Inserts up to `k` particles of mass 0 next to existing fluid: inside
-    /// the container, outside every tool, at least 0.35 spacing from every
-    /// particle. Returns how many were placed.
+    /// the container, outside every tool, away from every particle. A first
+    /// pass puts one candidate per host half a spacing out and keeps it at
+    /// least 0.35 of the current spacing dx from every particle; if that
+    /// leaves some unplaced (a large increase of a small fluid), a second
+    /// pass tries random hosts at 0.3–0.7 dx and keeps 0.35 of the *target*
+    /// spacing dx·(n/(n+k))^(1/3). Returns how many were placed.
     fn insert_particles(&mut self, k: usize, rng: &mut ChaCha8Rng) -> usize {
         let n = self.solver.fluid().len();
         // Current spacing: h / h_factor.
         let dx = self.solver.h() / self.solver.params().h_factor;
         let min_d = 0.35 * dx;
+        let min_d_target = min_d * (n as f64 / (n + k) as f64).cbrt();
         let (lo, hi) = self.solver.container();
         let margin = 0.25 * dx;
         let tools: Vec<_> = self
@@ -461,6 +466,7 @@ impl Simulation {
             .iter()
             .map(|t| (t.spec.shape, t.pose))
             .collect();
+        // Hash cells of min_d: a 3×3×3 scan covers any distance ≤ min_d.
         let key = |p: &V3| {
             let q = p / min_d;
             (q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64)
@@ -469,13 +475,13 @@ impl Simulation {
         for p in &self.solver.fluid().pos {
             hash.entry(key(p)).or_default().push(*p);
         }
-        let free = |p: &V3, hash: &HashMap<(i64, i64, i64), Vec<V3>>| {
+        let free = |p: &V3, d: f64, hash: &HashMap<(i64, i64, i64), Vec<V3>>| {
             let (x, y, z) = key(p);
             for a in -1..=1 {
                 for b in -1..=1 {
                     for c in -1..=1 {
                         if let Some(v) = hash.get(&(x + a, y + b, z + c)) {
-                            if v.iter().any(|q| (q - p).norm() < min_d) {
+                            if v.iter().any(|q| (q - p).norm() < d) {
                                 return false;
                             }
                         }
@@ -484,48 +490,56 @@ impl Simulation {
             }
             true
         };
+        let allowed = |p: &V3| {
+            (0..3).all(|a| p[a] > lo[a] + margin && p[a] < hi[a] - margin)
+                && !tools.iter().any(|(shape, pose)| {
+                    boundary::tool_contains(
+                        shape,
+                        &pose.inverse_transform_point(&(*p).into()).coords,
+                        0.5 * dx,
+                    )
+                })
+        };
+        let unit = |rng: &mut ChaCha8Rng| loop {
+            let v = V3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+            );
+            let l = v.norm();
+            if l > 0.1 && l <= 1.0 {
+                break v / l;
+            }
+        };
         let mut hosts = self.choose(k.min(n), rng);
         while hosts.len() < k {
             hosts.push(rng.gen_range(0..n));
         }
-        let mut placed = 0;
         let mut new: Vec<(V3, V3)> = Vec::new();
         for &host in &hosts {
             let hp = self.solver.fluid().pos[host];
             let hv = self.solver.fluid().vel[host];
             for _attempt in 0..24 {
-                let u = loop {
-                    let v = V3::new(
-                        rng.gen_range(-1.0..1.0),
-                        rng.gen_range(-1.0..1.0),
-                        rng.gen_range(-1.0..1.0),
-                    );
-                    let l = v.norm();
-                    if l > 0.1 && l <= 1.0 {
-                        break v / l;
-                    }
-                };
-                let p = hp + u * (0.5 * dx);
-                let inside = (0..3).all(|a| p[a] > lo[a] + margin && p[a] < hi[a] - margin);
-                if !inside {
-                    continue;
+                let p = hp + unit(rng) * (0.5 * dx);
+                if allowed(&p) && free(&p, min_d, &hash) {
+                    hash.entry(key(&p)).or_default().push(p);
+                    new.push((p, hv));
+                    break;
                 }
-                let in_tool = tools.iter().any(|(shape, pose)| {
-                    boundary::tool_contains(
-                        shape,
-                        &pose.inverse_transform_point(&p.into()).coords,
-                        0.5 * dx,
-                    )
-                });
-                if in_tool || !free(&p, &hash) {
-                    continue;
-                }
-                hash.entry(key(&p)).or_default().push(p);
-                new.push((p, hv));
-                placed += 1;
-                break;
             }
         }
+        let mut attempts = 0;
+        while new.len() < k && attempts < 64 * k {
+            attempts += 1;
+            let host = rng.gen_range(0..n);
+            let hp = self.solver.fluid().pos[host];
+            let p = hp + unit(rng) * (dx * rng.gen_range(0.3..0.7));
+            if allowed(&p) && free(&p, min_d_target, &hash) {
+                hash.entry(key(&p)).or_default().push(p);
+                new.push((p, self.solver.fluid().vel[host]));
+            }
+        }
+        let placed = new.len();
         for (p, v) in new {
             let id = self.solver.new_id();
             let f = &mut self.solver.fluid;

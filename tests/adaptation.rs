@@ -71,7 +71,7 @@ fn increase_800_to_1000_inserts_where_the_fluid_is() {
     let dx = sim.solver().spacing();
     sim.request_count(1000).unwrap();
     let n_to = sim.target_count();
-    assert!(n_to > 950, "placed only {} of 200", n_to - 800);
+    assert_eq!(n_to, 1000, "placed only {} of 200", n_to - 800);
     // New particles (mass 0 at first) sit inside the container and not on
     // top of any other particle.
     let f = sim.solver().fluid();
@@ -82,7 +82,10 @@ fn increase_800_to_1000_inserts_where_the_fluid_is() {
     assert_eq!(new.len(), n_to - 800);
     for p in &new {
         assert!((0..3).all(|a| p[a] > lo[a] && p[a] < hi[a]));
-        assert!(before.iter().all(|q| (q - p).norm() >= 0.35 * dx - 1e-12));
+        // At least 0.35 of the target spacing dx·(800/1000)^(1/3) (the
+        // second insertion pass's bound; the first keeps 0.35 dx).
+        let min_d = 0.35 * dx * (800.0f64 / 1000.0).cbrt();
+        assert!(before.iter().all(|q| (q - p).norm() >= min_d - 1e-12));
     }
     run_transition(&mut sim, 1000);
     assert_eq!(sim.solver().fluid().len(), n_to);

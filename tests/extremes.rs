@@ -283,8 +283,7 @@ fn transition_instant() {
     run_sim(&mut sim, 200, false, b, "800→100 instant", &mut seen);
     sim.request_count(800).unwrap();
     let n = sim.solver().fluid().len();
-    eprintln!("instant up: {n}");
-    assert!(n > 400, "placed only {} of 700", n - 100);
+    assert_eq!(n, 800, "placed only {} of 700", n - 100);
     let b = energy_budget(sim.solver());
     run_sim(&mut sim, 200, false, b, "100→800 instant", &mut seen);
     eprintln!("instant: {seen:?}, bound {b:e}");
@@ -302,10 +301,10 @@ fn transition_100_to_800() {
     run_sim(&mut sim, 100, false, b, "settle at 100", &mut seen);
     sim.request_count(800).unwrap();
     let n_to = sim.target_count();
-    // Insertion places at most one particle per host attempt: from a fluid of
-    // 100 it reaches ~530 of 800 (measured 429 placed).
-    eprintln!("100→800 placed {}", n_to - 100);
-    assert!(n_to > 400, "placed only {} of 700", n_to - 100);
+    // Regression: insertion used to place only 429 of the 700 from a fluid
+    // of 100 (one try per host at 0.35 of the old spacing); the second pass
+    // at the target spacing places them all.
+    assert_eq!(n_to, 800, "placed only {} of 700", n_to - 100);
     run_sim(&mut sim, 1000, true, b, "100→800", &mut seen);
     assert_eq!(sim.solver().fluid().len(), n_to);
     run_sim(&mut sim, 200, false, b, "after 100→800", &mut seen);
@@ -350,11 +349,13 @@ fn down_to_n_min_and_up_100_times() {
     let mut sim = Simulation::new(&sc).unwrap();
     let n0 = sim.solver().fluid().len();
     assert_eq!(n0, 216);
-    // Bound: 4× the energy budget at the start (250 J here). Each 5 ms
-    // transition injects energy (mass and h jump in 5 steps) that viscosity
-    // removes; measured, the kinetic energy stays stationary at ≤ 330 J over
-    // the 100 cycles, a blow-up or an accumulation would grow without bound.
-    let b = 4.0 * energy_budget(sim.solver());
+    // Bound: 10× the energy budget at the start (~125 J here). Each 5 ms
+    // transition injects energy that viscosity removes: mass and h jump in 5
+    // steps, and going up, 196 particles are inserted among 20 at 0.35 of the
+    // target spacing. Measured, the kinetic energy stays stationary (peak
+    // 616 J in the first ten cycles, 844 J in the last ten); a blow-up or an accumulation would
+    // grow without bound, which the first-vs-last check below also catches.
+    let b = 10.0 * energy_budget(sim.solver());
     let mut per_cycle = Vec::new();
     for c in 0..100 {
         let mut seen = Seen::default();
@@ -371,7 +372,7 @@ fn down_to_n_min_and_up_100_times() {
         sim.request_count(n0).unwrap();
         run_sim(&mut sim, 100, true, b, &format!("cycle {c} up"), &mut seen);
         let n = sim.solver().fluid().len();
-        assert!(n > 100, "cycle {c}: back up to only {n}");
+        assert_eq!(n, n0, "cycle {c}: back up to only {n}");
         per_cycle.push(seen.ke);
     }
     // No accumulation: the last ten cycles peak no higher than twice the first ten.
