@@ -18,6 +18,7 @@ pub mod scene;
 pub mod sim;
 pub mod snapshot;
 pub mod solver;
+pub mod tradeoff;
 pub mod validate;
 
 pub use scene::Scene;

@@ -185,6 +185,60 @@ pub fn pressure_at(s: &Solver, x: &Vector3<f64>) -> f64 {
 pub struct Hydrostatic {
     pub probes: Vec<(f64, f64, f64)>,
     pub worst_rel: f64,
+    pub stats: RunStats,
+}
+
+/// Cost and accuracy gathered while a validation run steps.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RunStats {
+    /// Wall time spent in `Solver::step` [s].
+    pub wall_s: f64,
+    /// Simulated time [s].
+    pub sim_s: f64,
+    pub steps: u64,
+    /// Mean over steps of the mean compression [% of ρ0].
+    pub density_error_mean_pct: f64,
+    /// Max over steps of the max compression [% of ρ0].
+    pub density_error_max_pct: f64,
+    /// Most sub-steps the CFL check asked for in one step.
+    pub substeps_max: u32,
+    /// Kinetic plus gravitational energy at the start [J].
+    pub energy_start: f64,
+    /// The same at the end [J].
+    pub energy_end: f64,
+}
+
+/// Kinetic plus gravitational potential energy, Σ ½ m v² − m g·x [J].
+pub fn mechanical_energy(s: &Solver) -> f64 {
+    let g = s.gravity();
+    let f = s.fluid();
+    (0..f.len())
+        .map(|i| f.mass[i] * (0.5 * f.vel[i].norm_squared() - g.dot(&f.pos[i])))
+        .sum()
+}
+
+impl RunStats {
+    fn start(s: &Solver) -> RunStats {
+        RunStats {
+            energy_start: mechanical_energy(s),
+            ..Default::default()
+        }
+    }
+
+    /// One timed step; panics if the solver refuses (validation scenes are
+    /// within their CFL bound).
+    fn step(&mut self, s: &mut Solver) {
+        let t0 = std::time::Instant::now();
+        let r = s.step().expect("stable");
+        self.wall_s += t0.elapsed().as_secs_f64();
+        self.steps += 1;
+        self.sim_s = s.time();
+        let n = self.steps as f64;
+        self.density_error_mean_pct += (r.density_error_mean_pct - self.density_error_mean_pct) / n;
+        self.density_error_max_pct = self.density_error_max_pct.max(r.density_error_max_pct);
+        self.substeps_max = self.substeps_max.max(r.substeps);
+        self.energy_end = mechanical_energy(s);
+    }
 }
 
 /// Hydrostatic column (`hydrostatic` scene): settle 2 s, then average the
@@ -193,11 +247,17 @@ pub struct Hydrostatic {
 /// measured free surface (the mean height of the top layer's particles plus
 /// half a spacing).
 pub fn hydrostatic_run() -> Hydrostatic {
-    let scene = Scene::builtin("hydrostatic").expect("built-in");
-    let mut s = Solver::new(&scene).expect("valid");
+    hydrostatic_run_scene(&Scene::builtin("hydrostatic").expect("built-in"))
+}
+
+/// The hydrostatic measurement on any resting-column scene (the
+/// `hydrostatic` scene or a variant of it).
+pub fn hydrostatic_run_scene(scene: &Scene) -> Hydrostatic {
+    let mut s = Solver::new(scene).expect("valid");
+    let mut stats = RunStats::start(&s);
     let dt = s.params().dt;
     for _ in 0..(2.0 / dt).round() as usize {
-        s.step().expect("stable");
+        stats.step(&mut s);
     }
     let (lo, hi) = s.container();
     let cx = 0.5 * (lo.x + hi.x);
@@ -210,9 +270,9 @@ pub fn hydrostatic_run() -> Hydrostatic {
     let mut surface = 0.0;
     let samples = 50;
     let every = ((0.5 / dt) / samples as f64).round() as usize;
-    for k in 0..samples {
+    for _ in 0..samples {
         for _ in 0..every {
-            s.step().expect("stable");
+            stats.step(&mut s);
         }
         let f = s.fluid();
         let top = f.pos.iter().map(|p| p.z).fold(f64::MIN, f64::max);
@@ -224,7 +284,6 @@ pub fn hydrostatic_run() -> Hydrostatic {
             .collect();
         let zs = layer.iter().sum::<f64>() / layer.len() as f64 + 0.5 * dx;
         surface += zs;
-        let _ = k;
         for (p, a) in acc.iter_mut().enumerate() {
             let frac = 0.15 + 0.7 * p as f64 / (nprobe - 1) as f64;
             let z = zs * (1.0 - frac);
@@ -245,6 +304,7 @@ pub fn hydrostatic_run() -> Hydrostatic {
     Hydrostatic {
         probes,
         worst_rel: worst,
+        stats,
     }
 }
 
@@ -286,17 +346,22 @@ pub fn dam_break_reference() -> Vec<(String, f64, f64)> {
 /// reached by at least 0.5 % of the particles near the floor (the 99.5th
 /// percentile, robust to single splashes).
 pub fn dam_break_front(scene: &Scene, t_end: f64) -> Vec<(f64, f64)> {
+    dam_break_front_stats(scene, t_end).0
+}
+
+/// `dam_break_front` with the run's cost and accuracy.
+pub fn dam_break_front_stats(scene: &Scene, t_end: f64) -> (Vec<(f64, f64)>, RunStats) {
     let mut s = Solver::new(scene).expect("valid");
+    let mut stats = RunStats::start(&s);
     let l = scene.fluid.blocks[0].max[0] - scene.fluid.blocks[0].min[0];
     let x0 = scene.fluid.blocks[0].min[0];
     let g = s.gravity().norm();
     let tscale = (2.0 * g / l).sqrt();
-    let dt = s.params().dt;
     let mut out = vec![(0.0, 1.0)];
     let sample_dt = 0.1 / tscale;
     let mut next = sample_dt;
     while s.time() * tscale < t_end {
-        s.step().expect("stable");
+        stats.step(&mut s);
         if s.time() >= next - 1e-12 {
             next += sample_dt;
             let mut xs: Vec<f64> = s.fluid().pos.iter().map(|p| p.x - x0).collect();
@@ -305,9 +370,8 @@ pub fn dam_break_front(scene: &Scene, t_end: f64) -> Vec<(f64, f64)> {
             let front = xs[k.min(xs.len() - 1)] + 0.5 * scene.fluid.spacing;
             out.push((s.time() * tscale, front / l));
         }
-        let _ = dt;
     }
-    out
+    (out, stats)
 }
 
 /// Linear interpolation of a sampled curve.
@@ -321,21 +385,27 @@ pub fn interp(curve: &[(f64, f64)], t: f64) -> f64 {
     curve.last().map(|c| c.1).unwrap_or(f64::NAN)
 }
 
+/// Worst relative error of a front curve against the reference points with
+/// 0 < T ≤ t_end, and how many points were compared.
+pub fn front_error(curve: &[(f64, f64)], t_end: f64) -> (f64, usize) {
+    let mut worst: f64 = 0.0;
+    let mut n = 0;
+    for (_, t, z) in dam_break_reference() {
+        if t > 0.0 && t <= t_end {
+            worst = worst.max((interp(curve, t) - z).abs() / z);
+            n += 1;
+        }
+    }
+    (worst, n)
+}
+
 /// Dam break against Koshizuka & Oka 1996 and Martin & Moyce 1952 for
 /// T ≤ 3: worst relative error of the front over the reference points.
 pub fn dam_break() -> (Check, Vec<(f64, f64)>) {
     let scene = Scene::builtin("dam_break_tall").expect("built-in");
     let t_end = 3.0;
     let curve = dam_break_front(&scene, t_end);
-    let mut worst: f64 = 0.0;
-    let mut n = 0;
-    for (_, t, z) in dam_break_reference() {
-        if t > 0.0 && t <= t_end {
-            let m = interp(&curve, t);
-            worst = worst.max((m - z).abs() / z);
-            n += 1;
-        }
-    }
+    let (worst, n) = front_error(&curve, t_end);
     (
         Check::new(
             "dam break: worst front error",

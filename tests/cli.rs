@@ -105,3 +105,44 @@ fn snapshot_writes_svg() {
     let svg = std::fs::read_to_string(&path).unwrap();
     assert!(svg.starts_with("<svg") && svg.matches("<circle").count() >= 800);
 }
+
+/// `sph tradeoff` writes its four files, 12 points, and at least one Pareto
+/// point per scene; the accuracy columns match the validation cases (the
+/// shipped hydrostatic point is the validation's hydrostatic run).
+#[test]
+fn tradeoff_writes_table_and_plot() {
+    let dir = std::env::temp_dir().join(format!("sph-tradeoff-{}", std::process::id()));
+    let out = sph()
+        .args(["tradeoff", "--out", dir.to_str().unwrap(), "--repeats", "1"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "tradeoff.csv",
+        "tradeoff.json",
+        "tradeoff.md",
+        "tradeoff.svg",
+    ] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("tradeoff.json")).unwrap()).unwrap();
+    let pts = v.as_array().unwrap();
+    assert_eq!(pts.len(), 12);
+    for scene in ["hydrostatic", "dam_break_tall"] {
+        assert!(pts
+            .iter()
+            .any(|p| p["scene"] == scene && p["pareto"] == true));
+    }
+    let shipped = pts
+        .iter()
+        .find(|p| p["scene"] == "hydrostatic" && p["variant"] == "shipped")
+        .unwrap();
+    let hydro = adaptive_sph::validate::hydrostatic_run();
+    let e = shipped["hydrostatic_error_pct"].as_f64().unwrap();
+    assert!((e - 100.0 * hydro.worst_rel).abs() < 0.01, "{e}");
+}

@@ -55,6 +55,18 @@ enum Cmd {
     },
     /// Lists the built-in scenes.
     Scenes,
+    /// Sweeps resolution, stiffness and dt on hydrostatic and dam_break_tall:
+    /// cost against accuracy (CSV, JSON, Markdown, SVG with the Pareto front).
+    Tradeoff {
+        #[arg(long, default_value = "out/tradeoff")]
+        out: PathBuf,
+        /// Worker threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Sweeps to run; each point's cost is the median over them.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
     /// Times the solver on a scene: warm-up, then repeats (median, spread).
     Bench {
         /// Built-in scene name or path to a scene YAML file.
@@ -256,6 +268,15 @@ fn main() -> anyhow::Result<()> {
                 println!("wrote {}", out.display());
             }
         },
+        Cmd::Tradeoff {
+            out,
+            threads,
+            repeats,
+        } => {
+            let pts = adaptive_sph::tradeoff::run(&out, threads, repeats)?;
+            print!("{}", adaptive_sph::tradeoff::table(&pts));
+            println!("wrote {}", out.display());
+        }
         Cmd::Bench {
             scene,
             steps,
