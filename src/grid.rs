@@ -209,11 +209,10 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// The grid finds exactly the pairs a brute-force search finds.
-    #[test]
-    fn grid_matches_brute_force() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let pts: Vec<Vector3<f64>> = (0..600)
+    /// Seeded points scattered over (and a little beyond) the test domain.
+    fn random_points(seed: u64, n: usize) -> Vec<Vector3<f64>> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
             .map(|_| {
                 Vector3::new(
                     rng.gen_range(-0.1..1.1),
@@ -221,7 +220,20 @@ mod tests {
                     rng.gen_range(0.0..0.7),
                 )
             })
-            .collect();
+            .collect()
+    }
+
+    /// Brute force: indices of the points within `r` of `p`, ascending.
+    fn within(pts: &[Vector3<f64>], p: &Vector3<f64>, r: f64) -> Vec<usize> {
+        (0..pts.len())
+            .filter(|&j| (pts[j] - p).norm() < r)
+            .collect()
+    }
+
+    /// The grid finds exactly the pairs a brute-force search finds.
+    #[test]
+    fn grid_matches_brute_force() {
+        let pts = random_points(7, 600);
         let h = 0.11;
         let mut g = CellGrid::new(Vector3::zeros(), Vector3::new(1.0, 0.5, 0.7), h);
         g.build(&pts);
@@ -233,26 +245,14 @@ mod tests {
                 }
             });
             found.sort();
-            let brute: Vec<usize> = (0..pts.len())
-                .filter(|&j| (pts[j] - p).norm() < h)
-                .collect();
-            assert_eq!(found, brute, "point {i}");
+            assert_eq!(found, within(&pts, p, h), "point {i}");
         }
     }
 
     /// With cells of r/2 (reach 2) the rows still cover every pair within r.
     #[test]
     fn reach_two_rows_match_brute_force() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let pts: Vec<Vector3<f64>> = (0..800)
-            .map(|_| {
-                Vector3::new(
-                    rng.gen_range(-0.1..1.1),
-                    rng.gen_range(0.0..0.5),
-                    rng.gen_range(0.0..0.7),
-                )
-            })
-            .collect();
+        let pts = random_points(9, 800);
         let r = 0.13;
         let mut g = CellGrid::default();
         g.reshape_for_radius(Vector3::zeros(), Vector3::new(1.0, 0.5, 0.7), r, 2);
@@ -268,10 +268,7 @@ mod tests {
                 }
             });
             found.sort();
-            let brute: Vec<usize> = (0..pts.len())
-                .filter(|&j| (pts[j] - p).norm() < r)
-                .collect();
-            assert_eq!(found, brute, "point {i}");
+            assert_eq!(found, within(&pts, p, r), "point {i}");
         }
     }
 

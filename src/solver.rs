@@ -759,10 +759,7 @@ impl Solver {
     fn refresh_boundary_volumes(&mut self) {
         let h = self.h;
         let nw = self.bnd.n_walls;
-        let walls: Vec<V3> = self.bnd.pos[..nw].to_vec();
-        let mut wv = std::mem::take(&mut self.bnd.wall_volumes);
-        boundary::akinci_volumes(&walls, h, &mut wv);
-        self.bnd.wall_volumes = wv;
+        boundary::akinci_volumes(&self.bnd.pos[..nw], h, &mut self.bnd.wall_volumes);
         let nt: usize = self.tools.iter().map(|t| t.local_points.len()).sum();
         for t in &mut self.tools {
             let mut v = std::mem::take(&mut t.volumes);

@@ -237,6 +237,10 @@ impl RunStats {
         self.density_error_mean_pct += (r.density_error_mean_pct - self.density_error_mean_pct) / n;
         self.density_error_max_pct = self.density_error_max_pct.max(r.density_error_max_pct);
         self.substeps_max = self.substeps_max.max(r.substeps);
+    }
+
+    /// Records the end state's energy; call once after the last step.
+    fn finish(&mut self, s: &Solver) {
         self.energy_end = mechanical_energy(s);
     }
 }
@@ -301,6 +305,7 @@ pub fn hydrostatic_run_scene(scene: &Scene) -> Hydrostatic {
         worst = worst.max((measured - reference).abs() / reference);
         probes.push((depth, measured, reference));
     }
+    stats.finish(&s);
     Hydrostatic {
         probes,
         worst_rel: worst,
@@ -371,6 +376,7 @@ pub fn dam_break_front_stats(scene: &Scene, t_end: f64) -> (Vec<(f64, f64)>, Run
             out.push((s.time() * tscale, front / l));
         }
     }
+    stats.finish(&s);
     (out, stats)
 }
 
