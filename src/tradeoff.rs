@@ -57,7 +57,7 @@ fn variants(base: &Scene, coarse: [f64; 2]) -> Vec<(String, Scene)> {
     s.solver.stiffness /= 4.0;
     out.push(("stiffness /4".into(), s.clone()));
     s.solver.dt *= 2.0;
-    out.push(("stiffness /4, dt x2".into(), s));
+    out.push(("stiffness /4 + dt x2".into(), s));
     let mut s = base.clone();
     s.solver.dt *= 2.0;
     out.push(("dt x2".into(), s));
