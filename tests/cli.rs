@@ -129,6 +129,10 @@ fn tradeoff_writes_table_and_plot() {
     ] {
         assert!(dir.join(f).exists(), "{f}");
     }
+    // Regression: a variant label with a comma shifted its CSV row.
+    let csv = std::fs::read_to_string(dir.join("tradeoff.csv")).unwrap();
+    let cols = csv.lines().next().unwrap().split(',').count();
+    assert!(csv.lines().all(|l| l.split(',').count() == cols), "{csv}");
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("tradeoff.json")).unwrap()).unwrap();
     let pts = v.as_array().unwrap();
