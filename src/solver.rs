@@ -23,6 +23,9 @@ type V3 = Vector3<f64>;
 /// Particles per chunk of the parallel loops (and of the neighbour lists).
 const CHUNK: usize = 512;
 
+/// Fixed slices the report's sums are split into (thread-count independent).
+const REPORT_PARTS: usize = 64;
+
 /// Factor on P_i/ρ_i² in the boundary pressure force.
 pub const BOUNDARY_PRESSURE_FACTOR: f64 = 1.0;
 
@@ -238,7 +241,7 @@ pub const MAX_TOOL_ANGULAR_SPEED: f64 = 20.0;
 /// Lanes of the neighbour loops: every particle's lists are padded to a
 /// multiple of this with a phantom neighbour (index n for fluid, n_b for
 /// boundary) that sits far away with zero mass, so its terms are exactly 0.
-const LANES: usize = 4;
+use lanes::LANES;
 
 /// Verlet skin as a fraction of h: lists hold pairs closer than h·(1 + SKIN)
 /// and are reused until a particle may have moved (or h grown) into the skin.
@@ -278,6 +281,10 @@ struct ListState {
     ref_pos: Vec<V3>,
     /// Tool particle positions at the build.
     ref_tool: Vec<V3>,
+    /// Fluid positions (cell order) and wall positions (wall-grid order)
+    /// in f32, for the candidate scan.
+    pos32: lanes::Pos32,
+    wall32: lanes::Pos32,
     /// Cell size the fluid and wall grids were shaped for.
     grid_cell: f64,
     wall_cell: f64,
@@ -315,6 +322,24 @@ fn scan_run(
     }
     // SAFETY: the first k spare slots were written above.
     unsafe { out.set_len(base + k) };
+}
+
+/// The (at most 3² with REACH 1) rows of cells around a point, as slot ranges.
+#[derive(Default)]
+struct Rows {
+    r: [(usize, usize); (2 * REACH + 1) * (2 * REACH + 1)],
+    n: usize,
+}
+
+impl Rows {
+    #[inline(always)]
+    fn push(&mut self, a: usize, b: usize) {
+        self.r[self.n] = (a, b);
+        self.n += 1;
+    }
+    fn get(&self) -> &[(usize, usize)] {
+        &self.r[..self.n]
+    }
 }
 
 /// Four f64 on a 32-byte boundary: one particle's record in the kernels.
@@ -425,8 +450,8 @@ pub struct Solver {
     bsoa: Soa,
     /// Bumped whenever boundary Ψ or wall data change.
     bnd_gen: u64,
-    /// Run the AVX2 build of the neighbour loops.
-    simd: bool,
+    /// Build of the pair loops that runs (the widest this CPU has).
+    isa: Isa,
     xsph: Vec<V3>,
     perm: Vec<u32>,
     s3: Vec<V3>,
@@ -524,7 +549,7 @@ impl Solver {
             fsoa: Soa::default(),
             bsoa: Soa::default(),
             bnd_gen: 1,
-            simd: lanes::detect(),
+            isa: Isa::detect(),
             xsph: Vec::new(),
             perm: Vec::new(),
             s3: Vec::new(),
@@ -833,6 +858,11 @@ impl Solver {
     /// CFL number dt·(c + v_max)/h for the whole dt [-].
     pub fn cfl_number(&self) -> f64 {
         let vmax = self.fluid.vel.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        self.cfl_for_speed(vmax)
+    }
+
+    /// CFL number for the largest fluid speed `vmax` [m/s] (tools included).
+    fn cfl_for_speed(&self, vmax: f64) -> f64 {
         let tool_v = self
             .tools
             .iter()
@@ -845,9 +875,8 @@ impl Solver {
     /// them). Returns the step's report, or an error with the state unchanged.
     pub fn step(&mut self) -> Result<StepReport, StepError> {
         let t0 = Instant::now();
-        let pre = self.quarantine_state();
-        let cfl = self.cfl_number();
-        let amax = self.fluid.acc.iter().map(|a| a.norm()).fold(0.0, f64::max);
+        let (pre, vmax, amax) = self.quarantine_state();
+        let cfl = self.cfl_for_speed(vmax);
         let dt = self.params.dt;
         // Speed (CFL) and force criteria: dt_sub·(c+v)/h ≤ cfl_max and
         // dt_sub ≤ 0.25·√(h/a_max) (Monaghan 1992).
@@ -905,64 +934,94 @@ impl Solver {
     /// public API or the adaptation): a non-finite velocity becomes zero, a
     /// non-finite position coordinate the container's centre on that axis,
     /// a non-finite mass is impossible by construction and is not touched.
-    /// Returns the number of particles fixed.
-    fn quarantine_state(&mut self) -> usize {
+    /// Returns (particles fixed, max fluid speed, max acceleration magnitude).
+    fn quarantine_state(&mut self) -> (usize, f64, f64) {
         let mid = (self.lo + self.hi) * 0.5;
-        let mut n = 0;
         let f = &mut self.fluid;
-        for i in 0..f.len() {
-            let mut bad = false;
-            if !f.vel[i].iter().all(|x| x.is_finite()) {
-                f.vel[i] = V3::zeros();
-                bad = true;
-            }
-            for a in 0..3 {
-                if !f.pos[i][a].is_finite() {
-                    f.pos[i][a] = mid[a];
-                    bad = true;
-                }
-            }
-            if !f.acc[i].iter().all(|x| x.is_finite()) {
-                f.acc[i] = V3::zeros();
-                bad = true;
-            }
-            n += bad as usize;
-        }
-        n
+        let (pos, vel, acc) = (&mut f.pos, &mut f.vel, &mut f.acc);
+        // (fixed, max |v|², max |a|²): a count and maxima, so any reduction
+        // order gives the same result.
+        let (n, v2, a2) = self.pool.install(|| {
+            pos.par_chunks_mut(CHUNK)
+                .zip(vel.par_chunks_mut(CHUNK))
+                .zip(acc.par_chunks_mut(CHUNK))
+                .map(|((p_c, v_c), a_c)| {
+                    let (mut n, mut v2m, mut a2m) = (0usize, 0.0f64, 0.0f64);
+                    for ((p, v), a) in p_c.iter_mut().zip(v_c.iter_mut()).zip(a_c.iter_mut()) {
+                        let mut bad = false;
+                        if !v.iter().all(|x| x.is_finite()) {
+                            *v = V3::zeros();
+                            bad = true;
+                        }
+                        for k in 0..3 {
+                            if !p[k].is_finite() {
+                                p[k] = mid[k];
+                                bad = true;
+                            }
+                        }
+                        if !a.iter().all(|x| x.is_finite()) {
+                            *a = V3::zeros();
+                            bad = true;
+                        }
+                        n += bad as usize;
+                        v2m = v2m.max(v.norm_squared());
+                        a2m = a2m.max(a.norm_squared());
+                    }
+                    (n, v2m, a2m)
+                })
+                .reduce(
+                    || (0, 0.0, 0.0),
+                    |x, y| (x.0 + y.0, x.1.max(y.1), x.2.max(y.2)),
+                )
+        });
+        (n, v2.sqrt(), a2.sqrt())
     }
 
-    /// Statistics of the current state (no phase times).
+    /// Statistics of the current state (no phase times). Sums are taken
+    /// over REPORT_PARTS fixed slices of the particles in parallel and the
+    /// partial sums added in slice order, so the bits do not depend on the
+    /// number of threads.
     pub fn report(&self) -> StepReport {
         let f = &self.fluid;
         let rho0 = self.params.rest_density;
-        let mut ke = 0.0;
-        let mut sv2 = 0.0;
-        let mut vmax2: f64 = 0.0;
-        let mut err_sum = 0.0;
-        let mut err_max: f64 = 0.0;
-        let mut mass = 0.0;
-        for i in 0..f.len() {
-            let v2 = f.vel[i].norm_squared();
-            ke += 0.5 * f.mass[i] * v2;
-            sv2 += v2;
-            vmax2 = vmax2.max(v2);
-            mass += f.mass[i];
-            let e = (f.density[i] - rho0).max(0.0) / rho0;
-            err_sum += e;
-            err_max = err_max.max(e);
+        let n = f.len();
+        let per = n.div_ceil(REPORT_PARTS).max(1);
+        // [kinetic energy, Σv², max v², mass, Σ density error, max density error]
+        let mut parts = [[0.0f64; 6]; REPORT_PARTS];
+        self.pool.install(|| {
+            parts.par_iter_mut().enumerate().for_each(|(k, acc)| {
+                for i in (k * per).min(n)..((k + 1) * per).min(n) {
+                    let v2 = f.vel[i].norm_squared();
+                    acc[0] += 0.5 * f.mass[i] * v2;
+                    acc[1] += v2;
+                    acc[2] = acc[2].max(v2);
+                    acc[3] += f.mass[i];
+                    let e = (f.density[i] - rho0).max(0.0) / rho0;
+                    acc[4] += e;
+                    acc[5] = acc[5].max(e);
+                }
+            })
+        });
+        let mut t = [0.0f64; 6];
+        for p in &parts {
+            for c in [0, 1, 3, 4] {
+                t[c] += p[c];
+            }
+            t[2] = t[2].max(p[2]);
+            t[5] = t[5].max(p[5]);
         }
-        let n = f.len().max(1) as f64;
+        let nf = n.max(1) as f64;
         StepReport {
             time: self.time,
-            particles: f.len(),
+            particles: n,
             substeps: 0,
-            total_mass: mass,
-            kinetic_energy: ke,
-            sum_v2: sv2,
-            max_speed: vmax2.sqrt(),
-            density_error_mean_pct: 100.0 * err_sum / n,
-            density_error_max_pct: 100.0 * err_max,
-            cfl: self.cfl_number(),
+            total_mass: t[3],
+            kinetic_energy: t[0],
+            sum_v2: t[1],
+            max_speed: t[2].sqrt(),
+            density_error_mean_pct: 100.0 * t[4] / nf,
+            density_error_max_pct: 100.0 * t[5],
+            cfl: self.cfl_for_speed(t[2].sqrt()),
             quarantined: 0,
             wall_clamps: 0,
             h: self.h,
@@ -1055,11 +1114,24 @@ impl Solver {
                 self.bnd.wall_grid.reshape_for_radius(glo, ghi, rad, REACH);
                 self.bnd.wall_grid.build(&self.bnd.pos[..nw]);
                 self.nl.wall_cell = rad;
+                // The kernels' wall records follow the grid's cell order.
+                self.bsoa.gen = 0;
+                let walls = &self.bnd.pos;
+                let order = self.bnd.wall_grid.sorted();
+                self.nl.wall32.set(order.iter().map(|&k| walls[k as usize]));
             }
             self.bnd.tool_grid.reshape_for_radius(glo, ghi, rad, REACH);
             self.bnd.tool_grid.build(&self.bnd.pos[nw..]);
         }
         let n = self.fluid.len();
+        self.nl.pos32.set(self.fluid.pos.iter().copied());
+        // The scan runs in f32. Its radius is widened by the f32 round-off
+        // of coordinates up to `extent` (a few ulp) so that the lists hold
+        // every pair closer than R in exact arithmetic; the extra pairs lie
+        // beyond h, where every kernel term is exactly 0.
+        let extent = glo.abs().max().max(ghi.abs().max());
+        let slack = 8.0 * f32::EPSILON as f64 * (extent + rad);
+        let r2_32 = ((rad + slack) * (rad + slack)) as f32;
         let nchunks = n.div_ceil(CHUNK);
         self.nbrs.resize_with(nchunks, NbrChunk::default);
         self.nbrs.truncate(nchunks);
@@ -1071,11 +1143,12 @@ impl Solver {
         self.fsoa.set_phantom(n);
         self.refresh_boundary_soa();
         let pos = &self.fluid.pos;
-        let (frec, brec) = (&self.fsoa.a, &self.bsoa.a);
+        let (p32, w32) = (&self.nl.pos32, &self.nl.wall32);
+        let brec = &self.bsoa.a;
         let grid = &self.grid;
         let bnd = &self.bnd;
         let (fpad, bpad) = (n as u32, nb as u32);
-        let simd = self.simd;
+        let isa = self.isa;
         self.pool.install(|| {
             self.nbrs.par_iter_mut().enumerate().for_each(|(c, nc)| {
                 let start = c * CHUNK;
@@ -1091,20 +1164,21 @@ impl Solver {
                     let p = pos[i];
                     let f0 = nc.f_idx.len();
                     let q = [p.x, p.y, p.z];
+                    let q32 = p32.get(i);
                     // Fluid is in cell order: slots are indices.
-                    grid.for_each_row(&p, |a, b| {
-                        lanes::scan_identity(simd, frec, a..b, q, r2, i, &mut nc.f_idx)
-                    });
+                    let mut rows = Rows::default();
+                    grid.for_each_row(&p, |a, b| rows.push(a, b));
+                    lanes::scan32(isa, p32, rows.get(), q32, r2_32, i, &mut nc.f_idx);
                     while (nc.f_idx.len() - f0) % LANES != 0 {
                         nc.f_idx.push(fpad);
                     }
                     nc.f_off.push(nc.f_idx.len() as u32);
                     if use_bnd {
                         let b0 = nc.b_idx.len();
-                        let walls = Some((bnd.wall_grid.sorted(), 0));
-                        bnd.wall_grid.for_each_row(&p, |a, b| {
-                            scan_run(brec, a..b, walls, q, r2, usize::MAX, &mut nc.b_idx)
-                        });
+                        // Wall records are in cell order too: slots are indices.
+                        let mut rows = Rows::default();
+                        bnd.wall_grid.for_each_row(&p, |a, b| rows.push(a, b));
+                        lanes::scan32(isa, w32, rows.get(), q32, r2_32, usize::MAX, &mut nc.b_idx);
                         let tools = Some((bnd.tool_grid.sorted(), nw as u32));
                         bnd.tool_grid.for_each_row(&p, |a, b| {
                             scan_run(brec, a..b, tools, q, r2, usize::MAX, &mut nc.b_idx)
@@ -1134,7 +1208,10 @@ impl Solver {
     }
 
     /// Copies the boundary particles into the kernels' layout (walls only
-    /// when they or their Ψ changed; tools every sub-step), plus the phantom.
+    /// when they, their Ψ or their grid changed; tools every sub-step), plus
+    /// the phantom. Wall slot k holds wall `wall_grid.sorted()[k]` (cell
+    /// order, so the list build scans contiguous runs); tool slots are
+    /// boundary indices.
     fn refresh_boundary_soa(&mut self) {
         let nb = self.bnd.pos.len();
         let nw = self.bnd.n_walls;
@@ -1145,9 +1222,15 @@ impl Solver {
             0
         };
         b.resize(nb + 1);
+        let order = self.bnd.wall_grid.sorted();
+        let order = (order.len() == nw).then_some(order);
         for k in from..nb {
-            let (p, v) = (self.bnd.pos[k], self.bnd.vel[k]);
-            b.a[k] = R4([p.x, p.y, p.z, self.bnd.psi[k]]);
+            let src = match order {
+                Some(o) if k < nw => o[k] as usize,
+                _ => k,
+            };
+            let (p, v) = (self.bnd.pos[src], self.bnd.vel[src]);
+            b.a[k] = R4([p.x, p.y, p.z, self.bnd.psi[src]]);
             b.b[k] = R4([v.x, v.y, v.z, 0.0]);
             b.rho[k] = 1.0;
         }
@@ -1170,17 +1253,23 @@ impl Solver {
             let s = &mut self.fsoa;
             s.resize(n + 1);
             let f = &self.fluid;
-            for i in 0..n {
-                let p = f.pos[i];
-                s.a[i] = R4([p.x, p.y, p.z, f.mass[i]]);
-            }
+            self.pool.install(|| {
+                s.a[..n]
+                    .par_chunks_mut(CHUNK)
+                    .zip(f.pos.par_chunks(CHUNK).zip(f.mass.par_chunks(CHUNK)))
+                    .for_each(|(a, (p, m))| {
+                        for ((r, p), m) in a.iter_mut().zip(p).zip(m) {
+                            *r = R4([p.x, p.y, p.z, *m]);
+                        }
+                    })
+            });
             s.set_phantom(n);
         }
         let kc = KernelConsts::new(h);
         let f = &mut self.fluid;
         let (fs, bs) = (&self.fsoa, &self.bsoa);
         let nbrs = &self.nbrs;
-        let simd = self.simd;
+        let isa = self.isa;
         let (density, pressure) = (&mut f.density, &mut f.pressure);
         self.pool.install(|| {
             density
@@ -1188,7 +1277,7 @@ impl Solver {
                 .zip(pressure.par_chunks_mut(CHUNK))
                 .zip(nbrs.par_iter())
                 .for_each(|((rho_c, p_c), nc)| {
-                    lanes::density_chunk(simd, nc, fs, bs, &kc, w0, rho_c);
+                    lanes::density_chunk(isa, nc, fs, bs, &kc, w0, rho_c);
                     for li in 0..rho_c.len() {
                         // A particle of vanishing mass alone could have ρ → 0.
                         let rho = rho_c[li].max(1e-6 * rho0);
@@ -1251,11 +1340,20 @@ impl Solver {
         {
             let s = &mut self.fsoa;
             let f = &self.fluid;
-            for i in 0..n {
-                let (v, ri) = (f.vel[i], f.density[i]);
-                s.b[i] = R4([v.x, v.y, v.z, f.pressure[i] / (ri * ri) * inv_k]);
-                s.rho[i] = ri;
-            }
+            let src = f.vel.par_chunks(CHUNK).zip(f.density.par_chunks(CHUNK));
+            self.pool.install(|| {
+                s.b[..n]
+                    .par_chunks_mut(CHUNK)
+                    .zip(s.rho[..n].par_chunks_mut(CHUNK))
+                    .zip(src.zip(f.pressure.par_chunks(CHUNK)))
+                    .for_each(|((b, rho), ((v, d), p))| {
+                        for k in 0..b.len() {
+                            let (v, ri) = (v[k], d[k]);
+                            b[k] = R4([v.x, v.y, v.z, p[k] / (ri * ri) * inv_k]);
+                            rho[k] = ri;
+                        }
+                    })
+            });
         }
         let fc = ForceConsts {
             k: KernelConsts::new(h),
@@ -1273,7 +1371,7 @@ impl Solver {
         let (rate, mstart, mtarget) = (&f.mass_rate, &f.mass_start, &f.mass_target);
         let (fs, bs) = (&self.fsoa, &self.bsoa);
         let nbrs = &self.nbrs;
-        let simd = self.simd;
+        let isa = self.isa;
         let acc = &mut f.acc;
         let xsph = &mut self.xsph;
         self.pool.install(|| {
@@ -1281,7 +1379,7 @@ impl Solver {
                 .zip(xsph.par_chunks_mut(CHUNK))
                 .zip(nbrs.par_iter())
                 .for_each(|((a_c, x_c), nc)| {
-                    lanes::force_chunk(simd, nc, fs, bs, &fc, a_c, x_c);
+                    lanes::force_chunk(isa, nc, fs, bs, &fc, a_c, x_c);
                     if vterm == VelocityTerm::None {
                         return;
                     }
@@ -1482,572 +1580,21 @@ impl Solver {
     }
 }
 
-/// The density and force loops over padded neighbour lists, LANES pairs at
-/// a time with per-lane partial sums (added in a fixed order), written so
-/// the compiler vectorises them; compiled twice, for AVX2 (chosen at run
-/// time) and for the baseline target. Both builds do the same IEEE
-/// operations in the same order (no FMA contraction), so they agree bitwise.
-mod lanes {
-    use super::{
-        ForceConsts, KernelConsts, NbrChunk, Soa, BOUNDARY_PRESSURE_FACTOR, LANES, R4, V3,
-    };
-    use crate::kernel::R_EPS;
-
-    /// True if this CPU runs the AVX2 build (`ADAPTIVE_SPH_SIMD=0` forbids it).
-    pub(super) fn detect() -> bool {
-        if std::env::var("ADAPTIVE_SPH_SIMD").is_ok_and(|v| v == "0") {
-            return false;
-        }
-        #[cfg(target_arch = "x86_64")]
-        {
-            std::is_x86_feature_detected!("avx2")
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            false
-        }
-    }
-
-    #[inline(always)]
-    fn sum(a: [f64; LANES]) -> f64 {
-        (a[0] + a[1]) + (a[2] + a[3])
-    }
-
-    fn check(nc: &NbrChunk, fs: &Soa, bs: &Soa) {
-        // Every list index is below the bounds recorded at the build, so the
-        // unchecked loads below stay in bounds.
-        assert!(nc.f_bound as usize <= fs.len() && nc.b_bound as usize <= bs.len());
-        assert!(nc.start + nc.f_off.len() - 1 <= fs.len());
-    }
-
-    // ----- portable build: LANES partial sums ----------------------------
-
-    /// Σ_j m_j w(r_ij) over one padded list.
-    ///
-    /// # Safety
-    /// Every index in `list` is < `s.len()`.
-    #[inline(always)]
-    unsafe fn kernel_sum(
-        list: &[u32],
-        s: &Soa,
-        k: &KernelConsts,
-        xi: f64,
-        yi: f64,
-        zi: f64,
-    ) -> f64 {
-        let mut acc = [0.0; LANES];
-        for blk in list.chunks_exact(LANES) {
-            for l in 0..LANES {
-                let j = *blk.get_unchecked(l) as usize;
-                let pa = &s.a.get_unchecked(j).0;
-                let dx = xi - pa[0];
-                let dy = yi - pa[1];
-                let dz = zi - pa[2];
-                let r = (dx * dx + dy * dy + dz * dz).sqrt();
-                let q = (1.0 - r * k.inv_h).max(0.0);
-                acc[l] += pa[3] * (k.wc * q * q * q);
-            }
-        }
-        sum(acc)
-    }
-
-    /// # Safety
-    /// List indices are < `fs.len()` (fluid) and < `bs.len()` (boundary).
-    unsafe fn density_scalar(
-        nc: &NbrChunk,
-        fs: &Soa,
-        bs: &Soa,
-        k: &KernelConsts,
-        w0: f64,
-        rho_c: &mut [f64],
-    ) {
-        for li in 0..rho_c.len() {
-            let i = nc.start + li;
-            let [xi, yi, zi, mi] = fs.a[i].0;
-            let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
-            let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
-            let mut rho = mi * w0 + kernel_sum(fl, fs, k, xi, yi, zi);
-            if !bl.is_empty() {
-                rho += kernel_sum(bl, bs, k, xi, yi, zi);
-            }
-            rho_c[li] = rho;
-        }
-    }
-
-    /// # Safety
-    /// As `density_scalar`.
-    unsafe fn force_scalar<const VISC: bool, const XS: bool, const BF: bool>(
-        nc: &NbrChunk,
-        fs: &Soa,
-        bs: &Soa,
-        c: &ForceConsts,
-        a_c: &mut [V3],
-        x_c: &mut [V3],
-    ) {
-        let k = &c.k;
-        for li in 0..a_c.len() {
-            let i = nc.start + li;
-            let [xi, yi, zi, _] = fs.a[i].0;
-            let [vxi, vyi, vzi, pri] = fs.b[i].0;
-            let ri = fs.rho[i];
-            let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
-            let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
-            let (mut ax, mut ay, mut az) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-            let (mut ux, mut uy, mut uz) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-            for blk in fl.chunks_exact(LANES) {
-                for l in 0..LANES {
-                    let j = *blk.get_unchecked(l) as usize;
-                    let pa = &fs.a.get_unchecked(j).0;
-                    let pb = &fs.b.get_unchecked(j).0;
-                    let dx = xi - pa[0];
-                    let dy = yi - pa[1];
-                    let dz = zi - pa[2];
-                    let r2 = dx * dx + dy * dy + dz * dz;
-                    let r = r2.sqrt();
-                    let q = (1.0 - r * k.inv_h).max(0.0);
-                    // dw/dr / r (zero for coincident particles)
-                    let gs = if r > R_EPS { k.dwc * q * q / r } else { 0.0 };
-                    let rj = *fs.rho.get_unchecked(j);
-                    let mj = pa[3];
-                    let mut coef = pri + pb[3];
-                    let vx = vxi - pb[0];
-                    let vy = vyi - pb[1];
-                    let vz = vzi - pb[2];
-                    if VISC {
-                        // −ν·min(v·d, 0)/(r² + η²) with ν = 2αhc/(ρi + ρj), one division
-                        let vr = vx * dx + vy * dy + vz * dz;
-                        coef += -c.knu * vr.min(0.0) / ((ri + rj) * (r2 + c.eta2));
-                    }
-                    let f = mj * coef;
-                    ax[l] -= dx * gs * f;
-                    ay[l] -= dy * gs * f;
-                    az[l] -= dz * gs * f;
-                    if XS {
-                        let s = c.e2 * mj / (ri + rj) * (k.wc * q * q * q);
-                        ux[l] -= vx * s;
-                        uy[l] -= vy * s;
-                        uz[l] -= vz * s;
-                    }
-                }
-            }
-            let mut a = c.g + V3::new(sum(ax), sum(ay), sum(az));
-            if !bl.is_empty() {
-                let (mut bx, mut by, mut bz) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-                let pbf = BOUNDARY_PRESSURE_FACTOR * pri;
-                let nu = c.knu_b / ri;
-                for blk in bl.chunks_exact(LANES) {
-                    for l in 0..LANES {
-                        let b = *blk.get_unchecked(l) as usize;
-                        let pa = &bs.a.get_unchecked(b).0;
-                        let pb = &bs.b.get_unchecked(b).0;
-                        let dx = xi - pa[0];
-                        let dy = yi - pa[1];
-                        let dz = zi - pa[2];
-                        let r2 = dx * dx + dy * dy + dz * dz;
-                        let r = r2.sqrt();
-                        let q = (1.0 - r * k.inv_h).max(0.0);
-                        let gs = if r > R_EPS { k.dwc * q * q / r } else { 0.0 };
-                        let mut coef = pbf;
-                        if BF {
-                            let vr = (vxi - pb[0]) * dx + (vyi - pb[1]) * dy + (vzi - pb[2]) * dz;
-                            coef += -nu * vr.min(0.0) / (r2 + c.eta2);
-                        }
-                        let f = pa[3] * coef;
-                        bx[l] -= dx * gs * f;
-                        by[l] -= dy * gs * f;
-                        bz[l] -= dz * gs * f;
-                    }
-                }
-                a += V3::new(sum(bx), sum(by), sum(bz));
-            }
-            a_c[li] = a;
-            x_c[li] = V3::new(sum(ux), sum(uy), sum(uz));
-        }
-    }
-
-    // ----- AVX2 build: the same operations, one lane per pair ------------
-
-    #[cfg(target_arch = "x86_64")]
-    mod avx2 {
-        use super::super::{
-            ForceConsts, KernelConsts, NbrChunk, Soa, BOUNDARY_PRESSURE_FACTOR, LANES, R4, V3,
-        };
-        use crate::kernel::R_EPS;
-        use std::arch::x86_64::*;
-
-        /// Lane sum in the portable build's order: (l0 + l1) + (l2 + l3).
-        #[inline(always)]
-        unsafe fn hsum(v: __m256d) -> f64 {
-            let mut a = [0.0; LANES];
-            _mm256_storeu_pd(a.as_mut_ptr(), v);
-            (a[0] + a[1]) + (a[2] + a[3])
-        }
-
-        /// Loads the records of four indices and transposes them into
-        /// (field 0, field 1, field 2, field 3), each with one lane per index.
-        #[inline(always)]
-        unsafe fn load4(recs: *const R4, j: &[u32]) -> [__m256d; 4] {
-            let r0 = _mm256_load_pd(recs.add(*j.get_unchecked(0) as usize) as *const f64);
-            let r1 = _mm256_load_pd(recs.add(*j.get_unchecked(1) as usize) as *const f64);
-            let r2 = _mm256_load_pd(recs.add(*j.get_unchecked(2) as usize) as *const f64);
-            let r3 = _mm256_load_pd(recs.add(*j.get_unchecked(3) as usize) as *const f64);
-            let t0 = _mm256_unpacklo_pd(r0, r1); // x0 x1 z0 z1
-            let t1 = _mm256_unpackhi_pd(r0, r1); // y0 y1 m0 m1
-            let t2 = _mm256_unpacklo_pd(r2, r3);
-            let t3 = _mm256_unpackhi_pd(r2, r3);
-            [
-                _mm256_permute2f128_pd::<0x20>(t0, t2),
-                _mm256_permute2f128_pd::<0x20>(t1, t3),
-                _mm256_permute2f128_pd::<0x31>(t0, t2),
-                _mm256_permute2f128_pd::<0x31>(t1, t3),
-            ]
-        }
-
-        /// `scan_run` with the identity map, four candidates at a time; the
-        /// same distance arithmetic, so the same lists.
-        ///
-        /// # Safety
-        /// AVX2 present; `run.end <= rec.len()`.
-        #[target_feature(enable = "avx2")]
-        pub(in super::super) unsafe fn scan_identity(
-            rec: &[R4],
-            run: std::ops::Range<usize>,
-            q: [f64; 3],
-            r2: f64,
-            skip: usize,
-            out: &mut Vec<u32>,
-        ) {
-            out.reserve(run.len());
-            let base = out.len();
-            let dst = out.as_mut_ptr().add(base);
-            let mut k = 0usize;
-            let (qx, qy, qz) = (
-                _mm256_set1_pd(q[0]),
-                _mm256_set1_pd(q[1]),
-                _mm256_set1_pd(q[2]),
-            );
-            let r2v = _mm256_set1_pd(r2);
-            let mut s = run.start;
-            let ptr = rec.as_ptr();
-            while s + LANES <= run.end {
-                let r0 = _mm256_load_pd(ptr.add(s) as *const f64);
-                let r1 = _mm256_load_pd(ptr.add(s + 1) as *const f64);
-                let r2_ = _mm256_load_pd(ptr.add(s + 2) as *const f64);
-                let r3 = _mm256_load_pd(ptr.add(s + 3) as *const f64);
-                let t0 = _mm256_unpacklo_pd(r0, r1);
-                let t1 = _mm256_unpackhi_pd(r0, r1);
-                let t2 = _mm256_unpacklo_pd(r2_, r3);
-                let t3 = _mm256_unpackhi_pd(r2_, r3);
-                let x = _mm256_permute2f128_pd::<0x20>(t0, t2);
-                let y = _mm256_permute2f128_pd::<0x20>(t1, t3);
-                let z = _mm256_permute2f128_pd::<0x31>(t0, t2);
-                let dx = _mm256_sub_pd(qx, x);
-                let dy = _mm256_sub_pd(qy, y);
-                let dz = _mm256_sub_pd(qz, z);
-                let d2 = _mm256_add_pd(
-                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                    _mm256_mul_pd(dz, dz),
-                );
-                let mut m = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d2, r2v)) as u32;
-                if skip >= s && skip < s + LANES {
-                    m &= !(1u32 << (skip - s));
-                }
-                for l in 0..LANES {
-                    *dst.add(k) = (s + l) as u32;
-                    k += ((m >> l) & 1) as usize;
-                }
-                s += LANES;
-            }
-            out.set_len(base + k);
-            super::super::scan_run(rec, s..run.end, None, q, r2, skip, out);
-        }
-
-        #[inline(always)]
-        unsafe fn gather(v: *const f64, j: &[u32]) -> __m256d {
-            let idx = _mm_loadu_si128(j.as_ptr() as *const __m128i);
-            _mm256_i32gather_pd::<8>(v, idx)
-        }
-
-        #[inline(always)]
-        unsafe fn kernel_sum(
-            list: &[u32],
-            s: &Soa,
-            k: &KernelConsts,
-            xi: __m256d,
-            yi: __m256d,
-            zi: __m256d,
-        ) -> f64 {
-            let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
-            let (inv_h, wc) = (_mm256_set1_pd(k.inv_h), _mm256_set1_pd(k.wc));
-            let mut acc = zero;
-            for blk in list.chunks_exact(LANES) {
-                let [x, y, z, m] = load4(s.a.as_ptr(), blk);
-                let dx = _mm256_sub_pd(xi, x);
-                let dy = _mm256_sub_pd(yi, y);
-                let dz = _mm256_sub_pd(zi, z);
-                let r2 = _mm256_add_pd(
-                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                    _mm256_mul_pd(dz, dz),
-                );
-                let r = _mm256_sqrt_pd(r2);
-                let q = _mm256_max_pd(_mm256_sub_pd(one, _mm256_mul_pd(r, inv_h)), zero);
-                let w = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(wc, q), q), q);
-                acc = _mm256_add_pd(acc, _mm256_mul_pd(m, w));
-            }
-            hsum(acc)
-        }
-
-        /// # Safety
-        /// AVX2 present; list indices in bounds (see `check`).
-        #[target_feature(enable = "avx2")]
-        pub(in super::super) unsafe fn density(
-            nc: &NbrChunk,
-            fs: &Soa,
-            bs: &Soa,
-            k: &KernelConsts,
-            w0: f64,
-            rho_c: &mut [f64],
-        ) {
-            for li in 0..rho_c.len() {
-                let i = nc.start + li;
-                let [xi, yi, zi, mi] = fs.a[i].0;
-                let (x, y, z) = (_mm256_set1_pd(xi), _mm256_set1_pd(yi), _mm256_set1_pd(zi));
-                let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
-                let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
-                let mut rho = mi * w0 + kernel_sum(fl, fs, k, x, y, z);
-                if !bl.is_empty() {
-                    rho += kernel_sum(bl, bs, k, x, y, z);
-                }
-                rho_c[li] = rho;
-            }
-        }
-
-        /// # Safety
-        /// AVX2 present; list indices in bounds (see `check`).
-        #[target_feature(enable = "avx2")]
-        pub(in super::super) unsafe fn force<const VISC: bool, const XS: bool, const BF: bool>(
-            nc: &NbrChunk,
-            fs: &Soa,
-            bs: &Soa,
-            c: &ForceConsts,
-            a_c: &mut [V3],
-            x_c: &mut [V3],
-        ) {
-            let k = &c.k;
-            let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
-            let (inv_h, wc, dwc) = (
-                _mm256_set1_pd(k.inv_h),
-                _mm256_set1_pd(k.wc),
-                _mm256_set1_pd(k.dwc),
-            );
-            let reps = _mm256_set1_pd(R_EPS);
-            let (knu, eta2, e2) = (
-                _mm256_set1_pd(c.knu),
-                _mm256_set1_pd(c.eta2),
-                _mm256_set1_pd(c.e2),
-            );
-            let sign = _mm256_set1_pd(-0.0);
-            for li in 0..a_c.len() {
-                let i = nc.start + li;
-                let [xi, yi, zi, _] = fs.a[i].0;
-                let [vxi, vyi, vzi, pri] = fs.b[i].0;
-                let ri = fs.rho[i];
-                let (xiv, yiv, ziv) = (_mm256_set1_pd(xi), _mm256_set1_pd(yi), _mm256_set1_pd(zi));
-                let (vxiv, vyiv, vziv) = (
-                    _mm256_set1_pd(vxi),
-                    _mm256_set1_pd(vyi),
-                    _mm256_set1_pd(vzi),
-                );
-                let (riv, priv_) = (_mm256_set1_pd(ri), _mm256_set1_pd(pri));
-                let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
-                let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
-                let (mut ax, mut ay, mut az) = (zero, zero, zero);
-                let (mut ux, mut uy, mut uz) = (zero, zero, zero);
-                for blk in fl.chunks_exact(LANES) {
-                    let [x, y, z, mj] = load4(fs.a.as_ptr(), blk);
-                    let [vx, vy, vz, ptj] = load4(fs.b.as_ptr(), blk);
-                    let dx = _mm256_sub_pd(xiv, x);
-                    let dy = _mm256_sub_pd(yiv, y);
-                    let dz = _mm256_sub_pd(ziv, z);
-                    let r2 = _mm256_add_pd(
-                        _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                        _mm256_mul_pd(dz, dz),
-                    );
-                    let r = _mm256_sqrt_pd(r2);
-                    let q = _mm256_max_pd(_mm256_sub_pd(one, _mm256_mul_pd(r, inv_h)), zero);
-                    let gs = _mm256_div_pd(_mm256_mul_pd(_mm256_mul_pd(dwc, q), q), r);
-                    let gs = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(r, reps), gs);
-                    let mut coef = _mm256_add_pd(priv_, ptj);
-                    let vx = _mm256_sub_pd(vxiv, vx);
-                    let vy = _mm256_sub_pd(vyiv, vy);
-                    let vz = _mm256_sub_pd(vziv, vz);
-                    let mut rirj = zero;
-                    if VISC || XS {
-                        rirj = _mm256_add_pd(riv, gather(fs.rho.as_ptr(), blk));
-                    }
-                    if VISC {
-                        let vr = _mm256_add_pd(
-                            _mm256_add_pd(_mm256_mul_pd(vx, dx), _mm256_mul_pd(vy, dy)),
-                            _mm256_mul_pd(vz, dz),
-                        );
-                        let den = _mm256_mul_pd(rirj, _mm256_add_pd(r2, eta2));
-                        let t = _mm256_div_pd(
-                            _mm256_mul_pd(_mm256_xor_pd(knu, sign), _mm256_min_pd(vr, zero)),
-                            den,
-                        );
-                        coef = _mm256_add_pd(coef, t);
-                    }
-                    let f = _mm256_mul_pd(mj, coef);
-                    ax = _mm256_sub_pd(ax, _mm256_mul_pd(_mm256_mul_pd(dx, gs), f));
-                    ay = _mm256_sub_pd(ay, _mm256_mul_pd(_mm256_mul_pd(dy, gs), f));
-                    az = _mm256_sub_pd(az, _mm256_mul_pd(_mm256_mul_pd(dz, gs), f));
-                    if XS {
-                        let w = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(wc, q), q), q);
-                        let s = _mm256_mul_pd(_mm256_div_pd(_mm256_mul_pd(e2, mj), rirj), w);
-                        ux = _mm256_sub_pd(ux, _mm256_mul_pd(vx, s));
-                        uy = _mm256_sub_pd(uy, _mm256_mul_pd(vy, s));
-                        uz = _mm256_sub_pd(uz, _mm256_mul_pd(vz, s));
-                    }
-                }
-                let mut a = c.g + V3::new(hsum(ax), hsum(ay), hsum(az));
-                if !bl.is_empty() {
-                    let (mut bx, mut by, mut bz) = (zero, zero, zero);
-                    let pbf = _mm256_set1_pd(BOUNDARY_PRESSURE_FACTOR * pri);
-                    let nu = _mm256_set1_pd(c.knu_b / ri);
-                    for blk in bl.chunks_exact(LANES) {
-                        let [x, y, z, psi] = load4(bs.a.as_ptr(), blk);
-                        let dx = _mm256_sub_pd(xiv, x);
-                        let dy = _mm256_sub_pd(yiv, y);
-                        let dz = _mm256_sub_pd(ziv, z);
-                        let r2 = _mm256_add_pd(
-                            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                            _mm256_mul_pd(dz, dz),
-                        );
-                        let r = _mm256_sqrt_pd(r2);
-                        let q = _mm256_max_pd(_mm256_sub_pd(one, _mm256_mul_pd(r, inv_h)), zero);
-                        let gs = _mm256_div_pd(_mm256_mul_pd(_mm256_mul_pd(dwc, q), q), r);
-                        let gs = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(r, reps), gs);
-                        let mut coef = pbf;
-                        if BF {
-                            let [bvx, bvy, bvz, _] = load4(bs.b.as_ptr(), blk);
-                            let vr = _mm256_add_pd(
-                                _mm256_add_pd(
-                                    _mm256_mul_pd(_mm256_sub_pd(vxiv, bvx), dx),
-                                    _mm256_mul_pd(_mm256_sub_pd(vyiv, bvy), dy),
-                                ),
-                                _mm256_mul_pd(_mm256_sub_pd(vziv, bvz), dz),
-                            );
-                            let t = _mm256_div_pd(
-                                _mm256_mul_pd(_mm256_xor_pd(nu, sign), _mm256_min_pd(vr, zero)),
-                                _mm256_add_pd(r2, eta2),
-                            );
-                            coef = _mm256_add_pd(coef, t);
-                        }
-                        let f = _mm256_mul_pd(psi, coef);
-                        bx = _mm256_sub_pd(bx, _mm256_mul_pd(_mm256_mul_pd(dx, gs), f));
-                        by = _mm256_sub_pd(by, _mm256_mul_pd(_mm256_mul_pd(dy, gs), f));
-                        bz = _mm256_sub_pd(bz, _mm256_mul_pd(_mm256_mul_pd(dz, gs), f));
-                    }
-                    a += V3::new(hsum(bx), hsum(by), hsum(bz));
-                }
-                a_c[li] = a;
-                x_c[li] = V3::new(hsum(ux), hsum(uy), hsum(uz));
-            }
-        }
-    }
-
-    /// `scan_run` over slots that are indices (the fluid in cell order).
-    pub(super) fn scan_identity(
-        simd: bool,
-        rec: &[R4],
-        run: std::ops::Range<usize>,
-        q: [f64; 3],
-        r2: f64,
-        skip: usize,
-        out: &mut Vec<u32>,
-    ) {
-        assert!(run.end <= rec.len());
-        #[cfg(target_arch = "x86_64")]
-        if simd {
-            // SAFETY: AVX2 detected at run time; run within rec (checked).
-            return unsafe { avx2::scan_identity(rec, run, q, r2, skip, out) };
-        }
-        let _ = simd;
-        super::scan_run(rec, run, None, q, r2, skip, out)
-    }
-
-    /// Summed density of one chunk (before the floor and the EOS).
-    pub(super) fn density_chunk(
-        simd: bool,
-        nc: &NbrChunk,
-        fs: &Soa,
-        bs: &Soa,
-        k: &KernelConsts,
-        w0: f64,
-        rho_c: &mut [f64],
-    ) {
-        check(nc, fs, bs);
-        #[cfg(target_arch = "x86_64")]
-        if simd {
-            // SAFETY: AVX2 was detected at run time; indices checked above.
-            return unsafe { avx2::density(nc, fs, bs, k, w0, rho_c) };
-        }
-        let _ = simd;
-        // SAFETY: indices checked above.
-        unsafe { density_scalar(nc, fs, bs, k, w0, rho_c) }
-    }
-
-    fn force_one<const VISC: bool, const XS: bool, const BF: bool>(
-        simd: bool,
-        nc: &NbrChunk,
-        fs: &Soa,
-        bs: &Soa,
-        c: &ForceConsts,
-        a_c: &mut [V3],
-        x_c: &mut [V3],
-    ) {
-        check(nc, fs, bs);
-        #[cfg(target_arch = "x86_64")]
-        if simd {
-            // SAFETY: AVX2 was detected at run time; indices checked above.
-            return unsafe { avx2::force::<VISC, XS, BF>(nc, fs, bs, c, a_c, x_c) };
-        }
-        let _ = simd;
-        // SAFETY: indices checked above.
-        unsafe { force_scalar::<VISC, XS, BF>(nc, fs, bs, c, a_c, x_c) }
-    }
-
-    /// Accelerations (without the compensation terms) and the XSPH
-    /// correction of one chunk.
-    pub(super) fn force_chunk(
-        simd: bool,
-        nc: &NbrChunk,
-        fs: &Soa,
-        bs: &Soa,
-        c: &ForceConsts,
-        a_c: &mut [V3],
-        x_c: &mut [V3],
-    ) {
-        match (c.alpha > 0.0, c.eps_xsph > 0.0, c.alpha_b > 0.0) {
-            (false, false, false) => {
-                force_one::<false, false, false>(simd, nc, fs, bs, c, a_c, x_c)
-            }
-            (false, false, true) => force_one::<false, false, true>(simd, nc, fs, bs, c, a_c, x_c),
-            (false, true, false) => force_one::<false, true, false>(simd, nc, fs, bs, c, a_c, x_c),
-            (false, true, true) => force_one::<false, true, true>(simd, nc, fs, bs, c, a_c, x_c),
-            (true, false, false) => force_one::<true, false, false>(simd, nc, fs, bs, c, a_c, x_c),
-            (true, false, true) => force_one::<true, false, true>(simd, nc, fs, bs, c, a_c, x_c),
-            (true, true, false) => force_one::<true, true, false>(simd, nc, fs, bs, c, a_c, x_c),
-            (true, true, true) => force_one::<true, true, true>(simd, nc, fs, bs, c, a_c, x_c),
-        }
-    }
-}
+mod lanes;
+pub use lanes::Isa;
 
 /// Hooks for tests that must put the solver in states no valid input
 /// produces (a non-finite velocity, to exercise the quarantine).
 #[doc(hidden)]
 pub mod testing {
-    use super::Solver;
+    use super::{Isa, Solver};
+
+    /// Runs the pair loops on build `isa` from now on (it must be one of
+    /// `Isa::available()`).
+    pub fn set_isa(s: &mut Solver, isa: Isa) {
+        assert!(Isa::available().contains(&isa), "{isa:?} not on this CPU");
+        s.isa = isa;
+    }
 
     /// Sets every component of particle `i`'s velocity to `v`.
     pub fn poison_velocity(s: &mut Solver, i: usize, v: f64) {

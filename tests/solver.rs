@@ -53,6 +53,43 @@ fn serial_and_parallel_identical() {
     assert_eq!(state_bits(&s1), state_bits(&s2));
 }
 
+/// The portable, AVX2 and AVX-512 builds of the pair loops give the same
+/// bits (tolerance zero: they perform the same IEEE operations in the same
+/// order, src/solver/lanes.rs), with every force term on: artificial
+/// viscosity, XSPH, boundary friction, walls and a moving tool.
+#[test]
+fn simd_builds_bitwise_identical() {
+    use adaptive_sph::solver::{testing, Isa};
+    let variants = [
+        "solver: {boundary_friction: 0.2}\ntools:\n  - {name: t, shape: {type: sphere, radius: 0.06}, position: [0.3, 0.2, 0.45]}\n",
+        "solver: {viscosity_model: xsph, viscosity: 0.3}\n",
+    ];
+    for v in variants {
+        let sc = scene(v);
+        let mut bits = Vec::new();
+        for isa in Isa::available() {
+            let mut s = Solver::new(&sc).unwrap();
+            testing::set_isa(&mut s, isa);
+            if s.tools().len() == 1 {
+                let target = Isometry3::from_parts(
+                    Translation3::new(0.2, 0.2, 0.2),
+                    UnitQuaternion::identity(),
+                );
+                s.set_tool_target(0, target).unwrap();
+            }
+            let s = run(s, 60);
+            bits.push((isa, state_bits(&s)));
+        }
+        for (isa, b) in &bits[1..] {
+            assert!(
+                b == &bits[0].1,
+                "{isa:?} differs from {:?} for {v}",
+                bits[0].0
+            );
+        }
+    }
+}
+
 /// dt over the CFL bound: sub-steps are taken (CFL number per sub-step ≤ cfl_max).
 #[test]
 fn cfl_violation_substeps() {

@@ -1,0 +1,893 @@
+//! The pair loops (list build, density, forces) over padded neighbour
+//! lists, LANES = 8 pairs at a time with one partial sum per lane, added in
+//! a fixed order at the end.
+//!
+//! The loops are written once, generic over [`Lanes`], and compiled three
+//! times: portable (`[f64; 8]`), AVX2 (two 4-wide registers) and AVX-512
+//! (one 8-wide register); the widest the CPU has is chosen at run time.
+//! Every build performs the same IEEE operations in the same order with the
+//! same lane assignment (no FMA contraction, no approximate instructions),
+//! so all three give the same bits.
+//! `sqrt` and division are IEEE operations, exactly rounded, so they too
+//! agree. (Replacing them by Newton iterations from an f32 or a bit-pattern
+//! guess measured 25–30 % slower: docs/performance.md.)
+
+use super::{ForceConsts, KernelConsts, NbrChunk, Soa, BOUNDARY_PRESSURE_FACTOR, R4, V3};
+use crate::kernel::R_EPS;
+
+/// Pairs per block; lists are padded to a multiple of it.
+pub(super) const LANES: usize = 8;
+
+/// Which build of the loops runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// Portable code (any CPU).
+    Portable,
+    /// x86-64 AVX2.
+    Avx2,
+    /// x86-64 AVX-512 (F).
+    Avx512,
+}
+
+impl Isa {
+    /// The widest build this CPU runs. `ADAPTIVE_SPH_SIMD` = `0` or
+    /// `portable` forbids SIMD, `avx2` caps it at AVX2.
+    pub fn detect() -> Isa {
+        let cap = std::env::var("ADAPTIVE_SPH_SIMD").unwrap_or_default();
+        let best = Isa::best();
+        match cap.as_str() {
+            "0" | "portable" => Isa::Portable,
+            "avx2" if best == Isa::Avx512 => Isa::Avx2,
+            _ => best,
+        }
+    }
+
+    /// The widest build this CPU supports.
+    pub fn best() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Portable
+    }
+
+    /// Every build this CPU can run (for tests comparing them).
+    pub fn available() -> Vec<Isa> {
+        let best = Isa::best();
+        [Isa::Portable, Isa::Avx2, Isa::Avx512]
+            .into_iter()
+            .filter(|&i| i as u8 <= best as u8)
+            .collect()
+    }
+}
+
+/// Eight f64 lanes. Every method is one IEEE operation per lane (or a data
+/// movement), so all implementations agree bitwise.
+///
+/// # Safety
+/// Implementations may use CPU features: call them only from code compiled
+/// for (and running on) a CPU that has them.
+pub(super) unsafe trait Lanes: Copy {
+    unsafe fn splat(x: f64) -> Self;
+    unsafe fn add(self, o: Self) -> Self;
+    unsafe fn sub(self, o: Self) -> Self;
+    unsafe fn mul(self, o: Self) -> Self;
+    unsafe fn max(self, o: Self) -> Self;
+    unsafe fn min(self, o: Self) -> Self;
+    unsafe fn div(self, o: Self) -> Self;
+    unsafe fn sqrt(self) -> Self;
+    /// `self` where `a > b`, else +0.
+    unsafe fn keep_gt(self, a: Self, b: Self) -> Self;
+    /// Fields (0, 1, 2, 3) of the records at indices `j[0..8]`.
+    unsafe fn load8(recs: *const R4, j: *const u32) -> [Self; 4];
+    /// `v[j[l]]` for each lane.
+    unsafe fn gather(v: *const f64, j: *const u32) -> Self;
+    /// ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)).
+    unsafe fn hsum(self) -> f64;
+}
+
+#[inline(always)]
+unsafe fn zero<T: Lanes>() -> T {
+    T::splat(0.0)
+}
+
+#[inline(always)]
+unsafe fn dist2<T: Lanes>(dx: T, dy: T, dz: T) -> T {
+    dx.mul(dx).add(dy.mul(dy)).add(dz.mul(dz))
+}
+
+/// Σ_j m_j w(r_ij) over one padded list.
+#[inline(always)]
+unsafe fn kernel_sum<T: Lanes>(list: &[u32], s: &Soa, k: &KernelConsts, xi: [T; 3]) -> f64 {
+    let (one, inv_h, wc) = (T::splat(1.0), T::splat(k.inv_h), T::splat(k.wc));
+    let mut acc = zero::<T>();
+    for blk in list.chunks_exact(LANES) {
+        let [x, y, z, m] = T::load8(s.a.as_ptr(), blk.as_ptr());
+        let r2 = dist2(xi[0].sub(x), xi[1].sub(y), xi[2].sub(z));
+        let r = r2.sqrt();
+        let q = one.sub(r.mul(inv_h)).max(zero());
+        acc = acc.add(m.mul(wc.mul(q).mul(q).mul(q)));
+    }
+    acc.hsum()
+}
+
+/// Summed density of one chunk.
+#[inline(always)]
+unsafe fn density<T: Lanes>(
+    nc: &NbrChunk,
+    fs: &Soa,
+    bs: &Soa,
+    k: &KernelConsts,
+    w0: f64,
+    rho_c: &mut [f64],
+) {
+    for (li, rho_out) in rho_c.iter_mut().enumerate() {
+        let i = nc.start + li;
+        let [xi, yi, zi, mi] = fs.a[i].0;
+        let xv = [T::splat(xi), T::splat(yi), T::splat(zi)];
+        let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
+        let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
+        let mut rho = mi * w0 + kernel_sum(fl, fs, k, xv);
+        if !bl.is_empty() {
+            rho += kernel_sum(bl, bs, k, xv);
+        }
+        *rho_out = rho;
+    }
+}
+
+/// Accelerations (without the compensation terms) and XSPH corrections of
+/// one chunk: fluid pressure (eq 4), artificial viscosity (VISC), XSPH (XS),
+/// boundary pressure and boundary friction (BF), gravity.
+#[inline(always)]
+unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool>(
+    nc: &NbrChunk,
+    fs: &Soa,
+    bs: &Soa,
+    c: &ForceConsts,
+    a_c: &mut [V3],
+    x_c: &mut [V3],
+) {
+    let k = &c.k;
+    let (one, inv_h, wc, dwc) = (
+        T::splat(1.0),
+        T::splat(k.inv_h),
+        T::splat(k.wc),
+        T::splat(k.dwc),
+    );
+    let reps2 = T::splat(R_EPS * R_EPS);
+    let (neg_knu, eta2, e2) = (T::splat(-c.knu), T::splat(c.eta2), T::splat(c.e2));
+    for li in 0..a_c.len() {
+        let i = nc.start + li;
+        let [xi, yi, zi, _] = fs.a[i].0;
+        let [vxi, vyi, vzi, pri] = fs.b[i].0;
+        let ri = fs.rho[i];
+        let (xiv, yiv, ziv) = (T::splat(xi), T::splat(yi), T::splat(zi));
+        let (vxiv, vyiv, vziv) = (T::splat(vxi), T::splat(vyi), T::splat(vzi));
+        let (riv, priv_) = (T::splat(ri), T::splat(pri));
+        let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
+        let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
+        let (mut ax, mut ay, mut az) = (zero::<T>(), zero::<T>(), zero::<T>());
+        let (mut ux, mut uy, mut uz) = (zero::<T>(), zero::<T>(), zero::<T>());
+        for blk in fl.chunks_exact(LANES) {
+            let [x, y, z, mj] = T::load8(fs.a.as_ptr(), blk.as_ptr());
+            let [vx, vy, vz, ptj] = T::load8(fs.b.as_ptr(), blk.as_ptr());
+            let (dx, dy, dz) = (xiv.sub(x), yiv.sub(y), ziv.sub(z));
+            let r2 = dist2(dx, dy, dz);
+            let r = r2.sqrt();
+            let q = one.sub(r.mul(inv_h)).max(zero());
+            let dq2 = dwc.mul(q).mul(q);
+            let mut coef = priv_.add(ptj);
+            let (vx, vy, vz) = (vxiv.sub(vx), vyiv.sub(vy), vziv.sub(vz));
+            let mut rirj = zero::<T>();
+            if VISC || XS {
+                rirj = riv.add(T::gather(fs.rho.as_ptr(), blk.as_ptr()));
+            }
+            // gs = dw/dr / r, zero for coincident particles (as is the
+            // viscous term there).
+            let gs;
+            if VISC {
+                // −ν·min(v·d, 0)/(r² + η²), ν = 2αhc/(ρi + ρj). One division
+                // serves both quotients: inv = 1/(r·den).
+                let vr = vx.mul(dx).add(vy.mul(dy)).add(vz.mul(dz));
+                let den = rirj.mul(r2.add(eta2));
+                let inv = one.div(r.mul(den));
+                gs = dq2.mul(den).mul(inv).keep_gt(r2, reps2);
+                let t = neg_knu.mul(vr.min(zero())).mul(r).mul(inv);
+                coef = coef.add(t.keep_gt(r2, reps2));
+            } else {
+                gs = dq2.div(r).keep_gt(r2, reps2);
+            }
+            let f = mj.mul(coef);
+            ax = ax.sub(dx.mul(gs).mul(f));
+            ay = ay.sub(dy.mul(gs).mul(f));
+            az = az.sub(dz.mul(gs).mul(f));
+            if XS {
+                let w = wc.mul(q).mul(q).mul(q);
+                let s = e2.mul(mj).div(rirj).mul(w);
+                ux = ux.sub(vx.mul(s));
+                uy = uy.sub(vy.mul(s));
+                uz = uz.sub(vz.mul(s));
+            }
+        }
+        let mut a = c.g + V3::new(ax.hsum(), ay.hsum(), az.hsum());
+        if !bl.is_empty() {
+            let (mut bx, mut by, mut bz) = (zero::<T>(), zero::<T>(), zero::<T>());
+            let pbf = T::splat(BOUNDARY_PRESSURE_FACTOR * pri);
+            let neg_nu = T::splat(-(c.knu_b / ri));
+            for blk in bl.chunks_exact(LANES) {
+                let [x, y, z, psi] = T::load8(bs.a.as_ptr(), blk.as_ptr());
+                let (dx, dy, dz) = (xiv.sub(x), yiv.sub(y), ziv.sub(z));
+                let r2 = dist2(dx, dy, dz);
+                let r = r2.sqrt();
+                let q = one.sub(r.mul(inv_h)).max(zero());
+                let gs = dwc.mul(q).mul(q).div(r).keep_gt(r2, reps2);
+                let mut coef = pbf;
+                if BF {
+                    let [bvx, bvy, bvz, _] = T::load8(bs.b.as_ptr(), blk.as_ptr());
+                    let vr = vxiv
+                        .sub(bvx)
+                        .mul(dx)
+                        .add(vyiv.sub(bvy).mul(dy))
+                        .add(vziv.sub(bvz).mul(dz));
+                    coef = coef.add(neg_nu.mul(vr.min(zero())).div(r2.add(eta2)));
+                }
+                let f = psi.mul(coef);
+                bx = bx.sub(dx.mul(gs).mul(f));
+                by = by.sub(dy.mul(gs).mul(f));
+                bz = bz.sub(dz.mul(gs).mul(f));
+            }
+            a += V3::new(bx.hsum(), by.hsum(), bz.hsum());
+        }
+        a_c[li] = a;
+        x_c[li] = V3::new(ux.hsum(), uy.hsum(), uz.hsum());
+    }
+}
+
+// ----- portable build --------------------------------------------------
+
+#[derive(Clone, Copy)]
+struct P8([f64; LANES]);
+
+impl P8 {
+    #[inline(always)]
+    fn map2(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        let mut r = [0.0; LANES];
+        for l in 0..LANES {
+            r[l] = f(self.0[l], o.0[l]);
+        }
+        P8(r)
+    }
+}
+
+// SAFETY: plain f64 arithmetic, no CPU features.
+unsafe impl Lanes for P8 {
+    #[inline(always)]
+    unsafe fn splat(x: f64) -> Self {
+        P8([x; LANES])
+    }
+    #[inline(always)]
+    unsafe fn add(self, o: Self) -> Self {
+        self.map2(o, |a, b| a + b)
+    }
+    #[inline(always)]
+    unsafe fn sub(self, o: Self) -> Self {
+        self.map2(o, |a, b| a - b)
+    }
+    #[inline(always)]
+    unsafe fn mul(self, o: Self) -> Self {
+        self.map2(o, |a, b| a * b)
+    }
+    #[inline(always)]
+    unsafe fn div(self, o: Self) -> Self {
+        self.map2(o, |a, b| a / b)
+    }
+    #[inline(always)]
+    unsafe fn sqrt(self) -> Self {
+        self.map2(self, |a, _| a.sqrt())
+    }
+    // max/min as the SIMD instructions compute them: the second operand
+    // when the comparison is false (so NaN handling matches too).
+    #[inline(always)]
+    unsafe fn max(self, o: Self) -> Self {
+        self.map2(o, |a, b| if a > b { a } else { b })
+    }
+    #[inline(always)]
+    unsafe fn min(self, o: Self) -> Self {
+        self.map2(o, |a, b| if a < b { a } else { b })
+    }
+    #[inline(always)]
+    unsafe fn keep_gt(self, a: Self, b: Self) -> Self {
+        let mut r = [0.0; LANES];
+        for l in 0..LANES {
+            r[l] = if a.0[l] > b.0[l] { self.0[l] } else { 0.0 };
+        }
+        P8(r)
+    }
+    #[inline(always)]
+    unsafe fn load8(recs: *const R4, j: *const u32) -> [Self; 4] {
+        let mut f = [[0.0; LANES]; 4];
+        for l in 0..LANES {
+            let r = &(*recs.add(*j.add(l) as usize)).0;
+            for (c, fc) in f.iter_mut().enumerate() {
+                fc[l] = r[c];
+            }
+        }
+        [P8(f[0]), P8(f[1]), P8(f[2]), P8(f[3])]
+    }
+    #[inline(always)]
+    unsafe fn gather(v: *const f64, j: *const u32) -> Self {
+        let mut r = [0.0; LANES];
+        for (l, rl) in r.iter_mut().enumerate() {
+            *rl = *v.add(*j.add(l) as usize);
+        }
+        P8(r)
+    }
+    #[inline(always)]
+    unsafe fn hsum(self) -> f64 {
+        let a = self.0;
+        ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))
+    }
+}
+
+// ----- AVX2 build: two 4-wide registers ---------------------------------
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{Lanes, LANES, R4};
+    use std::arch::x86_64::*;
+
+    #[derive(Clone, Copy)]
+    pub(super) struct A2([__m256d; 2]);
+
+    #[inline(always)]
+    unsafe fn both(a: A2, b: A2, f: impl Fn(__m256d, __m256d) -> __m256d) -> A2 {
+        A2([f(a.0[0], b.0[0]), f(a.0[1], b.0[1])])
+    }
+
+    /// Records at four pointers, transposed into (field 0, 1, 2, 3).
+    #[inline(always)]
+    pub(super) unsafe fn transpose4(p: [*const f64; 4]) -> [__m256d; 4] {
+        let r0 = _mm256_load_pd(p[0]);
+        let r1 = _mm256_load_pd(p[1]);
+        let r2 = _mm256_load_pd(p[2]);
+        let r3 = _mm256_load_pd(p[3]);
+        let t0 = _mm256_unpacklo_pd(r0, r1); // x0 x1 z0 z1
+        let t1 = _mm256_unpackhi_pd(r0, r1); // y0 y1 m0 m1
+        let t2 = _mm256_unpacklo_pd(r2, r3);
+        let t3 = _mm256_unpackhi_pd(r2, r3);
+        [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ]
+    }
+
+    #[inline(always)]
+    unsafe fn rec(recs: *const R4, j: *const u32, l: usize) -> *const f64 {
+        recs.add(*j.add(l) as usize) as *const f64
+    }
+
+    #[inline(always)]
+    unsafe fn hsum4(v: __m256d) -> f64 {
+        let mut a = [0.0; 4];
+        _mm256_storeu_pd(a.as_mut_ptr(), v);
+        (a[0] + a[1]) + (a[2] + a[3])
+    }
+
+    // SAFETY: used only inside `#[target_feature(enable = "avx2")]`
+    // functions, which run only after AVX2 was detected.
+    unsafe impl Lanes for A2 {
+        #[inline(always)]
+        unsafe fn splat(x: f64) -> Self {
+            let v = _mm256_set1_pd(x);
+            A2([v, v])
+        }
+        #[inline(always)]
+        unsafe fn add(self, o: Self) -> Self {
+            both(self, o, |a, b| _mm256_add_pd(a, b))
+        }
+        #[inline(always)]
+        unsafe fn sub(self, o: Self) -> Self {
+            both(self, o, |a, b| _mm256_sub_pd(a, b))
+        }
+        #[inline(always)]
+        unsafe fn mul(self, o: Self) -> Self {
+            both(self, o, |a, b| _mm256_mul_pd(a, b))
+        }
+        #[inline(always)]
+        unsafe fn max(self, o: Self) -> Self {
+            both(self, o, |a, b| _mm256_max_pd(a, b))
+        }
+        #[inline(always)]
+        unsafe fn min(self, o: Self) -> Self {
+            both(self, o, |a, b| _mm256_min_pd(a, b))
+        }
+        #[inline(always)]
+        unsafe fn div(self, o: Self) -> Self {
+            both(self, o, |a, b| _mm256_div_pd(a, b))
+        }
+        #[inline(always)]
+        unsafe fn sqrt(self) -> Self {
+            A2([_mm256_sqrt_pd(self.0[0]), _mm256_sqrt_pd(self.0[1])])
+        }
+        #[inline(always)]
+        unsafe fn keep_gt(self, a: Self, b: Self) -> Self {
+            let m0 = _mm256_cmp_pd::<_CMP_GT_OQ>(a.0[0], b.0[0]);
+            let m1 = _mm256_cmp_pd::<_CMP_GT_OQ>(a.0[1], b.0[1]);
+            A2([_mm256_and_pd(m0, self.0[0]), _mm256_and_pd(m1, self.0[1])])
+        }
+        #[inline(always)]
+        unsafe fn load8(recs: *const R4, j: *const u32) -> [Self; 4] {
+            let a = transpose4([
+                rec(recs, j, 0),
+                rec(recs, j, 1),
+                rec(recs, j, 2),
+                rec(recs, j, 3),
+            ]);
+            let b = transpose4([
+                rec(recs, j, 4),
+                rec(recs, j, 5),
+                rec(recs, j, 6),
+                rec(recs, j, 7),
+            ]);
+            [
+                A2([a[0], b[0]]),
+                A2([a[1], b[1]]),
+                A2([a[2], b[2]]),
+                A2([a[3], b[3]]),
+            ]
+        }
+        #[inline(always)]
+        unsafe fn gather(v: *const f64, j: *const u32) -> Self {
+            let i0 = _mm_loadu_si128(j as *const __m128i);
+            let i1 = _mm_loadu_si128(j.add(4) as *const __m128i);
+            A2([
+                _mm256_i32gather_pd::<8>(v, i0),
+                _mm256_i32gather_pd::<8>(v, i1),
+            ])
+        }
+        #[inline(always)]
+        unsafe fn hsum(self) -> f64 {
+            debug_assert_eq!(LANES, 8);
+            hsum4(self.0[0]) + hsum4(self.0[1])
+        }
+    }
+}
+
+// ----- AVX-512 build: one 8-wide register -------------------------------
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::{Lanes, R4};
+    use std::arch::x86_64::*;
+
+    #[derive(Clone, Copy)]
+    pub(super) struct A5(__m512d);
+
+    /// Two 4-field records in one register.
+    #[inline(always)]
+    unsafe fn pair(p: *const f64, q: *const f64) -> __m512d {
+        _mm512_insertf64x4::<1>(_mm512_castpd256_pd512(_mm256_load_pd(p)), _mm256_load_pd(q))
+    }
+
+    /// Eight records, transposed into (field 0, 1, 2, 3), lanes in order.
+    #[inline(always)]
+    unsafe fn transpose8(p: [*const f64; 8]) -> [__m512d; 4] {
+        let z0 = pair(p[0], p[1]); // x0 y0 z0 m0 x1 y1 z1 m1
+        let z1 = pair(p[2], p[3]);
+        let z2 = pair(p[4], p[5]);
+        let z3 = pair(p[6], p[7]);
+        let t0 = _mm512_unpacklo_pd(z0, z1); // x0 x2 z0 z2 x1 x3 z1 z3
+        let t1 = _mm512_unpackhi_pd(z0, z1); // y0 y2 m0 m2 y1 y3 m1 m3
+        let t2 = _mm512_unpacklo_pd(z2, z3); // x4 x6 z4 z6 x5 x7 z5 z7
+        let t3 = _mm512_unpackhi_pd(z2, z3);
+        let ia = _mm512_setr_epi64(0, 4, 1, 5, 8, 12, 9, 13);
+        let ib = _mm512_setr_epi64(2, 6, 3, 7, 10, 14, 11, 15);
+        [
+            _mm512_permutex2var_pd(t0, ia, t2),
+            _mm512_permutex2var_pd(t1, ia, t3),
+            _mm512_permutex2var_pd(t0, ib, t2),
+            _mm512_permutex2var_pd(t1, ib, t3),
+        ]
+    }
+
+    #[inline(always)]
+    unsafe fn hsum4(v: __m256d) -> f64 {
+        let mut a = [0.0; 4];
+        _mm256_storeu_pd(a.as_mut_ptr(), v);
+        (a[0] + a[1]) + (a[2] + a[3])
+    }
+
+    // SAFETY: used only inside `#[target_feature(enable = "avx512f")]`
+    // functions, which run only after AVX-512F was detected.
+    unsafe impl Lanes for A5 {
+        #[inline(always)]
+        unsafe fn splat(x: f64) -> Self {
+            A5(_mm512_set1_pd(x))
+        }
+        #[inline(always)]
+        unsafe fn add(self, o: Self) -> Self {
+            A5(_mm512_add_pd(self.0, o.0))
+        }
+        #[inline(always)]
+        unsafe fn sub(self, o: Self) -> Self {
+            A5(_mm512_sub_pd(self.0, o.0))
+        }
+        #[inline(always)]
+        unsafe fn mul(self, o: Self) -> Self {
+            A5(_mm512_mul_pd(self.0, o.0))
+        }
+        #[inline(always)]
+        unsafe fn max(self, o: Self) -> Self {
+            A5(_mm512_max_pd(self.0, o.0))
+        }
+        #[inline(always)]
+        unsafe fn min(self, o: Self) -> Self {
+            A5(_mm512_min_pd(self.0, o.0))
+        }
+        #[inline(always)]
+        unsafe fn div(self, o: Self) -> Self {
+            A5(_mm512_div_pd(self.0, o.0))
+        }
+        #[inline(always)]
+        unsafe fn sqrt(self) -> Self {
+            A5(_mm512_sqrt_pd(self.0))
+        }
+        #[inline(always)]
+        unsafe fn keep_gt(self, a: Self, b: Self) -> Self {
+            let m = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(a.0, b.0);
+            A5(_mm512_maskz_mov_pd(m, self.0))
+        }
+        #[inline(always)]
+        unsafe fn load8(recs: *const R4, j: *const u32) -> [Self; 4] {
+            let p = |l: usize| recs.add(*j.add(l) as usize) as *const f64;
+            let t = transpose8([p(0), p(1), p(2), p(3), p(4), p(5), p(6), p(7)]);
+            [A5(t[0]), A5(t[1]), A5(t[2]), A5(t[3])]
+        }
+        #[inline(always)]
+        unsafe fn gather(v: *const f64, j: *const u32) -> Self {
+            let idx = _mm256_loadu_si256(j as *const __m256i);
+            A5(_mm512_i32gather_pd::<8>(idx, v))
+        }
+        #[inline(always)]
+        unsafe fn hsum(self) -> f64 {
+            let lo = _mm512_castpd512_pd256(self.0);
+            let hi = _mm512_extractf64x4_pd::<1>(self.0);
+            hsum4(lo) + hsum4(hi)
+        }
+    }
+}
+
+// ----- candidate scan in f32 --------------------------------------------
+
+/// Positions rounded to f32, struct of arrays, for the list build's
+/// candidate scan (16 candidates per AVX-512 instruction, 8 per AVX2 one).
+#[derive(Debug, Clone, Default)]
+pub(super) struct Pos32 {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
+}
+
+impl Pos32 {
+    /// Replaces the contents by `pts` in order.
+    pub(super) fn set(&mut self, pts: impl Iterator<Item = V3>) {
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+        for p in pts {
+            self.x.push(p.x as f32);
+            self.y.push(p.y as f32);
+            self.z.push(p.z as f32);
+        }
+    }
+    pub(super) fn len(&self) -> usize {
+        self.x.len().min(self.y.len()).min(self.z.len())
+    }
+    pub(super) fn get(&self, i: usize) -> [f32; 3] {
+        [self.x[i], self.y[i], self.z[i]]
+    }
+}
+
+/// One candidate, in the same f32 operations as every SIMD lane.
+#[inline(always)]
+fn d2_32(q: [f32; 3], x: f32, y: f32, z: f32) -> f32 {
+    let (dx, dy, dz) = (q[0] - x, q[1] - y, q[2] - z);
+    dx * dx + dy * dy + dz * dz
+}
+
+/// What a scan looks for: slots closer than √r2 to q (in f32), but `skip`.
+#[derive(Clone, Copy)]
+struct Query {
+    q: [f32; 3],
+    r2: f32,
+    skip: usize,
+}
+
+/// Scalar scan of `s..end` from `k` on; returns the new count.
+///
+/// # Safety
+/// `end <= p.len()`, and `dst` has room for `end - s` more entries.
+#[inline(always)]
+unsafe fn scan32_tail(
+    p: &Pos32,
+    mut s: usize,
+    end: usize,
+    q: Query,
+    dst: *mut u32,
+    mut k: usize,
+) -> usize {
+    while s < end {
+        let d2 = d2_32(
+            q.q,
+            *p.x.get_unchecked(s),
+            *p.y.get_unchecked(s),
+            *p.z.get_unchecked(s),
+        );
+        *dst.add(k) = s as u32;
+        k += (d2 < q.r2 && s != q.skip) as usize;
+        s += 1;
+    }
+    k
+}
+
+#[cfg(target_arch = "x86_64")]
+mod scan_simd {
+    use super::{scan32_tail, Pos32, Query};
+    use std::arch::x86_64::*;
+
+    /// # Safety
+    /// AVX2 present; every run within `p`; `dst` has room for the runs'
+    /// total length.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn avx2(
+        p: &Pos32,
+        runs: &[(usize, usize)],
+        qq: Query,
+        dst: *mut u32,
+    ) -> usize {
+        let Query { q, r2, skip } = qq;
+        let (qx, qy, qz) = (
+            _mm256_set1_ps(q[0]),
+            _mm256_set1_ps(q[1]),
+            _mm256_set1_ps(q[2]),
+        );
+        let r2v = _mm256_set1_ps(r2);
+        let mut k = 0usize;
+        for &(start, end) in runs {
+            let mut s = start;
+            while s + 8 <= end {
+                let dx = _mm256_sub_ps(qx, _mm256_loadu_ps(p.x.as_ptr().add(s)));
+                let dy = _mm256_sub_ps(qy, _mm256_loadu_ps(p.y.as_ptr().add(s)));
+                let dz = _mm256_sub_ps(qz, _mm256_loadu_ps(p.z.as_ptr().add(s)));
+                let d2 = _mm256_add_ps(
+                    _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                    _mm256_mul_ps(dz, dz),
+                );
+                let mut m = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d2, r2v)) as u32;
+                if skip.wrapping_sub(s) < 8 {
+                    m &= !(1u32 << (skip - s));
+                }
+                for l in 0..8 {
+                    *dst.add(k) = (s + l) as u32;
+                    k += ((m >> l) & 1) as usize;
+                }
+                s += 8;
+            }
+            k = scan32_tail(p, s, end, qq, dst, k);
+        }
+        k
+    }
+
+    /// # Safety
+    /// AVX-512F present; every run within `p`; `dst` has room for the
+    /// runs' total length + 16.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn avx512(
+        p: &Pos32,
+        runs: &[(usize, usize)],
+        qq: Query,
+        dst: *mut u32,
+    ) -> usize {
+        let Query { q, r2, skip } = qq;
+        let (qx, qy, qz) = (
+            _mm512_set1_ps(q[0]),
+            _mm512_set1_ps(q[1]),
+            _mm512_set1_ps(q[2]),
+        );
+        let r2v = _mm512_set1_ps(r2);
+        let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        let mut k = 0usize;
+        for &(start, end) in runs {
+            let mut s = start;
+            while s < end {
+                // The last block of a run loads only its live lanes.
+                let live: u16 = if end - s >= 16 {
+                    0xFFFF
+                } else {
+                    (1u16 << (end - s)) - 1
+                };
+                let ld = |v: &[f32]| _mm512_maskz_loadu_ps(live, v.as_ptr().add(s));
+                let dx = _mm512_sub_ps(qx, ld(&p.x));
+                let dy = _mm512_sub_ps(qy, ld(&p.y));
+                let dz = _mm512_sub_ps(qz, ld(&p.z));
+                let d2 = _mm512_add_ps(
+                    _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
+                    _mm512_mul_ps(dz, dz),
+                );
+                let mut m = _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(live, d2, r2v);
+                if skip.wrapping_sub(s) < 16 {
+                    m &= !(1u16 << (skip - s));
+                }
+                let idx = _mm512_add_epi32(_mm512_set1_epi32(s as i32), iota);
+                _mm512_storeu_si512(dst.add(k) as *mut _, _mm512_maskz_compress_epi32(m, idx));
+                k += m.count_ones() as usize;
+                s += 16;
+            }
+        }
+        k
+    }
+}
+
+/// Appends to `out`, in order, the indices s in the `runs` (half-open
+/// ranges of slots) with |q − p_s|² < r2 in f32 arithmetic, except `skip`.
+/// Every build computes each candidate with the same f32 operations, so
+/// the lists are the same on every build.
+pub(super) fn scan32(
+    isa: Isa,
+    p: &Pos32,
+    runs: &[(usize, usize)],
+    q: [f32; 3],
+    r2: f32,
+    skip: usize,
+    out: &mut Vec<u32>,
+) {
+    let mut total = 0;
+    for &(a, b) in runs {
+        assert!(a <= b && b <= p.len());
+        total += b - a;
+    }
+    out.reserve(total + 16);
+    let base = out.len();
+    // SAFETY: room for total + 16 entries reserved; runs within p.
+    unsafe {
+        let dst = out.as_mut_ptr().add(base);
+        let qq = Query { q, r2, skip };
+        let k = match isa {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => scan_simd::avx512(p, runs, qq, dst),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => scan_simd::avx2(p, runs, qq, dst),
+            _ => runs
+                .iter()
+                .fold(0, |k, &(a, b)| scan32_tail(p, a, b, qq, dst, k)),
+        };
+        out.set_len(base + k);
+    }
+}
+
+// ----- dispatch ----------------------------------------------------------
+
+fn check(nc: &NbrChunk, fs: &Soa, bs: &Soa) {
+    // Every list index is below the bounds recorded at the build, so the
+    // unchecked loads stay in bounds.
+    assert!(nc.f_bound as usize <= fs.len() && nc.b_bound as usize <= bs.len());
+    assert!(nc.start + nc.f_off.len() - 1 <= fs.len());
+    assert!(nc.f_idx.len().is_multiple_of(LANES) && nc.b_idx.len().is_multiple_of(LANES));
+}
+
+/// Instantiates a generic loop for each build, behind `#[target_feature]`.
+macro_rules! builds {
+    ($name:ident < $($c:ident),* > ($($a:ident : $t:ty),*) => $body:ident) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2_build<$(const $c: bool),*>($($a: $t),*) {
+            $body::<avx2::A2 $(, $c)*>($($a),*)
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f")]
+        unsafe fn avx512_build<$(const $c: bool),*>($($a: $t),*) {
+            $body::<avx512::A5 $(, $c)*>($($a),*)
+        }
+        /// # Safety
+        /// `isa` runs on this CPU; list indices are in bounds.
+        pub(super) unsafe fn $name<$(const $c: bool),*>(isa: Isa, $($a: $t),*) {
+            match isa {
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx512 => avx512_build::<$($c),*>($($a),*),
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx2 => avx2_build::<$($c),*>($($a),*),
+                _ => $body::<P8 $(, $c)*>($($a),*),
+            }
+        }
+    };
+}
+
+mod d {
+    use super::*;
+    builds!(run<>(nc: &NbrChunk, fs: &Soa, bs: &Soa, k: &KernelConsts, w0: f64, rho_c: &mut [f64]) => density);
+}
+
+mod f {
+    use super::*;
+    builds!(run<VISC, XS, BF>(nc: &NbrChunk, fs: &Soa, bs: &Soa, c: &ForceConsts, a_c: &mut [V3], x_c: &mut [V3]) => force);
+}
+
+/// Summed density of one chunk (before the floor and the EOS).
+pub(super) fn density_chunk(
+    isa: Isa,
+    nc: &NbrChunk,
+    fs: &Soa,
+    bs: &Soa,
+    k: &KernelConsts,
+    w0: f64,
+    rho_c: &mut [f64],
+) {
+    check(nc, fs, bs);
+    // SAFETY: `isa` runs on this CPU; indices checked above.
+    unsafe { d::run(isa, nc, fs, bs, k, w0, rho_c) }
+}
+
+/// Accelerations (without the compensation terms) and the XSPH
+/// correction of one chunk.
+pub(super) fn force_chunk(
+    isa: Isa,
+    nc: &NbrChunk,
+    fs: &Soa,
+    bs: &Soa,
+    c: &ForceConsts,
+    a_c: &mut [V3],
+    x_c: &mut [V3],
+) {
+    check(nc, fs, bs);
+    // SAFETY: `isa` runs on this CPU; indices checked above.
+    unsafe {
+        match (c.alpha > 0.0, c.eps_xsph > 0.0, c.alpha_b > 0.0) {
+            (false, false, false) => f::run::<false, false, false>(isa, nc, fs, bs, c, a_c, x_c),
+            (false, false, true) => f::run::<false, false, true>(isa, nc, fs, bs, c, a_c, x_c),
+            (false, true, false) => f::run::<false, true, false>(isa, nc, fs, bs, c, a_c, x_c),
+            (false, true, true) => f::run::<false, true, true>(isa, nc, fs, bs, c, a_c, x_c),
+            (true, false, false) => f::run::<true, false, false>(isa, nc, fs, bs, c, a_c, x_c),
+            (true, false, true) => f::run::<true, false, true>(isa, nc, fs, bs, c, a_c, x_c),
+            (true, true, false) => f::run::<true, true, false>(isa, nc, fs, bs, c, a_c, x_c),
+            (true, true, true) => f::run::<true, true, true>(isa, nc, fs, bs, c, a_c, x_c),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every build's f32 scan returns the portable build's list, for runs
+    /// of every length around the SIMD widths and a skip inside them.
+    #[test]
+    fn builds_agree_on_the_f32_scan() {
+        let pts: Vec<V3> = (0..70)
+            .map(|i| {
+                let t = i as f64 * 0.37;
+                V3::new(t.sin(), (2.0 * t).cos(), t * 0.01)
+            })
+            .collect();
+        let mut p = Pos32::default();
+        p.set(pts.iter().copied());
+        for isa in Isa::available() {
+            for start in [0, 3, 17] {
+                for end in start..70 {
+                    let (mut a, mut b) = (Vec::new(), Vec::new());
+                    let runs = [(start, end), (end / 3, end / 2)];
+                    scan32(Isa::Portable, &p, &runs, [0.1, 0.2, 0.3], 0.8, 20, &mut a);
+                    scan32(isa, &p, &runs, [0.1, 0.2, 0.3], 0.8, 20, &mut b);
+                    assert_eq!(a, b, "{isa:?} {start}..{end}");
+                    assert!(!a.contains(&20));
+                }
+            }
+        }
+    }
+}
