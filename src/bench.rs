@@ -67,6 +67,11 @@ pub struct BenchResult {
     pub peak_rss_mb: f64,
     /// Peak RSS divided by the particle count [bytes].
     pub peak_rss_bytes_per_particle: f64,
+    /// Boundary (wall and tool) particles.
+    pub boundary_particles: usize,
+    /// Heap the solver holds at the end of the last repeat, by owner,
+    /// divided by the fluid particle count [bytes] (`Solver::heap_bytes`).
+    pub heap_bytes_per_particle: std::collections::BTreeMap<String, f64>,
 }
 
 /// Peak resident set size of this process [bytes], from /proc/self/status
@@ -142,6 +147,8 @@ pub fn run(scene: &Scene, opt: &BenchOptions) -> anyhow::Result<BenchResult> {
     let mut err_max: f64 = 0.0;
     let mut threads = 0;
     let mut rebuilds = 0;
+    let mut heap = Vec::new();
+    let mut boundary_particles = 0;
     for _ in 0..opt.repeats {
         let mut s = Solver::new(&sc)?;
         threads = s.threads();
@@ -162,6 +169,8 @@ pub fn run(scene: &Scene, opt: &BenchOptions) -> anyhow::Result<BenchResult> {
         }
         let wall = t0.elapsed().as_secs_f64() * 1e3;
         rebuilds += s.neighbour_rebuilds() - b0;
+        heap = s.heap_bytes();
+        boundary_particles = s.boundary_positions().len();
         ph.scale(1.0 / opt.steps as f64);
         ms.push(wall / opt.steps as f64);
         phases.push(ph);
@@ -199,6 +208,11 @@ pub fn run(scene: &Scene, opt: &BenchOptions) -> anyhow::Result<BenchResult> {
         rebuilds_per_step: rebuilds as f64 / (opt.steps * opt.repeats) as f64,
         peak_rss_mb: rss / (1024.0 * 1024.0),
         peak_rss_bytes_per_particle: rss / particles.max(1.0),
+        boundary_particles,
+        heap_bytes_per_particle: heap
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v as f64 / particles.max(1.0)))
+            .collect(),
     })
 }
 
@@ -229,6 +243,16 @@ pub fn print(r: &BenchResult) {
     println!(
         "peak RSS            {:.1} MiB ({:.0} bytes/particle)",
         r.peak_rss_mb, r.peak_rss_bytes_per_particle
+    );
+    let heap: Vec<String> = r
+        .heap_bytes_per_particle
+        .iter()
+        .map(|(k, v)| format!("{k} {v:.0}"))
+        .collect();
+    println!(
+        "solver heap         {} [bytes/particle; {} boundary particles]",
+        heap.join(", "),
+        r.boundary_particles
     );
 }
 

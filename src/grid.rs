@@ -24,6 +24,14 @@ pub struct CellGrid {
 }
 
 impl CellGrid {
+    /// Bytes of heap memory held (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        4 * (self.cell_start.capacity()
+            + self.sorted.capacity()
+            + self.keys.capacity()
+            + self.next.capacity())
+    }
+
     /// Creates an empty grid over the box [lo, hi] with cells of size `cell`.
     pub fn new(lo: Vector3<f64>, hi: Vector3<f64>, cell: f64) -> Self {
         let mut g = CellGrid::default();

@@ -101,6 +101,20 @@ impl FluidParticles {
         f(&mut self.id, keep);
     }
 
+    /// Drops spare capacity (the pushes of construction leave up to half).
+    fn shrink_to_fit(&mut self) {
+        self.pos.shrink_to_fit();
+        self.vel.shrink_to_fit();
+        self.mass.shrink_to_fit();
+        self.mass_start.shrink_to_fit();
+        self.mass_target.shrink_to_fit();
+        self.mass_rate.shrink_to_fit();
+        self.density.shrink_to_fit();
+        self.pressure.shrink_to_fit();
+        self.acc.shrink_to_fit();
+        self.id.shrink_to_fit();
+    }
+
     fn permute(&mut self, perm: &[u32], s3: &mut Vec<V3>, s1: &mut Vec<f64>, su: &mut Vec<u32>) {
         fn p<T: Copy>(v: &mut Vec<T>, perm: &[u32], s: &mut Vec<T>) {
             s.clear();
@@ -277,12 +291,14 @@ struct ListState {
     nb: usize,
     nw: usize,
     boundaries: bool,
-    /// Fluid positions at the build.
-    ref_pos: Vec<V3>,
+    /// Largest coordinate magnitude in the grids [m] (bounds the f32
+    /// rounding of `pos32`).
+    extent: f64,
     /// Tool particle positions at the build.
     ref_tool: Vec<V3>,
-    /// Fluid positions (cell order) and wall positions (wall-grid order)
-    /// in f32, for the candidate scan.
+    /// Fluid positions at the build (cell order) and wall positions
+    /// (wall-grid order) in f32, for the candidate scan and the validity
+    /// test.
     pos32: lanes::Pos32,
     wall32: lanes::Pos32,
     /// Cell size the fluid and wall grids were shaped for.
@@ -305,7 +321,7 @@ fn scan_run(
     skip: usize,
     out: &mut Vec<u32>,
 ) {
-    out.reserve(run.len());
+    lanes::reserve_list(out, run.len() + LANES);
     let base = out.len();
     let dst = out.spare_capacity_mut();
     let mut k = 0;
@@ -360,18 +376,36 @@ struct Soa {
 }
 
 impl Soa {
+    /// Fluid records: `a`, `b` and `rho`.
     fn resize(&mut self, len: usize) {
         self.a.resize(len, R4::default());
         self.b.resize(len, R4::default());
         self.rho.resize(len, 0.0);
     }
+    /// Boundary records: `a`, and `b` only if `with_b` (the kernels read
+    /// boundary velocities only for boundary friction, and no boundary ρ).
+    fn resize_boundary(&mut self, len: usize, with_b: bool) {
+        self.a.resize(len, R4::default());
+        if with_b {
+            self.b.resize(len, R4::default());
+        } else {
+            self.b = Vec::new();
+        }
+        self.rho = Vec::new();
+    }
+    /// Records addressable by list indices (`a`; `b` and `rho` are checked
+    /// where they are read).
     fn len(&self) -> usize {
-        self.a.len().min(self.b.len()).min(self.rho.len())
+        self.a.len()
     }
     fn set_phantom(&mut self, k: usize) {
         self.a[k] = R4([PHANTOM_POS, PHANTOM_POS, PHANTOM_POS, 0.0]);
-        self.b[k] = R4([0.0; 4]);
-        self.rho[k] = 1.0;
+        if let Some(b) = self.b.get_mut(k) {
+            *b = R4([0.0; 4]);
+        }
+        if let Some(r) = self.rho.get_mut(k) {
+            *r = 1.0;
+        }
     }
 }
 
@@ -414,6 +448,8 @@ struct ForceConsts {
 #[derive(Debug, Clone, Default)]
 struct Boundary {
     pos: Vec<V3>,
+    /// Velocities of the tool particles (boundary index − n_walls); the
+    /// container's walls are at rest.
     vel: Vec<V3>,
     /// Pseudo-mass Ψ_b = ρ0 V_b [kg].
     psi: Vec<f64>,
@@ -452,10 +488,11 @@ pub struct Solver {
     bnd_gen: u64,
     /// Build of the pair loops that runs (the widest this CPU has).
     isa: Isa,
+    /// XSPH corrections of the last force pass. Also the V3 scratch of the
+    /// re-sort at a list build (as `fsoa.rho` is the f64 one): both are
+    /// dead then and refilled before they are read.
     xsph: Vec<V3>,
     perm: Vec<u32>,
-    s3: Vec<V3>,
-    s1: Vec<f64>,
     su: Vec<u32>,
     time: f64,
     steps: u64,
@@ -476,6 +513,52 @@ fn build_pool(threads: usize) -> rayon::ThreadPool {
 }
 
 impl Solver {
+    /// Heap memory the solver holds, by owner [bytes] (capacities, so
+    /// spare room counts): what `sph bench` reports beside the peak RSS.
+    pub fn heap_bytes(&self) -> Vec<(&'static str, usize)> {
+        fn b<T>(v: &Vec<T>) -> usize {
+            v.capacity() * std::mem::size_of::<T>()
+        }
+        let f = &self.fluid;
+        let fluid = b(&f.pos)
+            + b(&f.vel)
+            + b(&f.acc)
+            + b(&f.mass)
+            + b(&f.mass_start)
+            + b(&f.mass_target)
+            + b(&f.mass_rate)
+            + b(&f.density)
+            + b(&f.pressure)
+            + b(&f.id);
+        let kernel_records = b(&self.fsoa.a) + b(&self.fsoa.b) + b(&self.fsoa.rho);
+        let lists: usize = self
+            .nbrs
+            .iter()
+            .map(|c| b(&c.f_idx) + b(&c.f_off) + b(&c.b_idx) + b(&c.b_off))
+            .sum();
+        let nl = &self.nl;
+        let scan_copies = 12 * (nl.pos32.len() + nl.wall32.len()) + b(&nl.ref_tool);
+        let bd = &self.bnd;
+        let boundary = b(&bd.pos)
+            + b(&bd.vel)
+            + b(&bd.psi)
+            + b(&bd.owner)
+            + b(&bd.wall_volumes)
+            + b(&self.bsoa.a)
+            + b(&self.bsoa.b);
+        let grids = self.grid.heap_bytes() + bd.wall_grid.heap_bytes() + bd.tool_grid.heap_bytes();
+        let scratch = b(&self.xsph) + b(&self.perm) + b(&self.su);
+        vec![
+            ("fluid_state", fluid),
+            ("kernel_records", kernel_records),
+            ("neighbour_lists", lists),
+            ("scan_copies", scan_copies),
+            ("boundary", boundary),
+            ("grids", grids),
+            ("scratch", scratch),
+        ]
+    }
+
     /// Builds the solver for a validated scene.
     pub fn new(scene: &Scene) -> Result<Solver, ParamError> {
         scene.validate()?;
@@ -526,7 +609,6 @@ impl Solver {
             bnd.pos = boundary::sample_container(lo, hi, dx);
         }
         bnd.n_walls = bnd.pos.len();
-        bnd.vel = vec![V3::zeros(); bnd.n_walls];
         bnd.owner = vec![0; bnd.n_walls];
         let margin = V3::repeat(2.0 * h + dx);
         let mut s = Solver {
@@ -552,8 +634,6 @@ impl Solver {
             isa: Isa::detect(),
             xsph: Vec::new(),
             perm: Vec::new(),
-            s3: Vec::new(),
-            s1: Vec::new(),
             su: Vec::new(),
             time: 0.0,
             steps: 0,
@@ -565,6 +645,7 @@ impl Solver {
         s.refresh_boundary_volumes();
         s.update_tool_particles(0.0);
         s.compute_density_only();
+        s.fluid.shrink_to_fit();
         Ok(s)
     }
 
@@ -793,7 +874,7 @@ impl Solver {
         }
         self.bnd.psi.resize(nw + nt, 0.0);
         self.bnd.pos.truncate(nw);
-        self.bnd.vel.truncate(nw);
+        self.bnd.vel.clear();
         self.bnd.owner.truncate(nw);
         for (k, t) in self.tools.iter().enumerate() {
             for p in &t.local_points {
@@ -845,7 +926,7 @@ impl Solver {
             for p in &t.local_points {
                 let world = t.pose.rotation * p + t.pose.translation.vector;
                 self.bnd.pos[k] = world;
-                self.bnd.vel[k] = t.velocity
+                self.bnd.vel[k - nw] = t.velocity
                     + t.angular_velocity
                         .cross(&(world - t.pose.translation.vector));
                 k += 1;
@@ -1050,30 +1131,35 @@ impl Solver {
             || nl.boundaries != self.terms.boundaries
             || nl.nb != self.bnd.pos.len()
             || nl.nw != self.bnd.n_walls
-            || nl.ref_pos.len() != n
+            || nl.pos32.len() != n
         {
             return false;
         }
         let pos = &self.fluid.pos;
-        let refp = &nl.ref_pos;
-        // Max of squared displacements (NaN → infinite: rebuild).
+        let refp = &nl.pos32;
+        // NaN → infinite: rebuild.
+        let nan_inf = |d2: f64| if d2.is_nan() { f64::INFINITY } else { d2 };
         let max_d2 = |a: &[V3], b: &[V3]| -> f64 {
-            a.iter().zip(b).fold(0.0f64, |m, (p, q)| {
-                let d2 = (p - q).norm_squared();
-                if d2.is_nan() {
-                    f64::INFINITY
-                } else {
-                    m.max(d2)
-                }
-            })
+            a.iter()
+                .zip(b)
+                .fold(0.0f64, |m, (p, q)| m.max(nan_inf((p - q).norm_squared())))
         };
+        // Fluid displacements are measured from the f32 copy of the build
+        // positions, whose rounding (at most eps32·extent per particle) is
+        // added to the largest one.
         let df2 = self.pool.install(|| {
             pos.par_chunks(4 * CHUNK)
-                .zip(refp.par_chunks(4 * CHUNK))
-                .map(|(a, b)| max_d2(a, b))
+                .enumerate()
+                .map(|(c, a)| {
+                    a.iter().enumerate().fold(0.0f64, |m, (k, p)| {
+                        let [x, y, z] = refp.get(c * 4 * CHUNK + k);
+                        let d = p - V3::new(x as f64, y as f64, z as f64);
+                        m.max(nan_inf(d.norm_squared()))
+                    })
+                })
                 .reduce(|| 0.0, f64::max)
         });
-        let df = df2.sqrt();
+        let df = df2.sqrt() + f32::EPSILON as f64 * nl.extent;
         let lim = nl.radius * (1.0 - 1e-9);
         // (NaN displacements were mapped to ∞ above, so ≥ also catches them.)
         if self.h + 2.0 * df >= lim {
@@ -1104,7 +1190,7 @@ impl Solver {
         self.perm.clear();
         self.perm.extend_from_slice(self.grid.sorted());
         self.fluid
-            .permute(&self.perm, &mut self.s3, &mut self.s1, &mut self.su);
+            .permute(&self.perm, &mut self.xsph, &mut self.fsoa.rho, &mut self.su);
         self.grid.assume_sorted();
         let use_bnd = self.terms.boundaries;
         let nw = self.bnd.n_walls;
@@ -1120,8 +1206,11 @@ impl Solver {
                 let order = self.bnd.wall_grid.sorted();
                 self.nl.wall32.set(order.iter().map(|&k| walls[k as usize]));
             }
-            self.bnd.tool_grid.reshape_for_radius(glo, ghi, rad, REACH);
-            self.bnd.tool_grid.build(&self.bnd.pos[nw..]);
+            // (No tools, no tool grid: its cells would span the domain.)
+            if self.bnd.pos.len() > nw {
+                self.bnd.tool_grid.reshape_for_radius(glo, ghi, rad, REACH);
+                self.bnd.tool_grid.build(&self.bnd.pos[nw..]);
+            }
         }
         let n = self.fluid.len();
         self.nl.pos32.set(self.fluid.pos.iter().copied());
@@ -1179,10 +1268,12 @@ impl Solver {
                         let mut rows = Rows::default();
                         bnd.wall_grid.for_each_row(&p, |a, b| rows.push(a, b));
                         lanes::scan32(isa, w32, rows.get(), q32, r2_32, usize::MAX, &mut nc.b_idx);
-                        let tools = Some((bnd.tool_grid.sorted(), nw as u32));
-                        bnd.tool_grid.for_each_row(&p, |a, b| {
-                            scan_run(brec, a..b, tools, q, r2, usize::MAX, &mut nc.b_idx)
-                        });
+                        if nb > nw {
+                            let tools = Some((bnd.tool_grid.sorted(), nw as u32));
+                            bnd.tool_grid.for_each_row(&p, |a, b| {
+                                scan_run(brec, a..b, tools, q, r2, usize::MAX, &mut nc.b_idx)
+                            });
+                        }
                         while (nc.b_idx.len() - b0) % LANES != 0 {
                             nc.b_idx.push(bpad);
                         }
@@ -1194,8 +1285,7 @@ impl Solver {
             });
         });
         let nl = &mut self.nl;
-        nl.ref_pos.clear();
-        nl.ref_pos.extend_from_slice(&self.fluid.pos);
+        nl.extent = extent;
         nl.ref_tool.clear();
         nl.ref_tool.extend_from_slice(&self.bnd.pos[nw..]);
         nl.radius = rad;
@@ -1216,12 +1306,13 @@ impl Solver {
         let nb = self.bnd.pos.len();
         let nw = self.bnd.n_walls;
         let b = &mut self.bsoa;
-        let from = if b.gen == self.bnd_gen && b.len() == nb + 1 {
+        let with_b = self.params.boundary_friction > 0.0;
+        let from = if b.gen == self.bnd_gen && b.len() == nb + 1 && with_b != b.b.is_empty() {
             nw
         } else {
             0
         };
-        b.resize(nb + 1);
+        b.resize_boundary(nb + 1, with_b);
         let order = self.bnd.wall_grid.sorted();
         let order = (order.len() == nw).then_some(order);
         for k in from..nb {
@@ -1229,10 +1320,16 @@ impl Solver {
                 Some(o) if k < nw => o[k] as usize,
                 _ => k,
             };
-            let (p, v) = (self.bnd.pos[src], self.bnd.vel[src]);
+            let p = self.bnd.pos[src];
+            let v = if k < nw {
+                V3::zeros()
+            } else {
+                self.bnd.vel[k - nw]
+            };
             b.a[k] = R4([p.x, p.y, p.z, self.bnd.psi[src]]);
-            b.b[k] = R4([v.x, v.y, v.z, 0.0]);
-            b.rho[k] = 1.0;
+            if with_b {
+                b.b[k] = R4([v.x, v.y, v.z, 0.0]);
+            }
         }
         b.set_phantom(nb);
         b.gen = self.bnd_gen;
@@ -1473,7 +1570,7 @@ impl Solver {
                     let mut coef =
                         BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / self.grad_gain;
                     if alpha_b > 0.0 {
-                        let vr = (f.vel[i] - self.bnd.vel[b]).dot(&d);
+                        let vr = (f.vel[i] - self.bnd.vel[b - nw as usize]).dot(&d);
                         if vr < 0.0 {
                             coef += -(alpha_b * h * c / ri) * vr / (r2 + eta2);
                         }

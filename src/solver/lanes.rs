@@ -735,6 +735,16 @@ mod scan_simd {
     }
 }
 
+/// Makes room for `need` more entries in a neighbour list, growing it by
+/// an eighth at a time instead of doubling: lists are rebuilt into the same
+/// buffers, so the first build sets their size, and doubling would leave up
+/// to half of that memory unused.
+pub(super) fn reserve_list(out: &mut Vec<u32>, need: usize) {
+    if out.capacity() - out.len() < need {
+        out.reserve_exact(need.max(out.len() / 8));
+    }
+}
+
 /// Appends to `out`, in order, the indices s in the `runs` (half-open
 /// ranges of slots) with |q − p_s|² < r2 in f32 arithmetic, except `skip`.
 /// Every build computes each candidate with the same f32 operations, so
@@ -753,7 +763,7 @@ pub(super) fn scan32(
         assert!(a <= b && b <= p.len());
         total += b - a;
     }
-    out.reserve(total + 16);
+    reserve_list(out, total + 16);
     let base = out.len();
     // SAFETY: room for total + 16 entries reserved; runs within p.
     unsafe {
@@ -778,6 +788,7 @@ fn check(nc: &NbrChunk, fs: &Soa, bs: &Soa) {
     // Every list index is below the bounds recorded at the build, so the
     // unchecked loads stay in bounds.
     assert!(nc.f_bound as usize <= fs.len() && nc.b_bound as usize <= bs.len());
+    assert!(fs.rho.len() >= fs.len() && fs.b.len() >= fs.len());
     assert!(nc.start + nc.f_off.len() - 1 <= fs.len());
     assert!(nc.f_idx.len().is_multiple_of(LANES) && nc.b_idx.len().is_multiple_of(LANES));
 }
@@ -846,6 +857,8 @@ pub(super) fn force_chunk(
     x_c: &mut [V3],
 ) {
     check(nc, fs, bs);
+    // Boundary velocities exist only with boundary friction.
+    assert!(c.alpha_b <= 0.0 || bs.b.len() >= bs.len());
     // SAFETY: `isa` runs on this CPU; indices checked above.
     unsafe {
         match (c.alpha > 0.0, c.eps_xsph > 0.0, c.alpha_b > 0.0) {
