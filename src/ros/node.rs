@@ -32,7 +32,7 @@ use super::diag::{self, Health};
 use super::msgs::{FluidState, PointCloud2Fast, FLUID_STATE_TYPE};
 use super::names::{split_name, NameResolver};
 use super::params::{self, NodeParams};
-use super::pose::{check_pose, PoseReject, Stamp};
+use super::pose::{PoseCounters, PoseIntake};
 use super::sim_thread::{self, Command, Shared, Status};
 use crate::Scene;
 
@@ -200,8 +200,13 @@ struct ToolIo {
     frame: String,
     pose_sub: ros2_client::Subscription<PoseStamped>,
     wrench_pub: ros2_client::Publisher<WrenchStamped>,
-    last_stamp: Option<Stamp>,
+    intake: PoseIntake,
 }
+
+/// Most pose samples taken from one tool's subscription in one I/O pass
+/// (the reader keeps at most its history depth; this bounds the pass even
+/// if samples keep arriving while it runs).
+const MAX_POSES_PER_PASS: usize = 1000;
 
 fn v3(v: &nalgebra::Vector3<f64>) -> Vector3 {
     Vector3 {
@@ -327,27 +332,33 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
         Context::from_domain_participant(participant).map_err(|e| anyhow!("ROS context: {e:?}"))?;
 
     // ---- parameters ----
+    // Every set goes through one ParamGate (all-or-nothing, atomic sets
+    // too). Undeclared names are "allowed" only so that ros2-client hands
+    // them to the gate, which refuses them with a reason.
+    let gate = Arc::new(Mutex::new(params::ParamGate::new(params0.clone())));
     let current = Arc::new(Mutex::new(params0.clone()));
     let started = Arc::new(AtomicBool::new(false));
     let (cmd_tx, cmd_rx) = mpsc::channel::<Command>();
     let (log_tx, log_rx) = mpsc::channel::<String>();
     let mut options = NodeOptions::new()
         .enable_rosout(true)
-        .start_parameter_services(true);
+        .start_parameter_services(true)
+        .allow_undeclared_parameters(true);
     for (name, value) in params0.values() {
         options = options.declare_parameter(name, value);
     }
     {
-        let current = current.clone();
+        let gate = gate.clone();
         let started = started.clone();
         options = options.parameter_validator(Box::new(move |name, value| {
             if !started.load(Ordering::SeqCst) || name == "use_sim_time" {
                 return Ok(());
             }
-            current.lock().unwrap().with_change(name, value).map(|_| ())
+            gate.lock().unwrap().validate(name, value)
         }));
     }
     {
+        let gate = gate.clone();
         let current = current.clone();
         let started = started.clone();
         let cmd_tx = Mutex::new(cmd_tx.clone());
@@ -356,10 +367,10 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             if !started.load(Ordering::SeqCst) || name == "use_sim_time" {
                 return Ok(());
             }
-            let mut cur = current.lock().unwrap();
-            let next = cur.with_change(name, value)?;
-            *cur = next.clone();
-            let _ = cmd_tx.lock().unwrap().send(Command::Params(Box::new(next)));
+            if let Some(next) = gate.lock().unwrap().apply(name, value)? {
+                *current.lock().unwrap() = next.clone();
+                let _ = cmd_tx.lock().unwrap().send(Command::Params(Box::new(next)));
+            }
             let _ = log_tx
                 .lock()
                 .unwrap()
@@ -451,7 +462,7 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             frame: format!("{}_{}", resolver.node_name(), spec.name),
             pose_sub,
             wrench_pub,
-            last_stamp: None,
+            intake: PoseIntake::default(),
         });
     }
     let reset_srv = node
@@ -509,8 +520,8 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     let mut next_diag = Instant::now() + Duration::from_secs(1);
     let mut next_status = Instant::now() + Duration::from_secs(1);
     let mut frame_requested = false;
-    let mut dropped_poses_total = 0u64;
-    let mut stale_poses_total = 0u64;
+    let t_start = Instant::now();
+    let mut pose_counts = PoseCounters::default();
     let mut diag_prev = (0u64, 0u64, 0u64); // dropped, misses, quarantined at last diagnostics
     let mut last_error_logged: Option<String> = None;
     while !stop.load(Ordering::SeqCst) {
@@ -544,35 +555,35 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                 }
             }
         }
-        // tool poses
+        // tool poses: every sample is checked and counted; only the newest
+        // accepted one of this pass goes to the simulation (a flood is
+        // coalesced, and the command queue holds at most one per tool per pass)
+        let now_s = t_start.elapsed().as_secs_f64();
         for (k, t) in tools.iter_mut().enumerate() {
-            while let Ok(Some((msg, _))) = t.pose_sub.take() {
-                let pp = &msg.pose.position;
-                let q = &msg.pose.orientation;
-                let stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec);
-                match check_pose(
-                    [pp.x, pp.y, pp.z],
-                    [q.x, q.y, q.z, q.w],
-                    stamp,
-                    t.last_stamp,
-                    lo,
-                    hi,
-                    p.pose_margin,
-                ) {
-                    Ok(iso) => {
-                        if stamp != (0, 0) {
-                            t.last_stamp = Some(stamp);
+            for _ in 0..MAX_POSES_PER_PASS {
+                match t.pose_sub.take() {
+                    Ok(Some((msg, _))) => {
+                        if let Err(why) =
+                            t.intake
+                                .offer(&msg, now_s, lo, hi, p.pose_margin, &mut pose_counts)
+                        {
+                            log::debug!("tool {}: pose not used ({why:?})", t.name);
                         }
-                        let _ = cmd_tx.send(Command::ToolTarget(k, iso));
                     }
-                    Err(PoseReject::Stale) => stale_poses_total += 1,
-                    Err(why) => {
-                        dropped_poses_total += 1;
-                        log::debug!("tool {}: pose dropped ({why:?})", t.name);
+                    Ok(None) => break,
+                    Err(e) => {
+                        pose_counts.received += 1;
+                        pose_counts.decode_errors += 1;
+                        log::debug!("tool {}: undecodable pose sample: {e:?}", t.name);
+                        break;
                     }
                 }
             }
+            if let Some(iso) = t.intake.take(&mut pose_counts) {
+                let _ = cmd_tx.send(Command::ToolTarget(k, iso));
+            }
         }
+        let dropped_poses_total = pose_counts.dropped() + pose_counts.decode_errors;
         let st: Status = shared.status.lock().unwrap().clone();
         if st.last_error != last_error_logged {
             if let Some(e) = &st.last_error {
@@ -695,7 +706,7 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             };
             let r = &st.report;
             let a = &st.adapt;
-            let status = DiagnosticStatus {
+            let mut status = DiagnosticStatus {
                 level,
                 name: format!("{}: simulation", fqn.trim_start_matches('/')),
                 message,
@@ -739,12 +750,23 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     kv("sim_time_s", format!("{:.3}", st.sim_time)),
                     kv("dropped_poses_last_s", health.dropped_poses.to_string()),
                     kv("dropped_poses_total", dropped_poses_total.to_string()),
-                    kv("stale_poses_total", stale_poses_total.to_string()),
-                    kv("quarantined_last_s", health.quarantined.to_string()),
-                    kv("quarantined_total", st.quarantined_total.to_string()),
-                    kv("resets", st.resets.to_string()),
                 ],
             };
+            status.values.extend(
+                pose_counts
+                    .key_values()
+                    .into_iter()
+                    .map(|(k, v)| kv(k, v.to_string())),
+            );
+            status.values.extend([
+                kv(
+                    "parameter_sets_rejected_total",
+                    gate.lock().unwrap().rejected.to_string(),
+                ),
+                    kv("quarantined_last_s", health.quarantined.to_string()),
+                    kv("quarantined_total", st.quarantined_total.to_string()),
+                kv("resets", st.resets.to_string()),
+            ]);
             let _ = diag_pub.publish(DiagnosticArray {
                 header: Header {
                     stamp: stamp_now(),

@@ -378,19 +378,33 @@ impl NodeParams {
     /// A run-time change (parameter service): strict types, read-only
     /// parameters refused. Returns the new parameter set; `self` is unchanged.
     pub fn with_change(&self, name: &str, value: &ParameterValue) -> Result<NodeParams, String> {
+        let n = self.with_change_unchecked(name, value)?;
+        n.validate()?;
+        Ok(n)
+    }
+
+    /// A run-time change checked on its own (name, type, read-only, parse),
+    /// without the range and cross-field checks of [`NodeParams::validate`].
+    pub fn with_change_unchecked(
+        &self,
+        name: &str,
+        value: &ParameterValue,
+    ) -> Result<NodeParams, String> {
         if let Some(why) = info(name).and_then(|i| i.read_only) {
             return Err(format!("{name} is read-only at run time: {why}"));
         }
-        self.with_value(name, value, false)
+        self.parse_value(name, value, false)
     }
 
     /// A start-up override (`-p`, params file): read-only parameters allowed,
     /// integers accepted for doubles.
     pub fn with_override(&self, name: &str, value: &ParameterValue) -> Result<NodeParams, String> {
-        self.with_value(name, value, true)
+        let n = self.parse_value(name, value, true)?;
+        n.validate()?;
+        Ok(n)
     }
 
-    fn with_value(
+    fn parse_value(
         &self,
         name: &str,
         v: &ParameterValue,
@@ -476,7 +490,6 @@ impl NodeParams {
             "pose_margin" => n.pose_margin = f(v)?,
             _ => return Err(format!("unknown parameter `{name}`")),
         }
-        n.validate()?;
         Ok(n)
     }
 
@@ -527,6 +540,121 @@ impl NodeParams {
             ));
         }
         Ok(())
+    }
+}
+
+/// Longest pause between two validator calls of one atomic batch. ros2-client
+/// validates a batch in one loop, so values staged longer ago belong to a
+/// batch it refused by itself (a non-bool `use_sim_time`, which never
+/// reaches the validator) and are discarded.
+pub const BATCH_GAP: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// The node's parameter validator and set action as one state machine, so
+/// that every set is all-or-nothing, including atomic sets.
+///
+/// ros2-client 0.12.1 (with `allow_undeclared_parameters(true)`, so that
+/// every name except `use_sim_time` reaches us) calls, for
+/// `set_parameters`, per parameter `validate(p)` then `apply(p)`; for
+/// `set_parameters_atomically` `validate(p1) .. validate(pn)` and then
+/// `apply(p1) .. apply(pn)`, stopping at the first error. The validator
+/// checks each value on its own (name, type, read-only, parse) and stages it
+/// on top of the values staged before it. The first apply of a batch checks
+/// the whole staged set (ranges and cross-field checks) and commits it at
+/// once; the applies after it only acknowledge. An error discards the
+/// staged values, so nothing of a failed batch is applied.
+#[derive(Debug, Clone)]
+pub struct ParamGate {
+    current: NodeParams,
+    staged: NodeParams,
+    /// Names validated and staged, not yet committed.
+    pending: std::collections::VecDeque<String>,
+    last_validate: Option<std::time::Instant>,
+    /// Names committed with an earlier member of their batch, still to be
+    /// acknowledged by their apply.
+    committed: std::collections::VecDeque<String>,
+    /// Sets refused since start (by the validator or at commit).
+    pub rejected: u64,
+}
+
+impl ParamGate {
+    pub fn new(p: NodeParams) -> ParamGate {
+        ParamGate {
+            current: p.clone(),
+            staged: p,
+            pending: Default::default(),
+            last_validate: None,
+            committed: Default::default(),
+            rejected: 0,
+        }
+    }
+
+    /// The committed parameter set.
+    pub fn current(&self) -> &NodeParams {
+        &self.current
+    }
+
+    fn discard(&mut self) {
+        self.pending.clear();
+        self.committed.clear();
+        self.staged = self.current.clone();
+    }
+
+    /// The validator: checks `value` on its own and stages it.
+    pub fn validate(&mut self, name: &str, value: &ParameterValue) -> Result<(), String> {
+        let now = std::time::Instant::now();
+        if self
+            .last_validate
+            .is_some_and(|t| now.duration_since(t) > BATCH_GAP)
+            || !self.committed.is_empty()
+        {
+            self.discard();
+        }
+        self.last_validate = Some(now);
+        match self.staged.with_change_unchecked(name, value) {
+            Ok(n) => {
+                self.staged = n;
+                self.pending.push_back(name.to_string());
+                Ok(())
+            }
+            Err(e) => {
+                self.discard();
+                self.rejected += 1;
+                Err(e)
+            }
+        }
+    }
+
+    /// The set action. Returns the newly committed set when this apply
+    /// committed a batch (None when it acknowledged one committed before).
+    pub fn apply(
+        &mut self,
+        name: &str,
+        value: &ParameterValue,
+    ) -> Result<Option<NodeParams>, String> {
+        if self.committed.front().map(String::as_str) == Some(name) {
+            self.committed.pop_front();
+            return Ok(None);
+        }
+        let result = if self.pending.front().map(String::as_str) == Some(name) {
+            self.staged.validate().map(|_| self.staged.clone())
+        } else {
+            // not staged through `validate` (a local set): checked alone
+            self.current.with_change(name, value)
+        };
+        match result {
+            Ok(n) => {
+                self.pending.pop_front();
+                self.committed = std::mem::take(&mut self.pending);
+                self.current = n.clone();
+                self.staged = n.clone();
+                Ok(Some(n))
+            }
+            Err(e) => {
+                self.discard();
+                self.rejected += 1;
+                Err(e)
+            }
+        }
     }
 }
 
@@ -643,5 +771,109 @@ mod tests {
                 .publish_rate,
             10.0
         );
+    }
+
+    /// ros2-client 0.12.1's `set_parameters_atomically` with undeclared
+    /// names allowed: validate every parameter, then apply every one, stop
+    /// at the first error (parameters.rs, `ParameterStore::set_atomically`).
+    fn store_set_atomically(g: &mut ParamGate, ps: &[(&str, V)]) -> Result<(), String> {
+        for (n, v) in ps {
+            g.validate(n, v)?;
+        }
+        for (n, v) in ps {
+            g.apply(n, v)?;
+        }
+        Ok(())
+    }
+
+    /// `set_parameters`: each parameter validated then applied on its own.
+    fn store_set(g: &mut ParamGate, n: &str, v: &V) -> Result<(), String> {
+        g.validate(n, v)?;
+        g.apply(n, v).map(|_| ())
+    }
+
+    /// Regression: an atomic set whose values each pass but which together
+    /// fail a cross-field check (min_particles above max_particles) used to
+    /// be applied in part (min_particles stayed 3000).
+    #[test]
+    fn atomic_set_failing_cross_field_check_applies_nothing() {
+        let d = defaults();
+        assert_eq!((d.adapt.min_particles, d.n0), (500, 4000));
+        let mut g = ParamGate::new(d.clone());
+        let e = store_set_atomically(
+            &mut g,
+            &[
+                ("min_particles", V::Integer(3000)),
+                ("max_particles", V::Integer(2000)),
+            ],
+        )
+        .unwrap_err();
+        assert!(e.contains("min_particles") || e.contains("max_particles"), "{e}");
+        assert_eq!(*g.current(), d, "nothing applied");
+        assert_eq!(g.rejected, 1);
+        // a bad value after good ones: nothing applied either
+        let e = store_set_atomically(
+            &mut g,
+            &[
+                ("transition_time", V::Double(0.5)),
+                ("dt", V::Integer(1)),
+            ],
+        )
+        .unwrap_err();
+        assert!(e.contains("dt must be a double"), "{e}");
+        assert_eq!(*g.current(), d);
+        // unknown and read-only names are refused with a reason
+        for (n, v, why) in [
+            ("no_such", V::Double(1.0), "unknown parameter"),
+            ("seed", V::Integer(3), "read-only"),
+        ] {
+            let e = store_set_atomically(&mut g, &[("budget", V::Double(0.5)), (n, v)])
+                .unwrap_err();
+            assert!(e.contains(why), "{e}");
+            assert_eq!(*g.current(), d);
+        }
+        // the staged values of refused batches do not leak into later sets
+        store_set(&mut g, "viscosity", &V::Double(0.03)).unwrap();
+        assert_eq!(g.current().solver.viscosity, 0.03);
+        assert_eq!(g.current().adapt.transition_time, d.adapt.transition_time);
+        assert_eq!(g.current().adapt.budget, d.adapt.budget);
+        assert_eq!(g.current().adapt.min_particles, 500);
+    }
+
+    /// Atomic sets are checked as a whole: the order of the members does
+    /// not matter, and a valid set is applied in full, in one commit.
+    #[test]
+    fn atomic_set_is_checked_as_a_whole() {
+        let d = defaults();
+        let mut g = ParamGate::new(d.clone());
+        // max_particles 400 alone is below min_particles 500; together valid
+        let ps = [
+            ("max_particles", V::Integer(400)),
+            ("min_particles", V::Integer(100)),
+            ("adaptive", V::Boolean(false)),
+            ("target_particles", V::Integer(300)),
+        ];
+        g.validate(ps[0].0, &ps[0].1).unwrap();
+        g.validate(ps[1].0, &ps[1].1).unwrap();
+        g.validate(ps[2].0, &ps[2].1).unwrap();
+        g.validate(ps[3].0, &ps[3].1).unwrap();
+        let n = g.apply(ps[0].0, &ps[0].1).unwrap().expect("one commit");
+        assert_eq!(
+            (n.adapt.max_particles, n.adapt.min_particles, n.target_particles),
+            (400, 100, 300)
+        );
+        for (name, v) in &ps[1..] {
+            assert_eq!(g.apply(name, v).unwrap(), None, "acknowledged only");
+        }
+        assert_eq!(g.current(), &n);
+        assert_eq!(g.rejected, 0);
+        // plain sets: each alone, a bad one refused, the others applied
+        assert!(store_set(&mut g, "stiffness", &V::Double(-1.0)).is_err());
+        assert!(store_set(&mut g, "exponent", &V::Double(3.0)).is_ok());
+        assert!(store_set(&mut g, "min_particles", &V::Integer(500)).is_err());
+        assert_eq!(g.current().solver.stiffness, d.solver.stiffness);
+        assert_eq!(g.current().solver.exponent, 3.0);
+        assert_eq!(g.current().adapt.min_particles, 100);
+        assert_eq!(g.rejected, 2);
     }
 }
