@@ -114,21 +114,29 @@ pub fn startup_params(
     cli: &CliArgs,
     fqn: &str,
 ) -> anyhow::Result<(Scene, NodeParams, Vec<String>)> {
+    // (name, value, where it was given)
     let mut overrides = Vec::new();
     for f in &cli.params_files {
         let text =
             std::fs::read_to_string(f).with_context(|| format!("cannot read params file {f}"))?;
         overrides.extend(
-            args::parse_params_file(&text, fqn).map_err(|e| anyhow!("params file {f}: {e}"))?,
+            args::parse_params_file(&text, fqn)
+                .map_err(|e| anyhow!("params file {f}: {e}"))?
+                .into_iter()
+                .map(|(n, v)| (n, v, format!("params file {f}"))),
         );
     }
-    overrides.extend(cli.params.iter().cloned());
+    overrides.extend(
+        cli.params
+            .iter()
+            .map(|(n, v)| (n.clone(), v.clone(), format!("-p {n}"))),
+    );
     let scene_arg = match &cli.scene {
         Some(s) => s.clone(),
         None => overrides
             .iter()
             .rev()
-            .find_map(|(n, v)| match (n.as_str(), v) {
+            .find_map(|(n, v, _)| match (n.as_str(), v) {
                 ("scene", ParameterValue::String(s)) => Some(s.clone()),
                 _ => None,
             })
@@ -137,12 +145,12 @@ pub fn startup_params(
     let scene = Scene::load(&scene_arg).map_err(|e| anyhow!("{e}"))?;
     let mut p = NodeParams::from_scene(&scene, &scene_arg);
     let mut warnings = Vec::new();
-    for (name, value) in &overrides {
+    for (name, value, source) in &overrides {
         if name == "scene" {
             continue;
         }
         if params::info(name).is_none() && name != "use_sim_time" {
-            warnings.push(format!("ignoring unknown parameter `{name}`"));
+            warnings.push(format!("{source}: ignoring unknown parameter `{name}`"));
             continue;
         }
         if name == "use_sim_time" {
@@ -150,7 +158,7 @@ pub fn startup_params(
         }
         p = p
             .with_override(name, value)
-            .map_err(|e| anyhow!("parameter override: {e}"))?;
+            .map_err(|e| anyhow!("{source}: parameter `{name}`: {e}"))?;
     }
     Ok((scene, p, warnings))
 }
@@ -748,6 +756,8 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     kv("kernel_radius_m", format!("{:.5}", r.step.h)),
                     kv("stiffness_pa", format!("{:.1}", r.step.stiffness)),
                     kv("sim_time_s", format!("{:.3}", st.sim_time)),
+                    kv("total_mass_kg", format!("{}", r.step.total_mass)),
+                    kv("max_speed_m_s", format!("{:.4}", r.step.max_speed)),
                     kv("dropped_poses_last_s", health.dropped_poses.to_string()),
                     kv("dropped_poses_total", dropped_poses_total.to_string()),
                 ],
@@ -763,8 +773,8 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     "parameter_sets_rejected_total",
                     gate.lock().unwrap().rejected.to_string(),
                 ),
-                    kv("quarantined_last_s", health.quarantined.to_string()),
-                    kv("quarantined_total", st.quarantined_total.to_string()),
+                kv("quarantined_last_s", health.quarantined.to_string()),
+                kv("quarantined_total", st.quarantined_total.to_string()),
                 kv("resets", st.resets.to_string()),
             ]);
             let _ = diag_pub.publish(DiagnosticArray {

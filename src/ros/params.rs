@@ -808,16 +808,16 @@ mod tests {
             ],
         )
         .unwrap_err();
-        assert!(e.contains("min_particles") || e.contains("max_particles"), "{e}");
+        assert!(
+            e.contains("min_particles") || e.contains("max_particles"),
+            "{e}"
+        );
         assert_eq!(*g.current(), d, "nothing applied");
         assert_eq!(g.rejected, 1);
         // a bad value after good ones: nothing applied either
         let e = store_set_atomically(
             &mut g,
-            &[
-                ("transition_time", V::Double(0.5)),
-                ("dt", V::Integer(1)),
-            ],
+            &[("transition_time", V::Double(0.5)), ("dt", V::Integer(1))],
         )
         .unwrap_err();
         assert!(e.contains("dt must be a double"), "{e}");
@@ -827,8 +827,8 @@ mod tests {
             ("no_such", V::Double(1.0), "unknown parameter"),
             ("seed", V::Integer(3), "read-only"),
         ] {
-            let e = store_set_atomically(&mut g, &[("budget", V::Double(0.5)), (n, v)])
-                .unwrap_err();
+            let e =
+                store_set_atomically(&mut g, &[("budget", V::Double(0.5)), (n, v)]).unwrap_err();
             assert!(e.contains(why), "{e}");
             assert_eq!(*g.current(), d);
         }
@@ -859,7 +859,11 @@ mod tests {
         g.validate(ps[3].0, &ps[3].1).unwrap();
         let n = g.apply(ps[0].0, &ps[0].1).unwrap().expect("one commit");
         assert_eq!(
-            (n.adapt.max_particles, n.adapt.min_particles, n.target_particles),
+            (
+                n.adapt.max_particles,
+                n.adapt.min_particles,
+                n.target_particles
+            ),
             (400, 100, 300)
         );
         for (name, v) in &ps[1..] {

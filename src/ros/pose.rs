@@ -92,10 +92,7 @@ pub fn check_pose(
         }
     }
     Ok((
-        Isometry3::from_parts(
-            Translation3::from(p),
-            UnitQuaternion::from_quaternion(q),
-        ),
+        Isometry3::from_parts(Translation3::from(p), UnitQuaternion::from_quaternion(q)),
         err2 > 0.0,
     ))
 }
@@ -340,7 +337,10 @@ mod tests {
         assert!(offer(&msg(0.3, 0.0, 12), 0.0, &mut c).is_err());
         assert!(offer(&msg(0.3, 3.0, 12), 0.0, &mut c).is_err());
         assert!(offer(&msg(9.0, 1.0, 12), 0.0, &mut c).is_err());
-        assert_eq!(offer(&msg(0.3, 1.0, 9), 0.5, &mut c), Err(PoseReject::Stale));
+        assert_eq!(
+            offer(&msg(0.3, 1.0, 9), 0.5, &mut c),
+            Err(PoseReject::Stale)
+        );
         // an older stamp long after the last accepted one: new time base
         assert!(offer(&msg(0.4, 1.0, 1), 0.0 + STALE_RESET_S, &mut c).is_ok());
         let got = t.take(&mut c).unwrap();
