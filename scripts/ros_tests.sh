@@ -2,8 +2,8 @@
 # DDS tests of adaptive_sph_node. Every DDS run happens inside a private
 # network namespace (`unshare -n`, only `lo` up), so no packet leaves the
 # machine. Runs:
-#   1. the in-process ros2-client peer tests (tests/ros_node.rs, #[ignore]d
-#      in a plain `cargo test`);
+#   1. the in-process ros2-client peer tests (tests/ros_node.rs and
+#      tests/ros_bad_input.rs, #[ignore]d in a plain `cargo test`);
 #   2. the rosbags/cyclonedds byte-layout check of every published type;
 #   3. the independent Cyclone DDS python peer against the node binary.
 # Installs cyclonedds==11.0.1 and rosbags with pip into a venv if missing.
@@ -26,6 +26,7 @@ fi
 echo "== build"
 cargo build --release -j"$JOBS" --bin adaptive_sph_node
 cargo test --release -j"$JOBS" --test ros_node --no-run
+cargo test --release -j"$JOBS" --test ros_bad_input --no-run
 
 echo "== layout check (rosbags Jazzy + cyclonedds)"
 CDR="$(mktemp -d)"
@@ -35,6 +36,8 @@ trap 'rm -rf "$CDR"' EXIT
 
 echo "== in-process ros2-client peer tests (unshare -n)"
 unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --test ros_node -- --ignored --test-threads=1'
+echo "== bad input at the node (unshare -n)"
+unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --test ros_bad_input -- --ignored --test-threads=1'
 
 echo "== Cyclone DDS python peer (unshare -n)"
 LOG="$CDR/node.log"

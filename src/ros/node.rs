@@ -582,8 +582,8 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     Err(e) => {
                         pose_counts.received += 1;
                         pose_counts.decode_errors += 1;
+                        // rustdds consumes the sample that failed; go on
                         log::debug!("tool {}: undecodable pose sample: {e:?}", t.name);
-                        break;
                     }
                 }
             }
