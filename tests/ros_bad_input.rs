@@ -197,30 +197,21 @@ impl Diag {
     }
 }
 
-/// The next diagnostics message published after `after`.
-fn next_diag(s: &ros2_client::Subscription<DiagnosticArray>, after: Instant) -> Diag {
-    wait_for(Duration::from_secs(10), || {
-        drain(s)
-            .into_iter()
-            .filter(|_| Instant::now() > after)
-            .last()
+/// The newest diagnostics received at least 1.1 s (one diagnostics period
+/// and latency) after now, so that they count everything sent before now.
+fn diag_after_now(s: &ros2_client::Subscription<DiagnosticArray>) -> Diag {
+    let t = Instant::now() + Duration::from_millis(1100);
+    wait_for(Duration::from_secs(12), || {
+        let msgs = drain(s);
+        if Instant::now() < t {
+            return None;
+        }
+        msgs.into_iter()
+            .next_back()
             .and_then(|d| d.status.into_iter().next())
             .map(|st| Diag(st.values.into_iter().map(|kv| (kv.key, kv.value)).collect()))
     })
     .expect("diagnostics")
-}
-
-/// Diagnostics published at least 1.1 s (one diagnostics period) after
-/// now, so that they count everything sent before now.
-fn diag_after_now(s: &ros2_client::Subscription<DiagnosticArray>) -> Diag {
-    let t = Instant::now() + Duration::from_millis(1100);
-    drain(s);
-    loop {
-        let d = next_diag(s, t);
-        if Instant::now() > t {
-            return d;
-        }
-    }
 }
 
 fn pose(x: f64, y: f64, z: f64, q: [f64; 4], stamp: (i32, u32)) -> PoseStamped {
@@ -251,8 +242,7 @@ fn tool_position(tf: &ros2_client::Subscription<TfMessage>) -> Option<[f64; 3]> 
     drain(tf)
         .into_iter()
         .flat_map(|m| m.transforms)
-        .filter(|t| t.child_frame_id == "adaptive_sph_stylus")
-        .last()
+        .rfind(|t| t.child_frame_id == "adaptive_sph_stylus")
         .map(|t| {
             let v = t.transform.translation;
             [v.x, v.y, v.z]
@@ -704,6 +694,9 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
         );
     }
     assert_eq!(get(&getc, &names), before, "every old value kept");
+    for ((n, v, _), res) in cases.iter().zip(&r.results) {
+        eprintln!("{n} = {v:?}: {}", res.reason);
+    }
 
     // atomic: a bad member refuses the whole set
     let a = call(
