@@ -199,7 +199,7 @@ fn with_rx(f: impl FnOnce(&mut Receiver)) {
 
 // ---- generators of valid messages (any field values, including NaN) ----
 
-fn any_f64() -> impl Strategy<Value = f64> {
+fn any_f64() -> BoxedStrategy<f64> {
     prop_oneof![
         3 => -1.0f64..1.0,
         1 => any::<f64>(),
@@ -207,10 +207,11 @@ fn any_f64() -> impl Strategy<Value = f64> {
         1 => Just(f64::INFINITY),
         1 => Just(0.0),
     ]
+    .boxed()
 }
 
 /// Unit, nearly unit (within and beyond the tolerance) and arbitrary.
-fn quaternion() -> impl Strategy<Value = [f64; 4]> {
+fn quaternion() -> BoxedStrategy<[f64; 4]> {
     let unit = [-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0].prop_map(|q| {
         let n = q.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-3);
         q.map(|x| x / n)
@@ -220,9 +221,10 @@ fn quaternion() -> impl Strategy<Value = [f64; 4]> {
         2 => (unit, 0.98f64..1.02).prop_map(|(q, s)| q.map(|x| x * s)),
         1 => [any_f64(), any_f64(), any_f64(), any_f64()],
     ]
+    .boxed()
 }
 
-fn pose_msg() -> impl Strategy<Value = PoseStamped> {
+fn pose_msg() -> BoxedStrategy<PoseStamped> {
     let coord = || prop_oneof![8 => -0.5f64..0.5, 1 => any_f64()];
     let stamp = prop_oneof![
         2 => Just((0i32, 0u32)),
@@ -249,9 +251,10 @@ fn pose_msg() -> impl Strategy<Value = PoseStamped> {
             m.pose.orientation.w = q[3];
             m
         })
+        .boxed()
 }
 
-fn param_value() -> impl Strategy<Value = ParameterValue> {
+fn param_value() -> BoxedStrategy<ParameterValue> {
     prop_oneof![
         Just(ParameterValue::NotSet),
         any::<bool>().prop_map(ParameterValue::Boolean),
@@ -264,9 +267,10 @@ fn param_value() -> impl Strategy<Value = ParameterValue> {
         proptest::collection::vec(any_f64(), 0..4).prop_map(ParameterValue::DoubleArray),
         proptest::collection::vec("[a-z]{0,7}", 0..3).prop_map(ParameterValue::StringArray),
     ]
+    .boxed()
 }
 
-fn param_name() -> impl Strategy<Value = String> {
+fn param_name() -> BoxedStrategy<String> {
     let names: Vec<String> = adaptive_sph::ros::params::PARAMS
         .iter()
         .map(|p| p.name.to_string())
@@ -276,30 +280,33 @@ fn param_name() -> impl Strategy<Value = String> {
         4 => proptest::sample::select(names),
         1 => "[a-z_.]{0,10}",
     ]
+    .boxed()
 }
 
-fn set_request() -> impl Strategy<Value = SetParametersRequest> {
-    proptest::collection::vec((param_name(), param_value()), 0..5).prop_map(|ps| {
-        SetParametersRequest {
-            parameter: ps
-                .into_iter()
-                // use_sim_time is ros2-client's own (never reaches the gate)
-                .filter(|(n, _)| n != "use_sim_time")
-                .map(|(name, v)| raw::Parameter {
-                    name,
-                    value: v.into(),
-                })
-                .collect(),
-        }
-    })
+fn set_request() -> BoxedStrategy<SetParametersRequest> {
+    proptest::collection::vec((param_name(), param_value()), 0..5)
+        .prop_map(|ps| {
+            SetParametersRequest {
+                parameter: ps
+                    .into_iter()
+                    // use_sim_time is ros2-client's own (never reaches the gate)
+                    .filter(|(n, _)| n != "use_sim_time")
+                    .map(|(name, v)| raw::Parameter {
+                        name,
+                        value: v.into(),
+                    })
+                    .collect(),
+            }
+        })
+        .boxed()
 }
 
-fn names() -> impl Strategy<Value = Vec<String>> {
-    proptest::collection::vec(param_name(), 0..4)
+fn names() -> BoxedStrategy<Vec<String>> {
+    proptest::collection::vec(param_name(), 0..4).boxed()
 }
 
 /// A valid encoding changed: bytes flipped, cut short, or grown.
-fn mutate(valid: Vec<u8>) -> impl Strategy<Value = Vec<u8>> {
+fn mutate(valid: Vec<u8>) -> BoxedStrategy<Vec<u8>> {
     let n = valid.len();
     prop_oneof![
         proptest::collection::vec((0..n, any::<u8>()), 1..4).prop_map({
@@ -322,11 +329,12 @@ fn mutate(valid: Vec<u8>) -> impl Strategy<Value = Vec<u8>> {
             w
         }),
     ]
+    .boxed()
 }
 
 /// Arbitrary bytes, half of them behind a valid CDR_LE/CDR_BE header so
 /// that the decoder itself is reached.
-fn arbitrary_wire() -> impl Strategy<Value = Vec<u8>> {
+fn arbitrary_wire() -> BoxedStrategy<Vec<u8>> {
     (
         prop_oneof![
             Just(vec![0u8, 1, 0, 0]),
@@ -336,6 +344,7 @@ fn arbitrary_wire() -> impl Strategy<Value = Vec<u8>> {
         proptest::collection::vec(any::<u8>(), 0..256),
     )
         .prop_map(|(h, b)| [h, b].concat())
+        .boxed()
 }
 
 fn config() -> ProptestConfig {

@@ -7,7 +7,8 @@ pub struct Health {
     pub real_time_factor: f64,
     /// Ticks in the period that ended behind wall time.
     pub deadline_misses: u64,
-    /// Poses dropped in the period (non-finite, out of bounds, bad quaternion).
+    /// Poses dropped in the period (non-finite, out of bounds, bad or
+    /// non-unit quaternion, undecodable).
     pub dropped_poses: u64,
     /// Particles quarantined in the period.
     pub quarantined: u64,
