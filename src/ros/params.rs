@@ -635,16 +635,23 @@ impl ParamGate {
             self.committed.pop_front();
             return Ok(None);
         }
-        let result = if self.pending.front().map(String::as_str) == Some(name) {
+        let staged_here = self.pending.front().map(String::as_str) == Some(name);
+        let result = if staged_here {
             self.staged.validate().map(|_| self.staged.clone())
         } else {
-            // not staged through `validate` (a local set): checked alone
+            // not staged through `validate` (a local set, or staging
+            // discarded after a pause): checked alone
             self.current.with_change(name, value)
         };
         match result {
             Ok(n) => {
-                self.pending.pop_front();
-                self.committed = std::mem::take(&mut self.pending);
+                if staged_here {
+                    self.pending.pop_front();
+                    self.committed = std::mem::take(&mut self.pending);
+                } else {
+                    self.pending.clear();
+                    self.committed.clear();
+                }
                 self.current = n.clone();
                 self.staged = n.clone();
                 Ok(Some(n))
@@ -879,5 +886,38 @@ mod tests {
         assert_eq!(g.current().solver.exponent, 3.0);
         assert_eq!(g.current().adapt.min_particles, 100);
         assert_eq!(g.rejected, 2);
+    }
+
+    /// Staged values of a batch ros2-client refused on its own (no apply
+    /// follows) are dropped after BATCH_GAP; a batch interrupted by a pause
+    /// longer than BATCH_GAP falls back to checking each member alone.
+    #[test]
+    fn staging_is_discarded_after_a_pause() {
+        let d = defaults();
+        let mut g = ParamGate::new(d.clone());
+        let pause = || std::thread::sleep(BATCH_GAP + std::time::Duration::from_millis(50));
+        g.validate("budget", &V::Double(0.5)).unwrap(); // then refused by ros2-client
+        pause();
+        store_set(&mut g, "viscosity", &V::Double(0.03)).unwrap();
+        assert_eq!(
+            g.current().adapt.budget,
+            d.adapt.budget,
+            "refused value not applied"
+        );
+        assert_eq!(g.current().solver.viscosity, 0.03);
+        // an atomic batch paused in the middle: members checked one by one
+        g.validate("exponent", &V::Double(3.0)).unwrap();
+        pause();
+        g.validate("rest_density", &V::Double(900.0)).unwrap();
+        assert!(g.apply("exponent", &V::Double(3.0)).unwrap().is_some());
+        assert!(g
+            .apply("rest_density", &V::Double(900.0))
+            .unwrap()
+            .is_some());
+        assert_eq!(
+            (g.current().solver.exponent, g.current().solver.rest_density),
+            (3.0, 900.0)
+        );
+        g.current().validate().unwrap();
     }
 }
