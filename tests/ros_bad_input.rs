@@ -356,6 +356,18 @@ fn bad_poses_are_dropped_counted_and_lose_nothing() {
         (102, 0),
     ));
     wait_tool_at(&tf, last);
+    // an older stamp (50 s) more than STALE_RESET_S = 1 s after the last
+    // accepted pose: a restarted publisher; taken as a new time base
+    std::thread::sleep(Duration::from_millis(1200));
+    let restarted = [0.4, 0.1, 0.3];
+    send(pose(
+        restarted[0],
+        restarted[1],
+        restarted[2],
+        UNIT,
+        (50, 0),
+    ));
+    wait_tool_at(&tf, restarted);
     let d = diag_after_now(&diag);
     let counts = [
         ("pose_non_finite_total", 2 * N),
@@ -365,10 +377,10 @@ fn bad_poses_are_dropped_counted_and_lose_nothing() {
         ("stale_poses_total", N),
         ("pose_decode_errors_total", N),
         ("poses_renormalised_total", 1),
-        ("poses_applied_total", N + 1),
+        ("poses_applied_total", N + 2),
         ("poses_coalesced_total", 0),
-        ("pose_stamp_resets_total", 0),
-        ("poses_received_total", 10 * N + 1),
+        ("pose_stamp_resets_total", 1),
+        ("poses_received_total", 10 * N + 2),
         ("dropped_poses_total", 8 * N),
     ];
     let got: Vec<(&str, u64)> = counts.iter().map(|(key, _)| (*key, k(&d, key))).collect();
