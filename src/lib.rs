@@ -7,6 +7,7 @@
 
 pub mod adapt;
 pub mod bench;
+pub mod capacity;
 pub mod boundary;
 pub mod compensation;
 pub mod grid;

@@ -202,6 +202,8 @@ pub struct RunStats {
     pub density_error_max_pct: f64,
     /// Most sub-steps the CFL check asked for in one step.
     pub substeps_max: u32,
+    /// Sub-steps taken in all.
+    pub substeps_total: u64,
     /// Kinetic plus gravitational energy at the start [J].
     pub energy_start: f64,
     /// The same at the end [J].
@@ -218,7 +220,7 @@ pub fn mechanical_energy(s: &Solver) -> f64 {
 }
 
 impl RunStats {
-    fn start(s: &Solver) -> RunStats {
+    pub(crate) fn start(s: &Solver) -> RunStats {
         RunStats {
             energy_start: mechanical_energy(s),
             ..Default::default()
@@ -227,7 +229,7 @@ impl RunStats {
 
     /// One timed step; panics if the solver refuses (validation scenes are
     /// within their CFL bound).
-    fn step(&mut self, s: &mut Solver) {
+    pub(crate) fn step(&mut self, s: &mut Solver) {
         let t0 = std::time::Instant::now();
         let r = s.step().expect("stable");
         self.wall_s += t0.elapsed().as_secs_f64();
@@ -237,6 +239,7 @@ impl RunStats {
         self.density_error_mean_pct += (r.density_error_mean_pct - self.density_error_mean_pct) / n;
         self.density_error_max_pct = self.density_error_max_pct.max(r.density_error_max_pct);
         self.substeps_max = self.substeps_max.max(r.substeps);
+        self.substeps_total += r.substeps as u64;
     }
 
     /// Records the end state's energy; call once after the last step.

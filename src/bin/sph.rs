@@ -91,6 +91,42 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// The largest particle count that holds real time on a scene within a
+    /// mean density error bound: β from a list, dt at its CFL bound, count
+    /// bisected (measured runs, not extrapolated).
+    Capacity {
+        /// Built-in scene name or path to a scene YAML file.
+        #[arg(long, default_value = "dam_break")]
+        scene: String,
+        /// Comma-separated thread counts.
+        #[arg(long, default_value = "1,2")]
+        threads: String,
+        /// Bound on the mean density error [%].
+        #[arg(long, default_value_t = 1.0)]
+        max_error: f64,
+        /// Comma-separated factors on the scene's stiffness β.
+        #[arg(long, default_value = "0.6,0.8,1")]
+        stiffness_factors: String,
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 1.0)]
+        duration: f64,
+        /// Runs per point (the median cost counts).
+        #[arg(long, default_value_t = 1)]
+        repeats: usize,
+        /// Print one JSON object on one line: {"points": [...], "capacity": [...]}.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn csv_list<T: std::str::FromStr>(s: &str, what: &str) -> anyhow::Result<Vec<T>> {
+    s.split(',')
+        .map(|x| {
+            x.trim()
+                .parse()
+                .map_err(|_| anyhow::anyhow!("--{what}: `{x}` is not a number"))
+        })
+        .collect()
 }
 
 #[derive(Subcommand)]
@@ -276,6 +312,37 @@ fn main() -> anyhow::Result<()> {
             let pts = adaptive_sph::tradeoff::run(&out, threads, repeats)?;
             print!("{}", adaptive_sph::tradeoff::table(&pts));
             println!("wrote {}", out.display());
+        }
+        Cmd::Capacity {
+            scene,
+            threads,
+            max_error,
+            stiffness_factors,
+            duration,
+            repeats,
+            json,
+        } => {
+            let sc = Scene::load(&scene)?;
+            let opt = adaptive_sph::capacity::Options {
+                duration,
+                max_error_pct: max_error,
+                stiffness_factors: csv_list(&stiffness_factors, "stiffness-factors")?,
+                threads: csv_list(&threads, "threads")?,
+                repeats,
+            };
+            anyhow::ensure!(
+                duration > 0.0 && max_error > 0.0,
+                "--duration and --max-error must be > 0"
+            );
+            let (pts, caps) = adaptive_sph::capacity::run(&sc, &opt)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::json!({"scene": sc.name, "points": pts, "capacity": caps})
+                );
+            } else {
+                print!("{}", adaptive_sph::capacity::table(&pts, &caps));
+            }
         }
         Cmd::Bench {
             scene,
