@@ -14,6 +14,10 @@
     max_particles: 0          # [particles], 0 = the scene's initial count
     target_particles: 0       # [particles] when adaptive is false, 0 = keep
     budget: 0.8               # fraction of dt the compute time per step may use [-]
+    decision_period: 1.0      # wall time between controller decisions [s]
+    filter_time: 0.5          # time constant of the compute-time filter [s]
+    hysteresis: 0.1           # dead band on n_new/n - 1 [-]
+    max_change: 0.25          # largest relative count change per transition [-]
     dt: 0.001                 # time step [s]
     stiffness: 50000.0        # beta [Pa]
     exponent: 7.0             # gamma [-]
@@ -30,3 +34,4 @@
     cloud_reliable: false     # reliable ~/particles instead of best effort
     seed: 1                   # seed of random choices
     pose_margin: 0.5          # poses farther outside the container are dropped [m]
+    pose_timeout: 0.5         # dead-man: no pose for this long -> the tool holds still [s], 0 = never

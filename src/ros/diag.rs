@@ -13,6 +13,8 @@ pub struct Health {
     pub quarantined: u64,
     /// The last step error, if stepping currently fails.
     pub step_error: Option<String>,
+    /// Tools held by the dead-man check (their pose stream stopped).
+    pub tools_held: Vec<String>,
 }
 
 pub const OK: u8 = 0;
@@ -41,6 +43,12 @@ pub fn assess(h: &Health) -> (u8, String) {
     }
     if h.dropped_poses > 0 {
         warns.push(format!("{} tool poses dropped", h.dropped_poses));
+    }
+    if !h.tools_held.is_empty() {
+        warns.push(format!(
+            "no poses, holding still: {}",
+            h.tools_held.join(", ")
+        ));
     }
     if !errors.is_empty() {
         errors.extend(warns);
@@ -92,6 +100,12 @@ mod tests {
         });
         assert_eq!(e.0, ERROR);
         assert!(e.1.contains("quarantined") && e.1.contains("dropped"));
+        let h = assess(&Health {
+            tools_held: vec!["stylus".into()],
+            ..ok.clone()
+        });
+        assert_eq!(h.0, WARN);
+        assert!(h.1.contains("holding still: stylus"), "{}", h.1);
         assert_eq!(
             assess(&Health {
                 step_error: Some("cfl".into()),

@@ -10,6 +10,7 @@
 
 pub mod args;
 pub mod cloud;
+pub mod deadman;
 pub mod diag;
 pub mod engine;
 pub mod msgs;

@@ -28,6 +28,7 @@ use m::std_srvs::srv::{TriggerRequest, TriggerResponse};
 
 use super::args::{self, CliArgs, DiscoveryRange};
 use super::cloud::{pack_cloud, CloudField};
+use super::deadman::DeadMan;
 use super::diag::{self, Health};
 use super::msgs::{FluidState, PointCloud2Fast, FLUID_STATE_TYPE};
 use super::names::{split_name, NameResolver};
@@ -201,6 +202,7 @@ struct ToolIo {
     pose_sub: ros2_client::Subscription<PoseStamped>,
     wrench_pub: ros2_client::Publisher<WrenchStamped>,
     last_stamp: Option<Stamp>,
+    deadman: DeadMan,
 }
 
 fn v3(v: &nalgebra::Vector3<f64>) -> Vector3 {
@@ -452,6 +454,7 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             pose_sub,
             wrench_pub,
             last_stamp: None,
+            deadman: DeadMan::default(),
         });
     }
     let reset_srv = node
@@ -564,6 +567,9 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                             t.last_stamp = Some(stamp);
                         }
                         let _ = cmd_tx.send(Command::ToolTarget(k, iso));
+                        if t.deadman.accepted(Instant::now()) {
+                            say!(node, Info, "tool {}: poses again, released", t.name);
+                        }
                     }
                     Err(PoseReject::Stale) => stale_poses_total += 1,
                     Err(why) => {
@@ -571,6 +577,18 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                         log::debug!("tool {}: pose dropped ({why:?})", t.name);
                     }
                 }
+            }
+        }
+        for (k, t) in tools.iter_mut().enumerate() {
+            if t.deadman.expired(Instant::now(), p.pose_timeout) {
+                let _ = cmd_tx.send(Command::HoldTool(k));
+                say!(
+                    node,
+                    Warn,
+                    "tool {}: no pose for {} s (pose_timeout), holding still",
+                    t.name,
+                    p.pose_timeout
+                );
             }
         }
         let st: Status = shared.status.lock().unwrap().clone();
@@ -682,6 +700,11 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                 dropped_poses: dropped_poses_total - diag_prev.0,
                 quarantined: st.quarantined_total - diag_prev.2,
                 step_error: st.step_error.clone(),
+                tools_held: tools
+                    .iter()
+                    .filter(|t| t.deadman.held())
+                    .map(|t| t.name.clone())
+                    .collect(),
             };
             diag_prev = (
                 dropped_poses_total,
@@ -721,6 +744,10 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     kv("ramp", params::ramp_name(a.ramp).to_string()),
                     kv("selection", params::selection_name(a.selection).to_string()),
                     kv("budget", format!("{}", a.budget)),
+                    kv("decision_period_s", format!("{}", a.decision_period)),
+                    kv("filter_time_s", format!("{}", a.filter_time)),
+                    kv("hysteresis", format!("{}", a.hysteresis)),
+                    kv("max_change", format!("{}", a.max_change)),
                     kv("real_time_factor", format!("{:.3}", st.real_time_factor)),
                     kv("deadline_misses_last_s", health.deadline_misses.to_string()),
                     kv("deadline_misses_total", st.deadline_misses.to_string()),
@@ -743,6 +770,8 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     kv("quarantined_last_s", health.quarantined.to_string()),
                     kv("quarantined_total", st.quarantined_total.to_string()),
                     kv("resets", st.resets.to_string()),
+                    kv("pose_timeout_s", format!("{}", p.pose_timeout)),
+                    kv("tools_held", health.tools_held.join(",")),
                 ],
             };
             let _ = diag_pub.publish(DiagnosticArray {

@@ -11,6 +11,10 @@ use ros2_client::ParameterValue;
 /// Extra float32 fields the cloud may carry after x, y, z.
 pub const CLOUD_FIELD_NAMES: [&str; 2] = ["speed", "density"];
 
+/// Default dead-man timeout [s]: 50 pose periods of a 100 Hz teleop
+/// stream, long enough that a few late or lost samples do not trigger it.
+pub const DEFAULT_POSE_TIMEOUT: f64 = 0.5;
+
 /// One row of the parameter table (docs/node.md lists the same).
 #[derive(Debug, Clone, Copy)]
 pub struct ParamInfo {
@@ -116,6 +120,30 @@ pub const PARAMS: &[ParamInfo] = &[
         "-",
         "fraction of dt the compute time per step may use",
     ),
+    p(
+        "decision_period",
+        "double",
+        "s",
+        "wall time between controller decisions",
+    ),
+    p(
+        "filter_time",
+        "double",
+        "s",
+        "time constant of the filter on the measured compute time",
+    ),
+    p(
+        "hysteresis",
+        "double",
+        "-",
+        "dead band: no change while |n_new/n - 1| is below this",
+    ),
+    p(
+        "max_change",
+        "double",
+        "-",
+        "largest relative change of the count per transition",
+    ),
     p("dt", "double", "s", "time step"),
     p(
         "stiffness",
@@ -200,6 +228,12 @@ pub const PARAMS: &[ParamInfo] = &[
         "m",
         "tool poses farther than this outside the container are dropped",
     ),
+    p(
+        "pose_timeout",
+        "double",
+        "s",
+        "dead-man: a tool with no accepted pose for this long holds still; 0 = never",
+    ),
 ];
 
 /// The info row of a parameter.
@@ -223,6 +257,8 @@ pub struct NodeParams {
     pub cloud_reliable: bool,
     pub seed: u64,
     pub pose_margin: f64,
+    /// Dead-man timeout [s]: a tool whose poses stop holds still; 0 = never.
+    pub pose_timeout: f64,
     /// The scene's initial particle count.
     pub n0: usize,
     /// The scene's initial particle spacing [m].
@@ -330,6 +366,7 @@ impl NodeParams {
             cloud_reliable: false,
             seed: scene.seed,
             pose_margin: 0.5,
+            pose_timeout: DEFAULT_POSE_TIMEOUT,
             n0: scene.particle_count(),
             spacing: scene.fluid.spacing,
         }
@@ -356,6 +393,10 @@ impl NodeParams {
             ("max_particles", V::Integer(self.adapt.max_particles as i64)),
             ("target_particles", V::Integer(self.target_particles as i64)),
             ("budget", V::Double(self.adapt.budget)),
+            ("decision_period", V::Double(self.adapt.decision_period)),
+            ("filter_time", V::Double(self.adapt.filter_time)),
+            ("hysteresis", V::Double(self.adapt.hysteresis)),
+            ("max_change", V::Double(self.adapt.max_change)),
             ("dt", V::Double(s.dt)),
             ("stiffness", V::Double(s.stiffness)),
             ("exponent", V::Double(s.exponent)),
@@ -372,6 +413,7 @@ impl NodeParams {
             ("cloud_reliable", V::Boolean(self.cloud_reliable)),
             ("seed", V::Integer(self.seed as i64)),
             ("pose_margin", V::Double(self.pose_margin)),
+            ("pose_timeout", V::Double(self.pose_timeout)),
         ]
     }
 
@@ -419,6 +461,10 @@ impl NodeParams {
             "max_particles" => n.adapt.max_particles = want_count(name, v)?,
             "target_particles" => n.target_particles = want_count(name, v)?,
             "budget" => n.adapt.budget = f(v)?,
+            "decision_period" => n.adapt.decision_period = f(v)?,
+            "filter_time" => n.adapt.filter_time = f(v)?,
+            "hysteresis" => n.adapt.hysteresis = f(v)?,
+            "max_change" => n.adapt.max_change = f(v)?,
             "dt" => n.solver.dt = f(v)?,
             "stiffness" => n.solver.stiffness = f(v)?,
             "exponent" => n.solver.exponent = f(v)?,
@@ -474,6 +520,7 @@ impl NodeParams {
                 n.seed = s as u64;
             }
             "pose_margin" => n.pose_margin = f(v)?,
+            "pose_timeout" => n.pose_timeout = f(v)?,
             _ => return Err(format!("unknown parameter `{name}`")),
         }
         n.validate()?;
@@ -504,6 +551,15 @@ impl NodeParams {
         in_range("max_lag", self.max_lag, 0.0, 10.0, "s")?;
         in_range("publish_rate", self.publish_rate, 0.1, 200.0, "Hz")?;
         in_range("pose_margin", self.pose_margin, 0.0, 1000.0, "m")?;
+        in_range("pose_timeout", self.pose_timeout, 0.0, 3600.0, "s")?;
+        in_range(
+            "decision_period",
+            self.adapt.decision_period,
+            0.0,
+            3600.0,
+            "s",
+        )?;
+        in_range("filter_time", self.adapt.filter_time, 0.0, 3600.0, "s")?;
         if self.frame_id.is_empty() {
             return Err("frame_id must not be empty".into());
         }
@@ -620,6 +676,48 @@ mod tests {
         assert!(e.contains("target_particles"), "{e}");
         let e = d.with_change("publish_rate", &V::Double(0.0)).unwrap_err();
         assert!(e.contains("publish_rate"), "{e}");
+    }
+
+    /// The controller's finer knobs and the dead-man timeout: accepted in
+    /// range, refused outside it with the parameter's name, old value kept.
+    #[test]
+    fn controller_knobs_and_pose_timeout_are_validated() {
+        let d = defaults();
+        let ok = [
+            ("decision_period", 0.25),
+            ("filter_time", 0.1),
+            ("hysteresis", 0.05),
+            ("max_change", 0.75),
+            ("pose_timeout", 0.0),
+            ("pose_timeout", 2.0),
+        ];
+        for (name, x) in ok {
+            let n = d.with_change(name, &V::Double(x)).unwrap();
+            let got = n.values().into_iter().find(|(k, _)| *k == name).unwrap().1;
+            assert_eq!(got, V::Double(x), "{name}");
+        }
+        let bad = [
+            ("decision_period", -1.0),
+            ("decision_period", f64::NAN),
+            ("decision_period", 4000.0),
+            ("filter_time", -0.1),
+            ("hysteresis", 1.0),
+            ("max_change", 0.0),
+            ("max_change", 0.95),
+            ("pose_timeout", -0.5),
+            ("pose_timeout", f64::INFINITY),
+            ("pose_timeout", 4000.0),
+        ];
+        for (name, x) in bad {
+            let e = d.with_change(name, &V::Double(x)).unwrap_err();
+            assert!(e.contains(name), "{name} = {x}: {e}");
+        }
+        assert!(d
+            .with_change("pose_timeout", &V::Integer(1))
+            .unwrap_err()
+            .contains("double"));
+        assert_eq!(d.pose_timeout, DEFAULT_POSE_TIMEOUT);
+        assert_eq!(d.adapt.decision_period, 1.0);
     }
 
     #[test]

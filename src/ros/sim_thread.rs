@@ -29,6 +29,9 @@ pub enum Command {
     ToolTarget(usize, Isometry3<f64>),
     /// Restart the scene from its initial state.
     Reset,
+    /// Dead-man: tool `idx` stops where it is (its commanded pose becomes
+    /// its current pose).
+    HoldTool(usize),
 }
 
 /// A tool's state after the last step.
@@ -181,6 +184,13 @@ fn sim_loop(
                 Command::ToolTarget(i, pose) => {
                     if let Err(e) = engine.solver_mut().set_tool_target(i, pose) {
                         st.last_error = Some(e.to_string());
+                    }
+                }
+                Command::HoldTool(i) => {
+                    if let Some(pose) = engine.solver().tools().get(i).map(|t| t.pose) {
+                        if let Err(e) = engine.solver_mut().set_tool_target(i, pose) {
+                            st.last_error = Some(e.to_string());
+                        }
                     }
                 }
                 Command::Reset => match build_engine(&scene, &params) {

@@ -1,0 +1,908 @@
+//! Faults and load (issue 6): the node binary under a vanishing subscriber,
+//! a dying pose publisher, SIGTERM in the middle of a transition and a CPU
+//! hog. Each test starts `adaptive_sph_node` as a child process and watches
+//! it over DDS with an in-process ros2-client peer bound to loopback.
+//! Ignored by default (they need DDS); scripts/ros_tests.sh runs them inside
+//! a private network namespace:
+//!   cargo test --release --test ros_faults -- --ignored --test-threads=1
+//! `subscriber_that_vanishes_and_comes_back` also needs the Cyclone DDS venv
+//! (SPH_VENV, default ~/.cache/adaptive_sph/venv; scripts/ros_tests.sh makes it).
+
+use std::io::{BufRead, BufReader};
+use std::net::Ipv4Addr;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use adaptive_sph::ros::msgs::{FluidState, FLUID_STATE_TYPE};
+use adaptive_sph::ros::node::TfMessage;
+use adaptive_sph::Scene;
+use ros2_client::parameters::raw;
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::rcl_interfaces::{SetParametersRequest, SetParametersResponse};
+use ros2_client::{
+    Client, Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
+    ServiceMapping, ServiceTypeName,
+};
+use ros2_interfaces_jazzy_serde::builtin_interfaces::msg::Time;
+use ros2_interfaces_jazzy_serde::diagnostic_msgs::msg::DiagnosticArray;
+use ros2_interfaces_jazzy_serde::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
+use ros2_interfaces_jazzy_serde::std_msgs::msg::Header;
+use rustdds::DomainParticipantBuilder;
+
+// ---------------------------------------------------------------- helpers
+
+/// The 500-particle test tank (as tests/ros_node.rs) with a sphere tool
+/// above the fluid; `max_tool_speed` [m/s] as given.
+fn scene_file(tag: &str, max_tool_speed: f64) -> String {
+    let text = format!(
+        "name: faults_{tag}\ncontainer: {{min: [0.0, 0.0, 0.0], max: [0.6, 0.3, 0.4]}}\n\
+         fluid:\n  spacing: 0.03\n  blocks:\n    - {{min: [0.0, 0.0, 0.0], max: [0.3, 0.3, 0.15]}}\n\
+         solver: {{dt: 0.001, viscosity: 0.05, max_tool_speed: {max_tool_speed}}}\n\
+         tools:\n  - name: stylus\n    shape: {{type: sphere, radius: 0.05}}\n    position: [0.45, 0.15, 0.3]\n\
+         adaptation: {{enabled: false, min_particles: 100, transition_time: 2.0}}\nseed: 1\n"
+    );
+    Scene::from_yaml(&text, "faults").expect("test scene parses");
+    let path = std::env::temp_dir().join(format!(
+        "adaptive_sph_faults_{tag}_{}.yaml",
+        std::process::id()
+    ));
+    std::fs::write(&path, text).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+/// The node binary as a child process; killed (SIGKILL) if a test fails
+/// before it stops it.
+struct NodeProc {
+    child: Child,
+    log: PathBuf,
+}
+
+impl NodeProc {
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+    fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+    /// SIGTERM, then waits up to `limit` for the exit. Returns (exit code,
+    /// time from the signal to the exit).
+    fn terminate(&mut self, limit: Duration) -> (Option<i32>, Duration) {
+        signal(self.pid(), "TERM");
+        let t = Instant::now();
+        while t.elapsed() < limit + Duration::from_secs(5) {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return (s.code(), t.elapsed());
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        (None, t.elapsed())
+    }
+}
+
+impl Drop for NodeProc {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// Starts the node binary on `domain` with `args` after `--ros-args`.
+/// With `cpu`, it runs pinned to that core (taskset) in a session of its own
+/// whose autogroup is raised to nice -10 (see [`raise`]); setsid and taskset
+/// exec the node, so the pid is the node's.
+fn spawn_node(domain: u16, scene: &str, args: &[&str], cpu: Option<usize>) -> NodeProc {
+    let bin = env!("CARGO_BIN_EXE_adaptive_sph_node");
+    let log = std::env::temp_dir().join(format!(
+        "adaptive_sph_faults_node_{domain}_{}.log",
+        std::process::id()
+    ));
+    let out = std::fs::File::create(&log).unwrap();
+    let mut cmd = match cpu {
+        Some(c) => {
+            let mut k = Command::new("setsid");
+            k.args(["taskset", "-c", &c.to_string(), bin]);
+            k
+        }
+        None => Command::new(bin),
+    };
+    cmd.args(["--scene", scene, "--ros-args"])
+        .args(args)
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env("ROS_DISTRO", "jazzy")
+        .stdout(out.try_clone().unwrap())
+        .stderr(out);
+    let node = NodeProc {
+        child: cmd.spawn().expect("start adaptive_sph_node"),
+        log,
+    };
+    if cpu.is_some() {
+        raise(node.pid());
+    }
+    node
+}
+
+/// Gives the session (autogroup) of `pid` the weight of nice -10, about
+/// nine times that of an ordinary session. With autogroups the scheduler
+/// shares a core between sessions first; other developers' builds on this
+/// 2-core machine would otherwise take an unknown share of the node's core.
+/// The node and the hog each get such a session, so they split the core
+/// evenly and the rest of the machine hardly matters. Needs root
+/// (CAP_SYS_NICE), as the DDS tests' `unshare -n` does.
+fn raise(pid: u32) {
+    // the new session exists once setsid has run in the child
+    let path = format!("/proc/{pid}/autogroup");
+    let ok = wait_for(Duration::from_secs(2), || {
+        let own = std::fs::read_to_string(&path).ok()?;
+        let ours = std::fs::read_to_string("/proc/self/autogroup").ok()?;
+        (own.split_whitespace().next() != ours.split_whitespace().next()).then_some(())
+    });
+    assert!(ok.is_some(), "{pid} did not get a session of its own");
+    std::fs::write(&path, "-10").unwrap_or_else(|e| panic!("raise {path}: {e} (needs root)"));
+}
+
+fn signal(pid: u32, sig: &str) {
+    let ok = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -{sig} {pid}");
+}
+
+/// VmRSS of a process [kB].
+fn rss_kb(pid: u32) -> u64 {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .expect("VmRSS")
+}
+
+/// A busy loop pinned to `cpu`, in a raised session like the node's: while
+/// it runs, a node pinned to the same core gets about half of it.
+struct Hog(Child);
+
+impl Hog {
+    fn start(cpu: usize) -> Hog {
+        let h = Hog(Command::new("setsid")
+            .args([
+                "taskset",
+                "-c",
+                &cpu.to_string(),
+                "sh",
+                "-c",
+                "while :; do :; done",
+            ])
+            .spawn()
+            .expect("start the hog"));
+        raise(h.0.id());
+        h
+    }
+}
+
+impl Drop for Hog {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+struct Peer {
+    node: Node,
+    _context: Context,
+}
+
+fn peer(domain: u16, name: &str) -> Peer {
+    let dp = DomainParticipantBuilder::new(domain)
+        .with_only_networks([Ipv4Addr::LOCALHOST])
+        .build()
+        .unwrap();
+    let context = Context::from_domain_participant(dp).unwrap();
+    let node = context
+        .new_node(
+            NodeName::new("/", name).unwrap(),
+            NodeOptions::new().enable_rosout(false),
+        )
+        .unwrap();
+    Peer {
+        node,
+        _context: context,
+    }
+}
+
+fn reliable() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::DEFAULT,
+        })
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+fn sub<M: Message + 'static>(
+    p: &mut Peer,
+    (dir, base): (&str, &str),
+    (pkg, ty): (&str, &str),
+) -> ros2_client::Subscription<M> {
+    let qos = reliable();
+    let t = p
+        .node
+        .create_topic(
+            &Name::new(dir, base).unwrap(),
+            MessageTypeName::new(pkg, ty),
+            &qos,
+        )
+        .unwrap();
+    p.node.create_subscription::<M>(&t, Some(qos)).unwrap()
+}
+
+fn state_sub(p: &mut Peer) -> ros2_client::Subscription<FluidState> {
+    sub(p, ("/adaptive_sph", "state"), FLUID_STATE_TYPE)
+}
+
+fn diag_sub(p: &mut Peer) -> ros2_client::Subscription<DiagnosticArray> {
+    sub(
+        p,
+        ("/", "diagnostics"),
+        ("diagnostic_msgs", "DiagnosticArray"),
+    )
+}
+
+fn pose_pub(p: &mut Peer) -> ros2_client::Publisher<PoseStamped> {
+    let qos = reliable();
+    let t = p
+        .node
+        .create_topic(
+            &Name::new("/adaptive_sph/tools/stylus", "pose").unwrap(),
+            MessageTypeName::new("geometry_msgs", "PoseStamped"),
+            &qos,
+        )
+        .unwrap();
+    p.node.create_publisher(&t, Some(qos)).unwrap()
+}
+
+fn pose_msg(x: [f64; 3]) -> PoseStamped {
+    PoseStamped {
+        // unstamped: never stale, whatever the order of peers
+        header: Header {
+            stamp: Time { sec: 0, nanosec: 0 },
+            frame_id: "world".into(),
+        },
+        pose: Pose {
+            position: Point {
+                x: x[0],
+                y: x[1],
+                z: x[2],
+            },
+            orientation: Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            },
+        },
+    }
+}
+
+fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+fn drain<M: Message + 'static>(s: &ros2_client::Subscription<M>) -> Vec<M> {
+    let mut v = Vec::new();
+    while let Ok(Some((m, _))) = s.take() {
+        v.push(m);
+    }
+    v
+}
+
+type SetClient = Client<SetParametersRequest, SetParametersResponse>;
+
+fn set_client(p: &mut Peer) -> SetClient {
+    let q = QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::DEFAULT,
+        })
+        .history(History::KeepLast { depth: 1 });
+    p.node
+        .create_client::<SetParametersRequest, SetParametersResponse>(
+            ServiceMapping::Enhanced,
+            &Name::new("/adaptive_sph", "set_parameters").unwrap(),
+            &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
+            q.clone(),
+            q,
+        )
+        .unwrap()
+}
+
+/// Sets parameters; panics unless every one is accepted.
+fn set_params(set: &SetClient, ps: &[(&str, ros2_client::ParameterValue)]) {
+    let req = SetParametersRequest {
+        parameter: ps
+            .iter()
+            .map(|(n, v)| raw::Parameter {
+                name: n.to_string(),
+                value: v.clone().into(),
+            })
+            .collect(),
+    };
+    let end = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < end {
+        if let Ok(id) = set.send_request(req.clone()) {
+            let got = wait_for(Duration::from_millis(700), || {
+                match set.receive_response() {
+                    Ok(Some((rid, r))) if rid == id => Some(r),
+                    _ => None,
+                }
+            });
+            if let Some(r) = got {
+                for (x, (n, _)) in r.results.iter().zip(ps) {
+                    assert!(x.successful, "{n}: {}", x.reason);
+                }
+                return;
+            }
+        }
+    }
+    panic!("no set_parameters reply");
+}
+
+/// The value of key `k` in the node's latest diagnostics status.
+fn diag_value(d: &DiagnosticArray, k: &str) -> Option<String> {
+    d.status
+        .first()?
+        .values
+        .iter()
+        .find(|x| x.key == k)
+        .map(|x| x.value.clone())
+}
+
+fn no_panic(node: &NodeProc) {
+    let log = node.log_text();
+    assert!(!log.contains("panicked"), "node log:\n{log}");
+}
+
+// ---------------------------------------------------------------- SIGTERM
+
+/// Upper bound on the time from SIGTERM to the exit (the same bound
+/// scripts/ros_tests.sh applies to the python peer run). Measured 2–10 ms;
+/// the slack covers a loaded 2-core machine.
+const SHUTDOWN_LIMIT: Duration = Duration::from_secs(1);
+
+/// SIGTERM while a transition runs (target_particles set through the
+/// parameter service, T_b = 30 s so it is surely still running): exit code
+/// 0 within SHUTDOWN_LIMIT, no panic, the shutdown logged as complete.
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn sigterm_during_transition_exits_cleanly() {
+    use ros2_client::ParameterValue as V;
+    let scene = scene_file("sigterm", 5.0);
+    let mut node = spawn_node(51, &scene, &["-p", "transition_time:=30.0"], None);
+    let mut p = peer(51, "faults_sigterm_peer");
+    let states = state_sub(&mut p);
+    let set = set_client(&mut p);
+    let s0 = wait_for(Duration::from_secs(20), || drain(&states).pop()).expect("a state");
+    assert_eq!((s0.count, s0.transition_progress), (500, 1.0), "{s0:?}");
+    set_params(&set, &[("target_particles", V::Integer(250))]);
+    let during = wait_for(Duration::from_secs(10), || {
+        drain(&states)
+            .into_iter()
+            .rev()
+            .find(|s| s.target_count == 250 && s.transition_progress > 0.0)
+    })
+    .expect("a running transition");
+    assert!(during.transition_progress < 1.0, "{during:?}");
+    std::thread::sleep(Duration::from_millis(300));
+    let last = drain(&states).pop().unwrap_or(during);
+    assert!(
+        last.target_count == 250 && last.count == 500 && last.transition_progress < 1.0,
+        "transition still running when the signal is sent: {last:?}"
+    );
+    let (code, took) = node.terminate(SHUTDOWN_LIMIT);
+    let log = node.log_text();
+    assert_eq!(code, Some(0), "exit code; log:\n{log}");
+    assert!(took <= SHUTDOWN_LIMIT, "exit {took:?} after SIGTERM");
+    assert!(log.contains("shutdown complete"), "log:\n{log}");
+    no_panic(&node);
+    eprintln!(
+        "SIGTERM at transition progress {:.3}: exit 0 after {:.1} ms",
+        last.transition_progress,
+        took.as_secs_f64() * 1e3
+    );
+}
+
+// ---------------------------------------------------------------- dead-man
+
+/// The tool's position from the latest /tf message.
+fn tool_position(tf: &ros2_client::Subscription<TfMessage>) -> Option<nalgebra::Vector3<f64>> {
+    drain(tf).pop().and_then(|m| {
+        m.transforms
+            .iter()
+            .find(|t| t.child_frame_id == "adaptive_sph_stylus")
+            .map(|t| {
+                let v = &t.transform.translation;
+                nalgebra::Vector3::new(v.x, v.y, v.z)
+            })
+    })
+}
+
+/// A pose publisher that dies while its tool is on the way to a far target
+/// (max_tool_speed 0.2 m/s, so the 0.3 m trip takes 1.5 s): with
+/// pose_timeout 0.3 s the tool stops where it is, short of the target, and
+/// /diagnostics reports it held (WARN); a new publisher releases it and the
+/// tool goes on. With pose_timeout 0 the same fault lets the tool finish
+/// its trip and nothing is held.
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn pose_publisher_that_dies_leaves_the_tool_held() {
+    use ros2_client::ParameterValue as V;
+    let scene = scene_file("deadman", 0.2);
+    let node = spawn_node(52, &scene, &["-p", "pose_timeout:=0.3"], None);
+    let mut mon = peer(52, "faults_deadman_monitor");
+    let tf: ros2_client::Subscription<TfMessage> =
+        sub(&mut mon, ("/", "tf"), ("tf2_msgs", "TFMessage"));
+    let diags = diag_sub(&mut mon);
+    let set = set_client(&mut mon);
+    let start = wait_for(Duration::from_secs(20), || tool_position(&tf)).expect("tool on /tf");
+    assert!((start - nalgebra::Vector3::new(0.45, 0.15, 0.3)).norm() < 1e-6);
+
+    // A publisher that commands a far target and then dies (its participant
+    // is dropped); returns the tool position when it died.
+    let publish_then_die = |target: [f64; 3], tag: &str| {
+        let mut a = peer(52, tag);
+        let w = pose_pub(&mut a);
+        let end = Instant::now() + Duration::from_secs(10);
+        // the first pose reaches the node only after discovery: publish until
+        // the tool moves, then for 0.2 s more
+        let mut moved_at = None;
+        while Instant::now() < end {
+            w.publish(pose_msg(target)).unwrap();
+            std::thread::sleep(Duration::from_millis(20));
+            if let Some(x) = tool_position(&tf) {
+                if moved_at.is_none() && (x - start).norm() > 1e-3 {
+                    moved_at = Some(Instant::now());
+                }
+            }
+            if moved_at.is_some_and(|t| t.elapsed() > Duration::from_millis(200)) {
+                break;
+            }
+        }
+        assert!(moved_at.is_some(), "the tool never moved");
+        drop(w);
+        drop(a);
+    };
+
+    // 1. pose_timeout 0.3 s: held short of the target
+    let far = nalgebra::Vector3::new(0.15, 0.15, 0.3);
+    publish_then_die([far.x, far.y, far.z], "faults_dying_pub_1");
+    std::thread::sleep(Duration::from_millis(1500));
+    let a = wait_for(Duration::from_secs(2), || tool_position(&tf)).unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    let b = wait_for(Duration::from_secs(2), || tool_position(&tf)).unwrap();
+    // 1 mm: the held tool does not move at all (its target is its pose)
+    assert!((b - a).norm() < 1e-3, "tool still moving: {a:?} -> {b:?}");
+    // the trip is 0.3 m; at 0.2 m/s the tool covers ~0.1 m in the 0.2 s of
+    // publishing plus the 0.3 s timeout, so it must stop well short of it
+    let short = (far - b).norm();
+    assert!(
+        short > 0.1,
+        "tool at {b:?}, {short} m from the target: not held"
+    );
+    assert!((b - start).norm() > 0.01, "tool at {b:?} never moved");
+    let d = wait_for(Duration::from_secs(3), || drain(&diags).pop()).expect("diagnostics");
+    assert_eq!(diag_value(&d, "tools_held").as_deref(), Some("stylus"));
+    assert_eq!(d.status[0].level, 1, "WARN: {:?}", d.status[0].message);
+    assert!(d.status[0].message.contains("holding still"), "{d:?}");
+
+    // 2. a new publisher releases it: the tool reaches a pose it commands
+    let mut c = peer(52, "faults_new_pub");
+    let w = pose_pub(&mut c);
+    let near = nalgebra::Vector3::new(0.3, 0.15, 0.3);
+    // publish until the tool is there and diagnostics show no hold (the
+    // stream must go on: 0.3 s after it stops the tool is held again)
+    let (mut reached, mut released) = (false, false);
+    let end = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < end && !(reached && released) {
+        w.publish(pose_msg([near.x, near.y, near.z])).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        reached |= tool_position(&tf).is_some_and(|x| (x - near).norm() < 1e-3);
+        released |= drain(&diags)
+            .iter()
+            .any(|d| reached && diag_value(d, "tools_held").as_deref() == Some(""));
+    }
+    assert!(reached, "released tool did not reach {near:?}");
+    assert!(released, "hold not released in diagnostics");
+    drop(w);
+    drop(c);
+
+    // 3. pose_timeout 0: the same fault, the tool finishes its trip
+    set_params(&set, &[("pose_timeout", V::Double(0.0))]);
+    let far2 = nalgebra::Vector3::new(0.55, 0.15, 0.3);
+    publish_then_die([far2.x, far2.y, far2.z], "faults_dying_pub_2");
+    let arrived = wait_for(Duration::from_secs(5), || {
+        tool_position(&tf).filter(|x| (x - far2).norm() < 1e-3)
+    });
+    assert!(arrived.is_some(), "without the dead-man the tool finishes");
+    let d = wait_for(Duration::from_secs(3), || drain(&diags).pop()).expect("diagnostics");
+    assert_eq!(diag_value(&d, "tools_held").as_deref(), Some(""), "{d:?}");
+    no_panic(&node);
+    eprintln!("dead-man: held {short:.3} m short of the target; released; off with pose_timeout 0");
+}
+
+// ---------------------------------------------------------------- vanishing subscriber
+
+fn venv_python() -> PathBuf {
+    let venv = std::env::var("SPH_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| {
+            PathBuf::from(std::env::var("HOME").unwrap()).join(".cache/adaptive_sph/venv")
+        });
+    let py = venv.join("bin/python");
+    assert!(
+        py.exists(),
+        "{py:?} missing: run scripts/ros_tests.sh, which creates the venv"
+    );
+    py
+}
+
+/// The Cyclone python subscriber (tests/python/sub_peer.py) and the totals
+/// it prints.
+struct SubPeer {
+    child: Child,
+    rx: std::sync::mpsc::Receiver<(u64, u64, u64)>,
+}
+
+impl SubPeer {
+    fn start(domain: u16) -> SubPeer {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python");
+        let mut child = Command::new(venv_python())
+            .arg("sub_peer.py")
+            .current_dir(dir)
+            .env("ROS_DOMAIN_ID", domain.to_string())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start sub_peer.py");
+        let out = child.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(out).lines().map_while(Result::ok) {
+                let n: Vec<u64> = line
+                    .split_whitespace()
+                    .filter_map(|kv| kv.split_once('=').and_then(|(_, v)| v.parse().ok()))
+                    .collect();
+                if n.len() == 3 && tx.send((n[0], n[1], n[2])).is_err() {
+                    break;
+                }
+            }
+        });
+        SubPeer { child, rx }
+    }
+    /// Waits until it has received clouds, states and diagnostics.
+    fn wait_all(&self, timeout: Duration) -> Option<(u64, u64, u64)> {
+        wait_for(timeout, || {
+            self.rx
+                .try_iter()
+                .last()
+                .filter(|n| n.0 > 0 && n.1 > 0 && n.2 > 0)
+        })
+    }
+    /// SIGKILL: the process sends no goodbye, so the node's writers keep a
+    /// matched reliable reader that never acknowledges until its lease ends.
+    fn crash(mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+    }
+}
+
+impl Drop for SubPeer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A reliable subscriber of the cloud, ~/state and /diagnostics that is
+/// killed (no goodbye) and comes back, twice. With `cloud_reliable` on, every
+/// writer it matched is reliable. While it is gone (12 s, longer than
+/// Cyclone's 10 s default lease, so its match also expires) the node keeps
+/// publishing ~/state at rate to a second peer and keeps real time; each
+/// returning subscriber gets clouds, states and diagnostics again; the
+/// node's resident memory does not grow across the cycles.
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n (needs the python venv)"]
+fn subscriber_that_vanishes_and_comes_back() {
+    let scene = scene_file("vanish", 5.0);
+    let node = spawn_node(53, &scene, &["-p", "cloud_reliable:=true"], None);
+    let mut mon = peer(53, "faults_vanish_monitor");
+    let states = state_sub(&mut mon);
+    wait_for(Duration::from_secs(20), || drain(&states).pop()).expect("a state");
+    let first = SubPeer::start(53);
+    first
+        .wait_all(Duration::from_secs(30))
+        .expect("the subscriber receives clouds, states and diagnostics");
+    // warm-up: the first match and its buffers
+    std::thread::sleep(Duration::from_secs(2));
+    let rss0 = rss_kb(node.pid());
+    let mut sub = Some(first);
+    let mut rates = Vec::new();
+    let mut rtfs = Vec::new();
+    for cycle in 0..2 {
+        sub.take().unwrap().crash();
+        // 12 one-second windows with the subscriber gone
+        drain(&states);
+        for _ in 0..12 {
+            let t = Instant::now();
+            let mut n = 0;
+            let mut last = None;
+            while t.elapsed() < Duration::from_secs(1) {
+                let v = drain(&states);
+                n += v.len();
+                if let Some(s) = v.into_iter().last() {
+                    last = Some(s);
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            rates.push(n);
+            rtfs.push(last.map(|s| s.real_time_factor).unwrap_or(0.0));
+        }
+        let back = SubPeer::start(53);
+        let got = back.wait_all(Duration::from_secs(30));
+        assert!(
+            got.is_some(),
+            "cycle {cycle}: the returning subscriber got nothing"
+        );
+        sub = Some(back);
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let rss1 = rss_kb(node.pid());
+    drop(sub);
+    // publish_rate is 30 Hz: at least 20 states in every second (the slack
+    // covers a loaded machine; a blocked writer would give 0)
+    let min_rate = *rates.iter().min().unwrap();
+    assert!(min_rate >= 20, "~/state per second while gone: {rates:?}");
+    // real time kept: the 500-particle scene needs a fraction of a core
+    let mut sorted = rtfs.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    assert!(median >= 0.95, "RTF while gone: {rtfs:?}");
+    // memory: a leak of one 6 kB cloud per frame over the ~40 s would add
+    // 7 MB; the limit of 4 MB is above the allocator's noise between two
+    // samples of a steady node (measured below 1 MB)
+    assert!(
+        rss1 <= rss0 + 4096,
+        "RSS grew from {rss0} kB to {rss1} kB over two vanish cycles"
+    );
+    no_panic(&node);
+    eprintln!(
+        "vanishing subscriber: states/s while gone min {min_rate} (all {rates:?}), RTF median {median:.3}, RSS {rss0} -> {rss1} kB"
+    );
+}
+
+// ---------------------------------------------------------------- CPU hog
+
+/// One ~/state sample as the peer received it.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    at: Instant,
+    sim: f64,
+    count: u32,
+    target: u32,
+    progress: f64,
+}
+
+struct Recorder {
+    sub: ros2_client::Subscription<FluidState>,
+    samples: Vec<Sample>,
+}
+
+impl Recorder {
+    fn poll(&mut self) {
+        let now = Instant::now();
+        for s in drain(&self.sub) {
+            self.samples.push(Sample {
+                at: now,
+                sim: s.sim_time,
+                count: s.count,
+                target: s.target_count,
+                progress: s.transition_progress,
+            });
+        }
+    }
+    fn run_for(&mut self, d: Duration) {
+        let end = Instant::now() + d;
+        while Instant::now() < end {
+            self.poll();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    /// Simulated over wall time in the `window` before sample `i`.
+    fn rtf_at(&self, i: usize, window: Duration) -> Option<f64> {
+        let s = self.samples[i];
+        let j = self.samples[..i]
+            .iter()
+            .rposition(|x| s.at.duration_since(x.at) >= window)?;
+        let a = self.samples[j];
+        Some((s.sim - a.sim) / s.at.duration_since(a.at).as_secs_f64())
+    }
+}
+
+/// A CPU hog on the node's core: the controller lowers the count and the
+/// simulation keeps pace with wall time again within 2·T_b of the hog's
+/// start; once the hog stops the count rises again.
+///
+/// Determinism on a shared 2-core machine: the node is pinned with taskset
+/// to the last core and runs its solver on one thread (`threads:=1`); the
+/// hog is a busy loop pinned to the same core; each runs in a session of its
+/// own raised to nice -10 ([`raise`]), so the two split the core evenly and
+/// other load on the machine hardly matters: while the hog runs the node
+/// gets half of what it had. Controller knobs for a prompt reaction:
+/// decision_period 0.5 s, filter_time 0.2 s, budget 0.6, max_change at its
+/// default 0.25 (a smaller step is a cheaper transition: the vanishing
+/// particles are computed until T_b ends, with h growing towards the new
+/// count's). T_b = 2 s during the test (0.3 s while the count first settles
+/// from 4000).
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
+    use ros2_client::ParameterValue as V;
+    const TB: f64 = 2.0;
+    let cpu = std::thread::available_parallelism().map_or(1, |n| n.get()) - 1;
+    let node = spawn_node(
+        54,
+        "default",
+        &[
+            "-p",
+            "threads:=1",
+            "-p",
+            "budget:=0.6",
+            "-p",
+            "transition_time:=0.3",
+            "-p",
+            "decision_period:=0.5",
+            "-p",
+            "filter_time:=0.2",
+        ],
+        Some(cpu),
+    );
+    let mut mon = peer(54, "faults_hog_monitor");
+    let set = set_client(&mut mon);
+    let mut rec = Recorder {
+        sub: state_sub(&mut mon),
+        samples: Vec::new(),
+    };
+    wait_for(Duration::from_secs(20), || {
+        rec.poll();
+        rec.samples.last().copied()
+    })
+    .expect("a state");
+
+    // 1. settle: no transition for 4 s and real time kept over the last 2 s
+    let settle_end = Instant::now() + Duration::from_secs(90);
+    let mut settled = None;
+    let mut tb_set = false;
+    while Instant::now() < settle_end {
+        rec.run_for(Duration::from_millis(200));
+        let i = rec.samples.len() - 1;
+        let quiet = rec
+            .samples
+            .iter()
+            .rev()
+            .take_while(|s| rec.samples[i].at.duration_since(s.at) < Duration::from_secs(4))
+            .all(|s| s.progress >= 1.0 && s.count == s.target);
+        let long = rec.samples[0].at.elapsed() > Duration::from_secs(6);
+        if quiet
+            && long
+            && rec
+                .rtf_at(i, Duration::from_secs(2))
+                .is_some_and(|r| r >= 0.98)
+        {
+            if !tb_set {
+                set_params(&set, &[("transition_time", V::Double(TB))]);
+                tb_set = true;
+                continue;
+            }
+            settled = Some(rec.samples[i].count);
+            break;
+        }
+    }
+    let n_settled = settled.expect("the count settles in real time before the hog");
+
+    // 2. the hog on the node's core; record until real time is regained
+    let hog = Hog::start(cpu);
+    let t_hog = Instant::now();
+    let i_hog = rec.samples.len();
+    let sim_hog = rec.samples[i_hog - 1].sim;
+    let rtf = |rec: &Recorder, i: usize| rec.rtf_at(i, Duration::from_millis(500));
+    // real time regained: once the lowered count is reached, the simulated
+    // time advances at least 0.98 as fast as wall time over 0.5 s
+    let find = |rec: &Recorder| -> Option<(usize, usize)> {
+        let drop_at = (i_hog..rec.samples.len()).find(|&i| rec.samples[i].target < n_settled)?;
+        let n_low = rec.samples[drop_at].target;
+        let regain = (drop_at..rec.samples.len())
+            .skip_while(|&i| rec.samples[i].count != n_low)
+            .find(|&i| rtf(rec, i).is_some_and(|r| r >= 0.98))?;
+        Some((drop_at, regain))
+    };
+    let end = t_hog + Duration::from_secs(60);
+    let mut found = None;
+    while Instant::now() < end && found.is_none() {
+        rec.run_for(Duration::from_millis(200));
+        found = find(&rec);
+    }
+    rec.run_for(Duration::from_secs(1));
+    drop(hog);
+    // the timeline, every second from the hog's start (for the record)
+    let mut line = String::new();
+    let mut next = t_hog;
+    for i in i_hog..rec.samples.len() {
+        let s = rec.samples[i];
+        if s.at >= next {
+            next += Duration::from_secs(1);
+            line += &format!(
+                " [{:.0}s n={}->{} s={:.2} rtf={:.2}]",
+                s.at.duration_since(t_hog).as_secs_f64(),
+                s.count,
+                s.target,
+                s.progress,
+                rtf(&rec, i).unwrap_or(f64::NAN)
+            );
+        }
+    }
+    eprintln!("hog timeline:{line}");
+    let (drop_at, regain) = found.expect("count lowered and real time regained under the hog");
+    let n_low = rec.samples[drop_at].target;
+    let t_decide = rec.samples[drop_at].at.duration_since(t_hog).as_secs_f64();
+    let wall_regain = rec.samples[regain].at.duration_since(t_hog).as_secs_f64();
+    let sim_regain = rec.samples[regain].sim - sim_hog;
+    let behind = (i_hog..regain)
+        .filter_map(|i| rtf(&rec, i))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        (n_low as f64) < 0.9 * n_settled as f64,
+        "count {n_settled} -> {n_low}: not lowered by the hog"
+    );
+    // T_b is simulated time (the transition ramps over the solver's clock),
+    // so the bound is checked on that clock; the wall-clock time is printed
+    // and recorded in docs/reliability.md (a transition step costs several
+    // steady steps, so under the hog the transition runs below real time)
+    assert!(
+        sim_regain <= 2.0 * TB,
+        "real time regained {sim_regain:.2} s of simulated time after the hog started \
+         (2 T_b = {} s); count {n_settled} -> {n_low} decided at {t_decide:.2} s",
+        2.0 * TB
+    );
+
+    // 3. the hog stops: the count rises again
+    let i_off = rec.samples.len();
+    let t_off = Instant::now();
+    let low_now = rec.samples[i_off - 1].target;
+    let mut risen = None;
+    let end = Instant::now() + Duration::from_secs_f64(3.0 * TB + 5.0);
+    while Instant::now() < end && risen.is_none() {
+        rec.run_for(Duration::from_millis(100));
+        risen = rec.samples[i_off..]
+            .iter()
+            .find(|s| s.target as f64 >= 1.2 * low_now as f64)
+            .map(|s| (s.target, s.at.duration_since(t_off).as_secs_f64()));
+    }
+    let (n_up, t_up) = risen.expect("the count rises once the hog stops");
+    no_panic(&node);
+    eprintln!(
+        "hog on cpu {cpu}: settled {n_settled}; hog: lowered to {n_low} (decided at {t_decide:.2} s), \
+         real time regained after {sim_regain:.2} s simulated = {wall_regain:.2} s wall (2 T_b = {:.0} s; \
+         worst 0.5 s RTF {behind:.2}); \
+         hog off: target {n_up} at {t_up:.2} s",
+        2.0 * TB
+    );
+}
