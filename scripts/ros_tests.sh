@@ -5,7 +5,11 @@
 #   1. the in-process ros2-client peer tests (tests/ros_node.rs, #[ignore]d
 #      in a plain `cargo test`);
 #   2. the rosbags/cyclonedds byte-layout check of every published type;
-#   3. the independent Cyclone DDS python peer against the node binary.
+#   3. the independent Cyclone DDS python peer against the node binary;
+#   4. faults and load against the node binary (tests/ros_faults.rs: a
+#      vanishing subscriber, a dying pose publisher, SIGTERM during a
+#      transition, a CPU hog; #[ignore]d in a plain `cargo test`);
+#   5. a 60-second soak (scripts/soak.sh --seconds 60 --period 20).
 # Installs cyclonedds==11.0.1 and rosbags with pip into a venv if missing.
 # Env: CARGO_TARGET_DIR (default target), SPH_VENV (default ~/.cache/adaptive_sph/venv).
 set -euo pipefail
@@ -14,6 +18,7 @@ cd "$ROOT"
 TARGET="${CARGO_TARGET_DIR:-$ROOT/target}"
 export CARGO_TARGET_DIR="$TARGET"
 VENV="${SPH_VENV:-$HOME/.cache/adaptive_sph/venv}"
+export SPH_VENV="$VENV"
 JOBS="${CARGO_BUILD_JOBS:-2}"
 export ROS_DISTRO=jazzy
 
@@ -26,6 +31,7 @@ fi
 echo "== build"
 cargo build --release -j"$JOBS" --bin adaptive_sph_node
 cargo test --release -j"$JOBS" --test ros_node --no-run
+cargo test --release -j"$JOBS" --test ros_faults --no-run
 
 echo "== layout check (rosbags Jazzy + cyclonedds)"
 CDR="$(mktemp -d)"
@@ -53,4 +59,9 @@ echo "node exited with $NRC ${MS} ms after SIGTERM"
 if [ $NRC -ne 0 ] || [ $MS -gt 1000 ]; then echo "node did not shut down cleanly"; tail -20 "$2"; exit 1; fi
 [ $RC -eq 0 ] || { tail -20 "$2"; exit 1; }
 ' _ "$TARGET" "$LOG" "$VENV"
+echo "== faults and load against the node binary (unshare -n)"
+unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --test ros_faults -- --ignored --test-threads=1'
+
+echo "== soak, 60 s (unshare -n; the 10-minute soak: scripts/soak.sh)"
+scripts/soak.sh --seconds 60 --period 20 --out "$CDR/soak"
 echo "== all ROS tests passed"

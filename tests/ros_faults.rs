@@ -613,7 +613,7 @@ impl Drop for SubPeer {
 }
 
 /// A reliable subscriber of the cloud, ~/state and /diagnostics that is
-/// killed (no goodbye) and comes back, twice. With `cloud_reliable` on, every
+/// killed (no goodbye) and comes back, three times. With `cloud_reliable` on, every
 /// writer it matched is reliable. While it is gone (12 s, longer than
 /// Cyclone's 10 s default lease, so its match also expires) the node keeps
 /// publishing ~/state at rate to a second peer and keeps real time; each
@@ -637,7 +637,8 @@ fn subscriber_that_vanishes_and_comes_back() {
     let mut sub = Some(first);
     let mut rates = Vec::new();
     let mut rtfs = Vec::new();
-    for cycle in 0..2 {
+    let mut rss = vec![rss0];
+    for cycle in 0..3 {
         sub.take().unwrap().crash();
         // 12 one-second windows with the subscriber gone
         drain(&states);
@@ -663,6 +664,7 @@ fn subscriber_that_vanishes_and_comes_back() {
             "cycle {cycle}: the returning subscriber got nothing"
         );
         sub = Some(back);
+        rss.push(rss_kb(node.pid()));
     }
     std::thread::sleep(Duration::from_secs(2));
     let rss1 = rss_kb(node.pid());
@@ -676,16 +678,20 @@ fn subscriber_that_vanishes_and_comes_back() {
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     assert!(median >= 0.95, "RTF while gone: {rtfs:?}");
-    // memory: a leak of one 6 kB cloud per frame over the ~40 s would add
-    // 7 MB; the limit of 4 MB is above the allocator's noise between two
-    // samples of a steady node (measured below 1 MB)
+    // memory: the first cycle grows the node once (measured +1.9 MB: DDS
+    // state for a second matched participant); a leak per vanished
+    // subscriber would repeat in every later cycle, so cycles 2 and 3
+    // together may add at most 1 MB (one 6 kB cloud per frame leaked over
+    // a cycle would add 2.5 MB), and the whole run at most 4 MB
+    let later = rss[rss.len() - 1] as i64 - rss[1] as i64;
     assert!(
-        rss1 <= rss0 + 4096,
-        "RSS grew from {rss0} kB to {rss1} kB over two vanish cycles"
+        later <= 1024 && rss1 <= rss0 + 4096,
+        "RSS {rss0} kB at the start, after each return {rss:?}, at the end {rss1} kB"
     );
     no_panic(&node);
     eprintln!(
-        "vanishing subscriber: states/s while gone min {min_rate} (all {rates:?}), RTF median {median:.3}, RSS {rss0} -> {rss1} kB"
+        "vanishing subscriber: states/s while gone min {min_rate} (all {rates:?}), RTF median {median:.3}, \
+         RSS {rss0} -> {rss1} kB (after each return: {rss:?})"
     );
 }
 
