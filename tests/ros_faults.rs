@@ -89,24 +89,38 @@ impl Drop for NodeProc {
     }
 }
 
+/// How the node is scheduled.
+#[derive(Clone, Copy, PartialEq)]
+enum Sched {
+    /// An ordinary child process.
+    Plain,
+    /// In a session of its own raised to nice -10 (see [`raise`]).
+    Raised,
+    /// Raised and pinned to this core (taskset).
+    Pinned(usize),
+}
+
 /// Starts the node binary on `domain` with `args` after `--ros-args`.
-/// With `cpu`, it runs pinned to that core (taskset) in a session of its own
-/// whose autogroup is raised to nice -10 (see [`raise`]); setsid and taskset
-/// exec the node, so the pid is the node's.
-fn spawn_node(domain: u16, scene: &str, args: &[&str], cpu: Option<usize>) -> NodeProc {
+/// setsid and taskset exec the node, so the pid is the node's.
+fn spawn_node(domain: u16, scene: &str, args: &[&str], sched: Sched) -> NodeProc {
     let bin = env!("CARGO_BIN_EXE_adaptive_sph_node");
     let log = std::env::temp_dir().join(format!(
         "adaptive_sph_faults_node_{domain}_{}.log",
         std::process::id()
     ));
     let out = std::fs::File::create(&log).unwrap();
-    let mut cmd = match cpu {
-        Some(c) => {
+    let mut cmd = match sched {
+        Sched::Plain => Command::new(bin),
+        Sched::Raised => {
+            let mut k = Command::new("setsid");
+            k.arg(bin);
+            k
+        }
+        Sched::Pinned(c) => {
             let mut k = Command::new("setsid");
             k.args(["taskset", "-c", &c.to_string(), bin]);
             k
         }
-        None => Command::new(bin),
     };
     cmd.args(["--scene", scene, "--ros-args"])
         .args(args)
@@ -119,7 +133,7 @@ fn spawn_node(domain: u16, scene: &str, args: &[&str], cpu: Option<usize>) -> No
         child: cmd.spawn().expect("start adaptive_sph_node"),
         log,
     };
-    if cpu.is_some() {
+    if sched != Sched::Plain {
         raise(node.pid());
     }
     node
@@ -388,7 +402,7 @@ const SHUTDOWN_LIMIT: Duration = Duration::from_secs(1);
 fn sigterm_during_transition_exits_cleanly() {
     use ros2_client::ParameterValue as V;
     let scene = scene_file("sigterm", 5.0);
-    let mut node = spawn_node(51, &scene, &["-p", "transition_time:=30.0"], None);
+    let mut node = spawn_node(51, &scene, &["-p", "transition_time:=30.0"], Sched::Plain);
     let mut p = peer(51, "faults_sigterm_peer");
     let states = state_sub(&mut p);
     let set = set_client(&mut p);
@@ -448,7 +462,7 @@ fn tool_position(tf: &ros2_client::Subscription<TfMessage>) -> Option<nalgebra::
 fn pose_publisher_that_dies_leaves_the_tool_held() {
     use ros2_client::ParameterValue as V;
     let scene = scene_file("deadman", 0.2);
-    let node = spawn_node(52, &scene, &["-p", "pose_timeout:=0.3"], None);
+    let node = spawn_node(52, &scene, &["-p", "pose_timeout:=0.3"], Sched::Plain);
     let mut mon = peer(52, "faults_deadman_monitor");
     let tf: ros2_client::Subscription<TfMessage> =
         sub(&mut mon, ("/", "tf"), ("tf2_msgs", "TFMessage"));
@@ -623,9 +637,29 @@ impl Drop for SubPeer {
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n (needs the python venv)"]
 fn subscriber_that_vanishes_and_comes_back() {
     let scene = scene_file("vanish", 5.0);
-    let node = spawn_node(53, &scene, &["-p", "cloud_reliable:=true"], None);
+    let node = spawn_node(53, &scene, &["-p", "cloud_reliable:=true"], Sched::Raised);
     let mut mon = peer(53, "faults_vanish_monitor");
-    let states = state_sub(&mut mon);
+    // depth 100 (3 s at 30 Hz): the monitor may be descheduled for a while
+    // on the loaded machine without losing states; the rate is binned by
+    // the node's own stamps, so it measures the node's publishing
+    let deep = QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::DEFAULT,
+        })
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 100 });
+    let topic = mon
+        .node
+        .create_topic(
+            &Name::new("/adaptive_sph", "state").unwrap(),
+            MessageTypeName::new(FLUID_STATE_TYPE.0, FLUID_STATE_TYPE.1),
+            &deep,
+        )
+        .unwrap();
+    let states = mon
+        .node
+        .create_subscription::<FluidState>(&topic, Some(deep))
+        .unwrap();
     wait_for(Duration::from_secs(20), || drain(&states).pop()).expect("a state");
     let first = SubPeer::start(53);
     first
@@ -638,25 +672,32 @@ fn subscriber_that_vanishes_and_comes_back() {
     let mut rates = Vec::new();
     let mut rtfs = Vec::new();
     let mut rss = vec![rss0];
+    let mut rss_gone = Vec::new();
+    let wall = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64()
+    };
     for cycle in 0..3 {
         sub.take().unwrap().crash();
-        // 12 one-second windows with the subscriber gone
+        // 12 one-second bins of the node's stamps with the subscriber gone
+        let t0 = wall();
+        let mut bins = [0usize; 12];
+        let end = Instant::now() + Duration::from_millis(12_500);
         drain(&states);
-        for _ in 0..12 {
-            let t = Instant::now();
-            let mut n = 0;
-            let mut last = None;
-            while t.elapsed() < Duration::from_secs(1) {
-                let v = drain(&states);
-                n += v.len();
-                if let Some(s) = v.into_iter().last() {
-                    last = Some(s);
+        while Instant::now() < end {
+            for s in drain(&states) {
+                let at = s.header.stamp.sec as f64 + s.header.stamp.nanosec as f64 * 1e-9 - t0;
+                if (0.0..12.0).contains(&at) {
+                    bins[at as usize] += 1;
                 }
-                std::thread::sleep(Duration::from_millis(5));
+                rtfs.push(s.real_time_factor);
             }
-            rates.push(n);
-            rtfs.push(last.map(|s| s.real_time_factor).unwrap_or(0.0));
+            std::thread::sleep(Duration::from_millis(5));
         }
+        rates.extend_from_slice(&bins);
+        rss_gone.push(rss_kb(node.pid()));
         let back = SubPeer::start(53);
         let got = back.wait_all(Duration::from_secs(30));
         assert!(
@@ -678,20 +719,21 @@ fn subscriber_that_vanishes_and_comes_back() {
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     assert!(median >= 0.95, "RTF while gone: {rtfs:?}");
-    // memory: the first cycle grows the node once (measured +1.9 MB: DDS
-    // state for a second matched participant); a leak per vanished
-    // subscriber would repeat in every later cycle, so cycles 2 and 3
-    // together may add at most 1 MB (one 6 kB cloud per frame leaked over
-    // a cycle would add 2.5 MB), and the whole run at most 4 MB
+    // memory: the node grows once, during the first absence (measured
+    // +2.0 MB; docs/reliability.md, finding 4); a leak per vanished
+    // subscriber would repeat in every later cycle. Cycles 2 and 3 together
+    // may add at most 2 MB (measured 0.2-0.5 MB; keeping one absence's
+    // clouds, 12 s x 30 Hz x 6 kB = 2.2 MB, per cycle would add 4.4 MB),
+    // and the whole run at most 4 MB
     let later = rss[rss.len() - 1] as i64 - rss[1] as i64;
     assert!(
-        later <= 1024 && rss1 <= rss0 + 4096,
+        later <= 2048 && rss1 <= rss0 + 4096,
         "RSS {rss0} kB at the start, after each return {rss:?}, at the end {rss1} kB"
     );
     no_panic(&node);
     eprintln!(
         "vanishing subscriber: states/s while gone min {min_rate} (all {rates:?}), RTF median {median:.3}, \
-         RSS {rss0} -> {rss1} kB (after each return: {rss:?})"
+         RSS {rss0} -> {rss1} kB (after each return: {rss:?}; at the end of each absence: {rss_gone:?})"
     );
 }
 
@@ -779,7 +821,7 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
             "-p",
             "filter_time:=0.2",
         ],
-        Some(cpu),
+        Sched::Pinned(cpu),
     );
     let mut mon = peer(54, "faults_hog_monitor");
     let set = set_client(&mut mon);
