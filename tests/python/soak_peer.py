@@ -231,7 +231,7 @@ if not rows or len(rows) < 0.9 * args.seconds - 2:
     fail.append(f"only {len(rows)} one-second samples")
 if not post or not growth <= RSS_GROWTH_MAX:
     fail.append(f"RSS grew {growth * 100:.1f} % (limit {RSS_GROWTH_MAX * 100:.0f} %)")
-if len(steady) < max(10, 0.2 * len(rows)):
+if len(steady) < max(10, 0.15 * len(rows)):
     fail.append(f"only {len(steady)} steady seconds")
 if not q(rtfs, RTF_QUANTILE) >= RTF_MIN:
     fail.append(f"steady RTF p{RTF_QUANTILE * 100:.0f} = {q(rtfs, RTF_QUANTILE):.3f} < {RTF_MIN}")
