@@ -275,6 +275,9 @@ mod tests {
         let c = (30000.0f64 * 7.0 / 1000.0).sqrt();
         let v_ref = 2.0 * (9.81f64 * 1.0).sqrt();
         let cfl = v.solver.dt * (c + v_ref) / h;
-        assert!((cfl - v.solver.cfl_max).abs() < 1e-3 * v.solver.cfl_max, "{cfl}");
+        assert!(
+            (cfl - v.solver.cfl_max).abs() < 1e-3 * v.solver.cfl_max,
+            "{cfl}"
+        );
     }
 }

@@ -7,8 +7,8 @@
 
 pub mod adapt;
 pub mod bench;
-pub mod capacity;
 pub mod boundary;
+pub mod capacity;
 pub mod compensation;
 pub mod grid;
 pub mod kernel;

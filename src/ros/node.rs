@@ -28,6 +28,7 @@ use m::std_srvs::srv::{TriggerRequest, TriggerResponse};
 
 use super::args::{self, CliArgs, DiscoveryRange};
 use super::cloud::{pack_cloud, CloudField};
+use super::deadman::DeadMan;
 use super::diag::{self, Health};
 use super::msgs::{FluidState, PointCloud2Fast, FLUID_STATE_TYPE};
 use super::names::{split_name, NameResolver};
@@ -209,6 +210,7 @@ struct ToolIo {
     pose_sub: ros2_client::Subscription<PoseStamped>,
     wrench_pub: ros2_client::Publisher<WrenchStamped>,
     intake: PoseIntake,
+    deadman: DeadMan,
 }
 
 /// Most pose samples taken from one tool's subscription in one I/O pass
@@ -471,6 +473,7 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             pose_sub,
             wrench_pub,
             intake: PoseIntake::default(),
+            deadman: DeadMan::default(),
         });
     }
     let reset_srv = node
@@ -571,11 +574,18 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             for _ in 0..MAX_POSES_PER_PASS {
                 match t.pose_sub.take() {
                     Ok(Some((msg, _))) => {
-                        if let Err(why) =
-                            t.intake
-                                .offer(&msg, now_s, lo, hi, p.pose_margin, &mut pose_counts)
+                        match t
+                            .intake
+                            .offer(&msg, now_s, lo, hi, p.pose_margin, &mut pose_counts)
                         {
-                            log::debug!("tool {}: pose not used ({why:?})", t.name);
+                            Ok(()) => {
+                                if t.deadman.accepted(Instant::now()) {
+                                    say!(node, Info, "tool {}: poses again, released", t.name);
+                                }
+                            }
+                            Err(why) => {
+                                log::debug!("tool {}: pose not used ({why:?})", t.name);
+                            }
                         }
                     }
                     Ok(None) => break,
@@ -592,6 +602,18 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             }
         }
         let dropped_poses_total = pose_counts.dropped() + pose_counts.decode_errors;
+        for (k, t) in tools.iter_mut().enumerate() {
+            if t.deadman.expired(Instant::now(), p.pose_timeout) {
+                let _ = cmd_tx.send(Command::HoldTool(k));
+                say!(
+                    node,
+                    Warn,
+                    "tool {}: no pose for {} s (pose_timeout), holding still",
+                    t.name,
+                    p.pose_timeout
+                );
+            }
+        }
         let st: Status = shared.status.lock().unwrap().clone();
         if st.last_error != last_error_logged {
             if let Some(e) = &st.last_error {
@@ -701,6 +723,11 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                 dropped_poses: dropped_poses_total - diag_prev.0,
                 quarantined: st.quarantined_total - diag_prev.2,
                 step_error: st.step_error.clone(),
+                tools_held: tools
+                    .iter()
+                    .filter(|t| t.deadman.held())
+                    .map(|t| t.name.clone())
+                    .collect(),
             };
             diag_prev = (
                 dropped_poses_total,
@@ -740,6 +767,10 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     kv("ramp", params::ramp_name(a.ramp).to_string()),
                     kv("selection", params::selection_name(a.selection).to_string()),
                     kv("budget", format!("{}", a.budget)),
+                    kv("decision_period_s", format!("{}", a.decision_period)),
+                    kv("filter_time_s", format!("{}", a.filter_time)),
+                    kv("hysteresis", format!("{}", a.hysteresis)),
+                    kv("max_change", format!("{}", a.max_change)),
                     kv("real_time_factor", format!("{:.3}", st.real_time_factor)),
                     kv("deadline_misses_last_s", health.deadline_misses.to_string()),
                     kv("deadline_misses_total", st.deadline_misses.to_string()),
@@ -760,6 +791,8 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     kv("max_speed_m_s", format!("{:.4}", r.step.max_speed)),
                     kv("dropped_poses_last_s", health.dropped_poses.to_string()),
                     kv("dropped_poses_total", dropped_poses_total.to_string()),
+                    kv("pose_timeout_s", format!("{}", p.pose_timeout)),
+                    kv("tools_held", health.tools_held.join(",")),
                 ],
             };
             status.values.extend(
