@@ -9,6 +9,7 @@ use crate::grid::CellGrid;
 use crate::kernel;
 use crate::scene::ToolShape;
 use nalgebra::Vector3;
+use rayon::prelude::*;
 use std::f64::consts::PI;
 
 /// Surface of the box [lo − dx/2, hi + dx/2] sampled at about `dx`: the wall
@@ -164,7 +165,9 @@ pub fn akinci_volumes(points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
     }
     let mut g = CellGrid::new(lo, hi, h);
     g.build(points);
-    out.extend(points.iter().map(|p| {
+    // In parallel (on the caller's rayon pool); each sum is serial, so the
+    // result does not depend on the thread count.
+    out.par_extend(points.par_iter().map(|p| {
         let mut s = 0.0;
         g.for_each_candidate(p, |k| s += kernel::w((points[k as usize] - p).norm(), h));
         1.0 / s

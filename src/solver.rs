@@ -494,6 +494,8 @@ pub struct Solver {
     xsph: Vec<V3>,
     perm: Vec<u32>,
     su: Vec<u32>,
+    /// k_j of the unweighted compensation term (transitions only).
+    comp_k: Vec<f64>,
     time: f64,
     steps: u64,
     quarantined_total: u64,
@@ -634,6 +636,7 @@ impl Solver {
             isa: Isa::detect(),
             xsph: Vec::new(),
             perm: Vec::new(),
+            comp_k: Vec::new(),
             su: Vec::new(),
             time: 0.0,
             steps: 0,
@@ -865,13 +868,16 @@ impl Solver {
     fn refresh_boundary_volumes(&mut self) {
         let h = self.h;
         let nw = self.bnd.n_walls;
-        boundary::akinci_volumes(&self.bnd.pos[..nw], h, &mut self.bnd.wall_volumes);
+        let (bnd, tools) = (&mut self.bnd, &mut self.tools);
+        self.pool.install(|| {
+            boundary::akinci_volumes(&bnd.pos[..nw], h, &mut bnd.wall_volumes);
+            for t in tools.iter_mut() {
+                let mut v = std::mem::take(&mut t.volumes);
+                boundary::akinci_volumes(&t.local_points, h, &mut v);
+                t.volumes = v;
+            }
+        });
         let nt: usize = self.tools.iter().map(|t| t.local_points.len()).sum();
-        for t in &mut self.tools {
-            let mut v = std::mem::take(&mut t.volumes);
-            boundary::akinci_volumes(&t.local_points, h, &mut v);
-            t.volumes = v;
-        }
         self.bnd.psi.resize(nw + nt, 0.0);
         self.bnd.pos.truncate(nw);
         self.bnd.vel.clear();
@@ -1463,9 +1469,26 @@ impl Solver {
             knu_b: alpha_b * h * c,
             eta2: 0.01 * h * h,
         };
+        if let VelocityTerm::Unweighted { vanishing } = vterm {
+            // k_j = 2ṁ_j/m_j of eq 14 for every particle the reading counts:
+            // growing ones always, shrinking ones only in `paper_all` (see
+            // compensation.rs); 0 for the rest and for the phantom.
+            let f = &self.fluid;
+            self.comp_k.clear();
+            self.comp_k.extend((0..n).map(|j| {
+                let m = f.mass[j].max(PAPER_MASS_FLOOR * f.mass_start[j].max(f.mass_target[j]));
+                if (f.mass_rate[j] >= 0.0 || vanishing) && m > 0.0 {
+                    2.0 * f.mass_rate[j] / m
+                } else {
+                    0.0
+                }
+            }));
+            self.comp_k.push(0.0);
+        }
+        let kj = &self.comp_k;
         let f = &mut self.fluid;
-        let (pos, vel, mass, rho) = (&f.pos, &f.vel, &f.mass, &f.density);
-        let (rate, mstart, mtarget) = (&f.mass_rate, &f.mass_start, &f.mass_target);
+        let (pos, vel, rho) = (&f.pos, &f.vel, &f.density);
+        let rate = &f.mass_rate;
         let (fs, bs) = (&self.fsoa, &self.bsoa);
         let nbrs = &self.nbrs;
         let isa = self.isa;
@@ -1477,8 +1500,13 @@ impl Solver {
                 .zip(nbrs.par_iter())
                 .for_each(|((a_c, x_c), nc)| {
                     lanes::force_chunk(isa, nc, fs, bs, &fc, a_c, x_c);
-                    if vterm == VelocityTerm::None {
-                        return;
+                    match vterm {
+                        VelocityTerm::None => return,
+                        VelocityTerm::Unweighted { .. } => {
+                            lanes::compensation_chunk(isa, nc, fs, kj, h2, dt, a_c);
+                            return;
+                        }
+                        VelocityTerm::KernelWeighted => {}
                     }
                     for li in 0..a_c.len() {
                         let i = nc.start + li;
@@ -1496,29 +1524,13 @@ impl Solver {
                             if r2 >= h2 {
                                 continue;
                             }
+                            // The kernel-weighted reading (the unweighted one
+                            // runs in `lanes::compensation_chunk`).
                             let r = r2.sqrt();
                             let vij = vi - vel[j];
-                            match vterm {
-                                VelocityTerm::None => {}
-                                VelocityTerm::Unweighted { vanishing } => {
-                                    // Growing neighbours always; shrinking ones only in
-                                    // the `paper_all` reading (see compensation.rs).
-                                    if rate[j] >= 0.0 || vanishing {
-                                        let m = mass[j]
-                                            .max(PAPER_MASS_FLOOR * mstart[j].max(mtarget[j]));
-                                        if m > 0.0 {
-                                            let k = 2.0 * rate[j] / m;
-                                            comp -= vij * k;
-                                            comp_rate += k.abs();
-                                        }
-                                    }
-                                }
-                                VelocityTerm::KernelWeighted => {
-                                    let k = 2.0 * rate[j] / rho[j] * kernel::w(r, h);
-                                    comp -= vij * k;
-                                    comp_rate += k.abs();
-                                }
-                            }
+                            let k = 2.0 * rate[j] / rho[j] * kernel::w(r, h);
+                            comp -= vij * k;
+                            comp_rate += k.abs();
                         }
                         // Explicit stability limit of the velocity compensation:
                         // its rate Σ|k| times dt is kept ≤ 0.5.

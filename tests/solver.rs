@@ -90,6 +90,29 @@ fn simd_builds_bitwise_identical() {
     }
 }
 
+/// The same through a transition (the compensation term and the extra
+/// viscosity run only then): 640 → 400 particles over T_b = 0.05 s.
+#[test]
+fn simd_builds_bitwise_identical_through_a_transition() {
+    use adaptive_sph::solver::{testing, Isa};
+    use adaptive_sph::Simulation;
+    let sc = scene("adaptation: {transition_time: 0.05, compensation: paper_viscous}\n");
+    let mut bits = Vec::new();
+    for isa in Isa::available() {
+        let mut sim = Simulation::new(&sc).unwrap();
+        testing::set_isa(sim.solver_mut(), isa);
+        sim.request_count(400).unwrap();
+        for _ in 0..80 {
+            sim.step().unwrap();
+        }
+        assert_eq!(sim.solver().fluid().len(), 400);
+        bits.push((isa, state_bits(sim.solver())));
+    }
+    for (isa, b) in &bits[1..] {
+        assert!(b == &bits[0].1, "{isa:?} differs from {:?}", bits[0].0);
+    }
+}
+
 /// dt over the CFL bound: sub-steps are taken (CFL number per sub-step ≤ cfl_max).
 #[test]
 fn cfl_violation_substeps() {

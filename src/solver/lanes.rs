@@ -745,6 +745,49 @@ pub(super) fn reserve_list(out: &mut Vec<u32>, need: usize) {
     }
 }
 
+/// The unweighted velocity term of the mass-change compensation (eq 14,
+/// src/compensation.rs): a_i −= Σ_j k_j (v_i − v_j) over fluid neighbours
+/// closer than h, with k_j = 2ṁ_j/m_j precomputed per particle (0 where
+/// the reading ignores j; the phantom's entry is 0), then the explicit
+/// limit Σ|k_j|·dt ≤ 0.5.
+#[inline(always)]
+unsafe fn compensation<T: Lanes>(
+    nc: &NbrChunk,
+    fs: &Soa,
+    kj: &[f64],
+    h2: f64,
+    dt: f64,
+    a_c: &mut [V3],
+) {
+    let h2v = T::splat(h2);
+    for (li, a) in a_c.iter_mut().enumerate() {
+        let i = nc.start + li;
+        let [xi, yi, zi, _] = fs.a[i].0;
+        let [vxi, vyi, vzi, _] = fs.b[i].0;
+        let (xiv, yiv, ziv) = (T::splat(xi), T::splat(yi), T::splat(zi));
+        let (vxiv, vyiv, vziv) = (T::splat(vxi), T::splat(vyi), T::splat(vzi));
+        let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
+        let (mut cx, mut cy, mut cz) = (zero::<T>(), zero::<T>(), zero::<T>());
+        let mut rate = zero::<T>();
+        for blk in fl.chunks_exact(LANES) {
+            let [x, y, z, _] = T::load8(fs.a.as_ptr(), blk.as_ptr());
+            let [vx, vy, vz, _] = T::load8(fs.b.as_ptr(), blk.as_ptr());
+            let r2 = dist2(xiv.sub(x), yiv.sub(y), ziv.sub(z));
+            let k = T::gather(kj.as_ptr(), blk.as_ptr()).keep_gt(h2v, r2);
+            cx = cx.sub(vxiv.sub(vx).mul(k));
+            cy = cy.sub(vyiv.sub(vy).mul(k));
+            cz = cz.sub(vziv.sub(vz).mul(k));
+            rate = rate.add(k.max(zero::<T>().sub(k)));
+        }
+        let mut comp = V3::new(cx.hsum(), cy.hsum(), cz.hsum());
+        let rate = rate.hsum();
+        if rate * dt > 0.5 {
+            comp *= 0.5 / (rate * dt);
+        }
+        *a += comp;
+    }
+}
+
 /// Appends to `out`, in order, the indices s in the `runs` (half-open
 /// ranges of slots) with |q − p_s|² < r2 in f32 arithmetic, except `skip`.
 /// Every build computes each candidate with the same f32 operations, so
@@ -820,6 +863,11 @@ macro_rules! builds {
     };
 }
 
+mod c {
+    use super::*;
+    builds!(run<>(nc: &NbrChunk, fs: &Soa, kj: &[f64], h2: f64, dt: f64, a_c: &mut [V3]) => compensation);
+}
+
 mod d {
     use super::*;
     builds!(run<>(nc: &NbrChunk, fs: &Soa, bs: &Soa, k: &KernelConsts, w0: f64, rho_c: &mut [f64]) => density);
@@ -843,6 +891,25 @@ pub(super) fn density_chunk(
     check(nc, fs, bs);
     // SAFETY: `isa` runs on this CPU; indices checked above.
     unsafe { d::run(isa, nc, fs, bs, k, w0, rho_c) }
+}
+
+/// Adds the unweighted compensation term to one chunk's accelerations
+/// (`kj`: k_j per fluid particle plus 0 for the phantom).
+pub(super) fn compensation_chunk(
+    isa: Isa,
+    nc: &NbrChunk,
+    fs: &Soa,
+    kj: &[f64],
+    h2: f64,
+    dt: f64,
+    a_c: &mut [V3],
+) {
+    // Only the fluid lists are read.
+    assert!(nc.f_bound as usize <= fs.len() && nc.start + nc.f_off.len() - 1 <= fs.len());
+    assert!(nc.f_idx.len().is_multiple_of(LANES));
+    assert!(fs.b.len() >= fs.len() && kj.len() >= fs.len());
+    // SAFETY: `isa` runs on this CPU; indices checked above.
+    unsafe { c::run(isa, nc, fs, kj, h2, dt, a_c) }
 }
 
 /// Accelerations (without the compensation terms) and the XSPH
