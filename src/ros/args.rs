@@ -26,6 +26,8 @@ pub struct CliArgs {
     pub remaps: Vec<Remap>,
     /// `--log-level`.
     pub log_level: Option<String>,
+    /// `--enclave /name` (`-e`): the DDS Security enclave.
+    pub enclave: Option<String>,
     /// `--dump-cdr DIR`: write sample CDR payloads and exit.
     pub dump_cdr: Option<String>,
     /// `-h`/`--help`.
@@ -34,7 +36,7 @@ pub struct CliArgs {
 
 pub const USAGE: &str = "usage: adaptive_sph_node [--scene <file|name>] [--dump-cdr DIR] \
 [--ros-args [-p name:=value]... [--params-file file.yaml]... [-r from:=to]... \
-[-r __ns:=/ns] [-r __node:=name] [--log-level level] [--]]";
+[-r __ns:=/ns] [-r __node:=name] [--log-level level] [--enclave /name] [--]]";
 
 fn split_assign(s: &str, what: &str) -> Result<(String, String), String> {
     match s.split_once(":=") {
@@ -78,6 +80,7 @@ pub fn parse_args<S: AsRef<str>>(args: &[S]) -> Result<CliArgs, String> {
                 }
                 "--params-file" => out.params_files.push(next(&mut i, a)?),
                 "--log-level" => out.log_level = Some(next(&mut i, a)?),
+                "-e" | "--enclave" => out.enclave = Some(next(&mut i, a)?),
                 "--enable-rosout-logs"
                 | "--disable-rosout-logs"
                 | "--enable-stdout-logs"
@@ -329,6 +332,12 @@ mod tests {
             }
         );
         assert_eq!(a.log_level.as_deref(), Some("debug"));
+        assert_eq!(a.enclave, None);
+        let a = parse_args(&["--ros-args", "--enclave", "/lab/fluid"]).unwrap();
+        assert_eq!(a.enclave.as_deref(), Some("/lab/fluid"));
+        let a = parse_args(&["--ros-args", "-e", "/x"]).unwrap();
+        assert_eq!(a.enclave.as_deref(), Some("/x"));
+        assert!(parse_args(&["--ros-args", "--enclave"]).is_err());
     }
 
     #[test]

@@ -17,6 +17,7 @@ pub mod names;
 pub mod node;
 pub mod params;
 pub mod pose;
+pub mod security;
 pub mod sim_thread;
 
 pub use node::{run, NodeConfig};

@@ -33,6 +33,7 @@ use super::msgs::{FluidState, PointCloud2Fast, FLUID_STATE_TYPE};
 use super::names::{split_name, NameResolver};
 use super::params::{self, NodeParams};
 use super::pose::{check_pose, PoseReject, Stamp};
+use super::security;
 use super::sim_thread::{self, Command, Shared, Status};
 use crate::Scene;
 
@@ -299,7 +300,23 @@ pub fn dump_cdr(dir: &str) -> anyhow::Result<()> {
 }
 
 /// Runs the node until `stop` is set. Returns after a clean shutdown.
+/// DDS Security comes from the ROS_SECURITY_* variables and `--enclave`.
 pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
+    let sec = security::from_env(cfg.cli.enclave.as_deref()).map_err(|e| anyhow!(e))?;
+    run_with_security(cfg, &sec, stop)
+}
+
+/// [`run`] with the security configuration given instead of read from the
+/// environment.
+pub fn run_with_security(
+    cfg: NodeConfig,
+    sec: &security::Security,
+    stop: Arc<AtomicBool>,
+) -> anyhow::Result<()> {
+    let sec_plan = security::plan(sec).map_err(|e| anyhow!(e))?;
+    if let security::Plan::Plain { warning: Some(w) } = &sec_plan {
+        log::warn!("{w}");
+    }
     let resolver = NameResolver::new(NODE_NAME, &cfg.cli.remaps).map_err(|e| anyhow!(e))?;
     let fqn = resolver.fqn();
     let (scene, params0, warnings) = startup_params(&cfg.cli, &fqn)?;
@@ -320,9 +337,11 @@ pub fn run(cfg: NodeConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                 .same_host_loopback(false)
         }
     }
+    let (builder, sec_summary) = security::apply(builder, &sec_plan).map_err(|e| anyhow!(e))?;
     let participant = builder
         .build()
-        .map_err(|e| anyhow!("DDS participant: {e:?}"))?;
+        .map_err(|e| anyhow!("DDS participant (security {sec_summary}): {e:?}"))?;
+    log::info!("DDS security {sec_summary}");
     let context =
         Context::from_domain_participant(participant).map_err(|e| anyhow!("ROS context: {e:?}"))?;
 

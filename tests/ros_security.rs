@@ -1,0 +1,598 @@
+//! DDS Security of the node (cargo feature `security`): in-process rustdds /
+//! ros2-client peers on loopback, with and without credentials. Ignored by
+//! default (they need DDS); scripts/ros_tests.sh runs them inside a private
+//! network namespace:
+//!   cargo test --release --test ros_security -- --ignored --test-threads=1
+//!
+//! The keystore is made by scripts/make_keystore.sh (openssl) in a temporary
+//! directory: the node's enclave `/adaptive_sph`, a client `/teleop` allowed
+//! everything, a client `/viewer` allowed only the state topics, and a second
+//! keystore with its own CA whose `/teleop` the node must not trust. The
+//! governance requires authentication and encrypts discovery, liveliness and
+//! every topic's submessages (the payload inside them).
+#![cfg(feature = "security")]
+
+use std::net::Ipv4Addr;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use adaptive_sph::ros::args::{parse_args, DiscoveryRange};
+use adaptive_sph::ros::msgs::PointCloud2Fast;
+use adaptive_sph::ros::node::{run_with_security, TfMessage};
+use adaptive_sph::ros::security::{enclave_dir, secure_builder, Security, Strategy};
+use adaptive_sph::ros::NodeConfig;
+use adaptive_sph::Scene;
+use ros2_client::parameters::raw;
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::rcl_interfaces::{
+    GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
+};
+use ros2_client::{
+    Client, Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
+    QosProfile, ServiceMapping, ServiceTypeName,
+};
+use ros2_interfaces_jazzy_serde::builtin_interfaces::msg::Time;
+use ros2_interfaces_jazzy_serde::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
+use ros2_interfaces_jazzy_serde::std_msgs::msg::{Header, UInt32};
+use rustdds::DomainParticipantBuilder;
+
+/// Where the test scene puts the tool (its TF translation until a pose moves it).
+const TOOL_START: [f64; 3] = [0.45, 0.15, 0.3];
+
+/// The keystores, made once per test process.
+struct Keystores {
+    ours: PathBuf,
+    other: PathBuf,
+}
+
+fn keystores() -> &'static Keystores {
+    static K: OnceLock<Keystores> = OnceLock::new();
+    K.get_or_init(|| {
+        let root = std::env::temp_dir().join(format!("sph_sec_test_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/make_keystore.sh");
+        let make = |dir: &Path, args: &[&str]| {
+            let out = Command::new("bash")
+                .arg(script)
+                .arg(dir)
+                .args(args)
+                .output()
+                .expect("run make_keystore.sh");
+            assert!(
+                out.status.success(),
+                "make_keystore.sh failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        };
+        let ours = root.join("ours");
+        make(
+            &ours,
+            &[
+                "--domain", "60-64", "--client", "/teleop", "--client", "/viewer", "--allow",
+                "state",
+            ],
+        );
+        let other = root.join("other");
+        make(&other, &["--domain", "60-64", "--client", "/teleop"]);
+        Keystores { ours, other }
+    })
+}
+
+/// The small scene of tests/ros_node.rs (500 particles, one sphere tool).
+fn scene_file() -> String {
+    let text = format!(
+        "name: ros_test\ncontainer: {{min: [0.0, 0.0, 0.0], max: [0.6, 0.3, 0.4]}}\n\
+         fluid:\n  spacing: 0.03\n  blocks:\n    - {{min: [0.0, 0.0, 0.0], max: [0.3, 0.3, 0.15]}}\n\
+         solver: {{dt: 0.001, viscosity: 0.05}}\n\
+         tools:\n  - name: stylus\n    shape: {{type: sphere, radius: 0.05}}\n    position: [{}, {}, {}]\nseed: 1\n",
+        TOOL_START[0], TOOL_START[1], TOOL_START[2]
+    );
+    Scene::from_yaml(&text, "ros_test").expect("test scene parses");
+    let path = std::env::temp_dir().join(format!("sph_sec_scene_{}.yaml", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+struct Running {
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<anyhow::Result<()>>>,
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(h) = self.handle.take() {
+            let r = h.join();
+            if !std::thread::panicking() {
+                r.unwrap().unwrap();
+            }
+        }
+    }
+}
+
+/// The node with security enforced, enclave `/adaptive_sph` of our keystore.
+fn start_secure_node(domain: u16) -> Running {
+    std::env::set_var("ROS_DISTRO", "jazzy");
+    let scene = scene_file();
+    let cfg = NodeConfig {
+        cli: parse_args(&["--scene", scene.as_str()]).unwrap(),
+        domain_id: domain,
+        discovery: DiscoveryRange::Localhost,
+        status_line: false,
+    };
+    let sec = Security::On {
+        strategy: Strategy::Enforce,
+        keystore: Some(keystores().ours.clone()),
+        enclave: "/adaptive_sph".into(),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    let handle = std::thread::spawn(move || run_with_security(cfg, &sec, s));
+    Running {
+        stop,
+        handle: Some(handle),
+    }
+}
+
+struct Peer {
+    node: Node,
+    _context: Context,
+}
+
+/// A loopback peer; secured with the enclave directory `enclave` if given.
+fn peer(domain: u16, enclave: Option<PathBuf>, name: &str) -> Peer {
+    let mut b = DomainParticipantBuilder::new(domain).with_only_networks([Ipv4Addr::LOCALHOST]);
+    if let Some(dir) = &enclave {
+        b = secure_builder(b, dir);
+    }
+    let dp = b.build().expect("peer participant");
+    let context = Context::from_domain_participant(dp).unwrap();
+    let node = context
+        .new_node(
+            NodeName::new("/", name).unwrap(),
+            NodeOptions::new().enable_rosout(false),
+        )
+        .unwrap();
+    Peer {
+        node,
+        _context: context,
+    }
+}
+
+fn ours(enclave: &str) -> Option<PathBuf> {
+    Some(enclave_dir(&keystores().ours, enclave))
+}
+
+fn reliable(depth: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::DEFAULT,
+        })
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth })
+}
+
+fn best_effort(depth: usize) -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth })
+}
+
+fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+fn latest<M: Message + 'static>(s: &ros2_client::Subscription<M>, timeout: Duration) -> Option<M> {
+    wait_for(timeout, || {
+        let mut last = None;
+        while let Ok(Some((m, _))) = s.take() {
+            last = Some(m);
+        }
+        last
+    })
+}
+
+type Sub<M> = ros2_client::Subscription<M>;
+
+fn subscribe<M: Message + 'static>(
+    p: &mut Peer,
+    (dir, base): (&str, &str),
+    (pkg, ty): (&str, &str),
+    qos: QosProfile,
+) -> Result<Sub<M>, String> {
+    let t = p
+        .node
+        .create_topic(
+            &Name::new(dir, base).unwrap(),
+            MessageTypeName::new(pkg, ty),
+            &qos,
+        )
+        .map_err(|e| format!("{e:?}"))?;
+    p.node
+        .create_subscription::<M>(&t, Some(qos))
+        .map_err(|e| format!("{e:?}"))
+}
+
+fn cloud_sub(p: &mut Peer) -> Result<Sub<PointCloud2Fast>, String> {
+    subscribe(
+        p,
+        ("/adaptive_sph", "particles"),
+        ("sensor_msgs", "PointCloud2"),
+        best_effort(1),
+    )
+}
+
+fn tf_sub(p: &mut Peer) -> Sub<TfMessage> {
+    subscribe(p, ("/", "tf"), ("tf2_msgs", "TFMessage"), reliable(100)).unwrap()
+}
+
+fn pose_pub(p: &mut Peer) -> Result<ros2_client::Publisher<PoseStamped>, String> {
+    let qos = reliable(10);
+    let t = p
+        .node
+        .create_topic(
+            &Name::new("/adaptive_sph/tools/stylus", "pose").unwrap(),
+            MessageTypeName::new("geometry_msgs", "PoseStamped"),
+            &qos,
+        )
+        .map_err(|e| format!("{e:?}"))?;
+    p.node
+        .create_publisher::<PoseStamped>(&t, Some(qos))
+        .map_err(|e| format!("{e:?}"))
+}
+
+type GetClient = Client<GetParametersRequest, GetParametersResponse>;
+type SetClient = Client<SetParametersRequest, SetParametersResponse>;
+
+fn get_client(p: &mut Peer) -> Result<GetClient, String> {
+    p.node
+        .create_client(
+            ServiceMapping::Enhanced,
+            &Name::new("/adaptive_sph", "get_parameters").unwrap(),
+            &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
+            reliable(1),
+            reliable(1),
+        )
+        .map_err(|e| format!("{e:?}"))
+}
+
+fn set_client(p: &mut Peer) -> Result<SetClient, String> {
+    p.node
+        .create_client(
+            ServiceMapping::Enhanced,
+            &Name::new("/adaptive_sph", "set_parameters").unwrap(),
+            &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
+            reliable(1),
+            reliable(1),
+        )
+        .map_err(|e| format!("{e:?}"))
+}
+
+/// Sends `req` (again every 0.7 s) until a reply comes or `timeout` passes.
+fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
+    c: &Client<Req, Resp>,
+    req: Req,
+    timeout: Duration,
+) -> Option<Resp> {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if let Ok(id) = c.send_request(req.clone()) {
+            let got = wait_for(Duration::from_millis(700), || match c.receive_response() {
+                Ok(Some((rid, r))) if rid == id => Some(r),
+                _ => None,
+            });
+            if got.is_some() {
+                return got;
+            }
+        }
+    }
+    None
+}
+
+fn get_param(c: &GetClient, name: &str) -> ParameterValue {
+    let r = call(
+        c,
+        GetParametersRequest {
+            names: vec![name.into()],
+        },
+        Duration::from_secs(20),
+    )
+    .expect("get_parameters reply to an authorised client");
+    r.values[0].clone().into()
+}
+
+fn set_request(name: &str, v: f64) -> SetParametersRequest {
+    SetParametersRequest {
+        parameter: vec![raw::Parameter {
+            name: name.into(),
+            value: ParameterValue::Double(v).into(),
+        }],
+    }
+}
+
+fn pose_at(p: [f64; 3]) -> PoseStamped {
+    let d = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap();
+    PoseStamped {
+        header: Header {
+            stamp: Time {
+                sec: d.as_secs() as i32,
+                nanosec: d.subsec_nanos(),
+            },
+            frame_id: "world".into(),
+        },
+        pose: Pose {
+            position: Point {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+            },
+            orientation: Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            },
+        },
+    }
+}
+
+/// The tool's translation on /tf, as an authorised client sees it.
+fn tool_position(tf: &Sub<TfMessage>) -> [f64; 3] {
+    let m = latest(tf, Duration::from_secs(20)).expect("an authorised client receives /tf");
+    let t = &m.transforms[0].transform.translation;
+    [t.x, t.y, t.z]
+}
+
+/// The intruder's attempts: subscribe the cloud, call set_parameters and
+/// publish a tool pose for `span`. Returns (clouds received, replies
+/// received); endpoints it may not create locally are skipped.
+fn intrude(p: &mut Peer, span: Duration) -> (usize, usize) {
+    let cloud = cloud_sub(p).ok();
+    let set = set_client(p).ok();
+    let pose = pose_pub(p).ok();
+    let (mut clouds, mut replies) = (0, 0);
+    let end = Instant::now() + span;
+    while Instant::now() < end {
+        if let Some(s) = &cloud {
+            while let Ok(Some(_)) = s.take() {
+                clouds += 1;
+            }
+        }
+        if let Some(c) = &set {
+            let _ = c.send_request(set_request("pose_margin", 0.123));
+            while let Ok(Some(_)) = c.receive_response() {
+                replies += 1;
+            }
+        }
+        if let Some(w) = &pose {
+            let _ = w.publish(pose_at([0.15, 0.15, 0.1]));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    (clouds, replies)
+}
+
+/// The node's default of `pose_margin`, which the intruders try to change.
+const POSE_MARGIN: f64 = 0.5;
+
+/// How long an intruder tries: several discovery and handshake rounds (an
+/// authorised client gets its first cloud within ~1-2 s here).
+const INTRUSION: Duration = Duration::from_secs(6);
+
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn authorised_client_receives_cloud_sets_parameter_and_moves_tool() {
+    let _node = start_secure_node(60);
+    let mut p = peer(60, ours("/teleop"), "teleop");
+    let cloud = cloud_sub(&mut p).unwrap();
+    let c = latest(&cloud, Duration::from_secs(30)).expect("encrypted cloud received");
+    assert_eq!(c.width, 500);
+    assert_eq!(c.data.len(), 500 * c.point_step as usize);
+    let get = get_client(&mut p).unwrap();
+    let set = set_client(&mut p).unwrap();
+    assert_eq!(
+        get_param(&get, "pose_margin"),
+        ParameterValue::Double(POSE_MARGIN)
+    );
+    let r = call(
+        &set,
+        set_request("pose_margin", 0.25),
+        Duration::from_secs(20),
+    )
+    .expect("set_parameters reply");
+    assert!(r.results[0].successful, "{:?}", r.results[0].reason);
+    assert_eq!(get_param(&get, "pose_margin"), ParameterValue::Double(0.25));
+    // the tool follows this client's poses
+    let tf = tf_sub(&mut p);
+    let w = pose_pub(&mut p).unwrap();
+    let target = [0.3, 0.15, 0.3];
+    let moved = wait_for(Duration::from_secs(20), || {
+        let _ = w.publish(pose_at(target));
+        let x = tool_position(&tf);
+        // 1 mm: the tool is driven to the commanded pose at up to 5 m/s
+        ((x[0] - target[0]).abs() < 1e-3).then_some(x)
+    });
+    assert!(moved.is_some(), "tool did not move to the authorised pose");
+}
+
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn participant_without_credentials_gets_nothing_and_changes_nothing() {
+    let _node = start_secure_node(61);
+    let mut good = peer(61, ours("/teleop"), "teleop");
+    let good_cloud = cloud_sub(&mut good).unwrap();
+    let tf = tf_sub(&mut good);
+    let get = get_client(&mut good).unwrap();
+    // the node is up and serving authorised clients
+    assert!(latest(&good_cloud, Duration::from_secs(30)).is_some());
+    let mut plain = peer(61, None, "intruder");
+    let (clouds, replies) = intrude(&mut plain, INTRUSION);
+    assert_eq!(
+        clouds, 0,
+        "an unauthenticated participant received the cloud"
+    );
+    assert_eq!(
+        replies, 0,
+        "an unauthenticated participant got a service reply"
+    );
+    assert_eq!(
+        get_param(&get, "pose_margin"),
+        ParameterValue::Double(POSE_MARGIN)
+    );
+    let x = tool_position(&tf);
+    // exactly where the scene put it: no pose was accepted (1e-9: f64 round trip)
+    for k in 0..3 {
+        assert!((x[k] - TOOL_START[k]).abs() < 1e-9, "tool moved to {x:?}");
+    }
+    assert!(latest(&good_cloud, Duration::from_secs(5)).is_some());
+}
+
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn client_without_grant_cannot_use_the_topic() {
+    let _node = start_secure_node(62);
+    let mut viewer = peer(62, ours("/viewer"), "viewer");
+    // granted: the state topics reach it (encrypted)
+    let count = subscribe::<UInt32>(
+        &mut viewer,
+        ("/adaptive_sph", "particle_count"),
+        ("std_msgs", "UInt32"),
+        reliable(10),
+    )
+    .unwrap();
+    let n = latest(&count, Duration::from_secs(30)).expect("granted topic received");
+    assert_eq!(n.data, 500);
+    // not granted: its own participant refuses the endpoints
+    let e = cloud_sub(&mut viewer).err().expect("cloud reader refused");
+    assert!(e.contains("not allowed by security"), "{e}");
+    let e = set_client(&mut viewer)
+        .err()
+        .expect("set_parameters refused");
+    assert!(e.contains("not allowed by security"), "{e}");
+    let e = pose_pub(&mut viewer).err().expect("pose writer refused");
+    assert!(e.contains("not allowed by security"), "{e}");
+}
+
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn participant_from_another_ca_gets_nothing_and_changes_nothing() {
+    let _node = start_secure_node(63);
+    let mut good = peer(63, ours("/teleop"), "teleop");
+    let good_cloud = cloud_sub(&mut good).unwrap();
+    let tf = tf_sub(&mut good);
+    let get = get_client(&mut good).unwrap();
+    assert!(latest(&good_cloud, Duration::from_secs(30)).is_some());
+    // valid credentials, and permissions for everything, from a CA the node
+    // does not trust: its own plugins allow every endpoint
+    let mut rogue = peer(
+        63,
+        Some(enclave_dir(&keystores().other, "/teleop")),
+        "teleop",
+    );
+    let (clouds, replies) = intrude(&mut rogue, INTRUSION);
+    assert_eq!(clouds, 0, "a participant of another CA received the cloud");
+    assert_eq!(
+        replies, 0,
+        "a participant of another CA got a service reply"
+    );
+    assert_eq!(
+        get_param(&get, "pose_margin"),
+        ParameterValue::Double(POSE_MARGIN)
+    );
+    let x = tool_position(&tf);
+    for k in 0..3 {
+        assert!((x[k] - TOOL_START[k]).abs() < 1e-9, "tool moved to {x:?}");
+    }
+}
+
+/// Runs the node binary with security enforced on `keystore`; returns its
+/// exit status and stderr. It must stop by itself (a start-up refusal).
+fn node_binary(keystore: &Path) -> (Option<i32>, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_adaptive_sph_node"))
+        .args([
+            "--scene",
+            &scene_file(),
+            "--ros-args",
+            "--enclave",
+            "/adaptive_sph",
+        ])
+        .env("ROS_SECURITY_ENABLE", "true")
+        .env("ROS_SECURITY_STRATEGY", "Enforce")
+        .env("ROS_SECURITY_KEYSTORE", keystore)
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env("ROS_DOMAIN_ID", "64")
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let status = wait_for(Duration::from_secs(10), || child.try_wait().unwrap());
+    if status.is_none() {
+        let _ = child.kill();
+    }
+    let mut err = String::new();
+    use std::io::Read;
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    (status.and_then(|s| s.code()), err)
+}
+
+fn copy_keystore(name: &str) -> PathBuf {
+    let dst = std::env::temp_dir().join(format!("sph_sec_{name}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dst);
+    let ok = Command::new("cp")
+        .arg("-a")
+        .arg(&keystores().ours)
+        .arg(&dst)
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    dst
+}
+
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn tampered_permissions_refused_at_start_of_node_binary() {
+    let ks = copy_keystore("tampered");
+    let f = enclave_dir(&ks, "/adaptive_sph").join("permissions.p7s");
+    let text = std::fs::read_to_string(&f).unwrap();
+    // widen a grant inside the signed part; the signature stays the old one
+    let tampered = text.replacen("<topic>rt/tf</topic>", "<topic>rt/*</topic>", 1);
+    assert_ne!(tampered, text);
+    std::fs::write(&f, tampered).unwrap();
+    let (code, err) = node_binary(&ks);
+    assert_eq!(code, Some(2), "node did not refuse to start: {err}");
+    assert!(
+        err.contains("permissions.p7s") && err.contains("signature does not verify"),
+        "{err}"
+    );
+    // and a missing key is named too
+    let ks2 = copy_keystore("nokey");
+    std::fs::remove_file(enclave_dir(&ks2, "/adaptive_sph").join("key.pem")).unwrap();
+    let (code, err) = node_binary(&ks2);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("key.pem (private key)"), "{err}");
+    // the untampered keystore starts (and is stopped by the timeout here)
+    let (code, err) = node_binary(&keystores().ours);
+    assert_eq!(code, None, "the valid keystore was refused: {err}");
+    let _ = std::fs::remove_dir_all(&ks);
+    let _ = std::fs::remove_dir_all(&ks2);
+}
