@@ -5,7 +5,8 @@
 #   1. the in-process ros2-client peer tests (tests/ros_node.rs, #[ignore]d
 #      in a plain `cargo test`);
 #   2. the rosbags/cyclonedds byte-layout check of every published type;
-#   3. the independent Cyclone DDS python peer against the node binary.
+#   3. the DDS Security tests (tests/ros_security.rs, feature `security`);
+#   4. the independent Cyclone DDS python peer against the node binary.
 # Installs cyclonedds==11.0.1 and rosbags with pip into a venv if missing.
 # Env: CARGO_TARGET_DIR (default target), SPH_VENV (default ~/.cache/adaptive_sph/venv).
 set -euo pipefail
@@ -35,6 +36,10 @@ trap 'rm -rf "$CDR"' EXIT
 
 echo "== in-process ros2-client peer tests (unshare -n)"
 unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --test ros_node -- --ignored --test-threads=1'
+
+echo "== DDS Security tests, feature \`security\` (unshare -n)"
+cargo test --release -j"$JOBS" --features security --test ros_security --no-run
+unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --features security --test ros_security -- --ignored --test-threads=1'
 
 echo "== Cyclone DDS python peer (unshare -n)"
 LOG="$CDR/node.log"
