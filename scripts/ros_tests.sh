@@ -5,7 +5,9 @@
 #   1. the in-process ros2-client peer tests (tests/ros_node.rs, #[ignore]d
 #      in a plain `cargo test`);
 #   2. the rosbags/cyclonedds byte-layout check of every published type;
-#   3. the DDS Security tests (tests/ros_security.rs, feature `security`);
+#   3. the DDS Security tests (tests/ros_security.rs, feature `security`) and
+#      the wire check (tests/python/wire_check.py: the cloud's bytes appear
+#      in plain on lo without security, never with it);
 #   4. the independent Cyclone DDS python peer against the node binary.
 # Installs cyclonedds==11.0.1 and rosbags with pip into a venv if missing.
 # Env: CARGO_TARGET_DIR (default target), SPH_VENV (default ~/.cache/adaptive_sph/venv).
@@ -40,6 +42,12 @@ unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --test
 echo "== DDS Security tests, feature \`security\` (unshare -n)"
 cargo test --release -j"$JOBS" --features security --test ros_security --no-run
 unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --features security --test ros_security -- --ignored --test-threads=1'
+
+echo "== the cloud is encrypted on the wire (sniffing lo, unshare -n)"
+cargo build --release -j"$JOBS" --features security --example security_cost
+for MODE in plain secure; do
+  unshare -n bash -c 'ip link set lo up && "$1/bin/python" tests/python/wire_check.py "$2/release/examples/security_cost" "$3"' _ "$VENV" "$TARGET" "$MODE"
+done
 
 echo "== Cyclone DDS python peer (unshare -n)"
 LOG="$CDR/node.log"
