@@ -183,6 +183,12 @@ node_grants() {
   [ ${#NODE_EXTRA[@]} -eq 0 ] || printf '%s\n' "${NODE_EXTRA[@]}"
 }
 
+# refuse an unknown capability before any enclave is written
+for a in "${ALLOWS[@]}"; do
+  IFS=',' read -ra caps <<<"$a"
+  for c in "${caps[@]}"; do grants_for "$c" >/dev/null || exit 2; done
+done
+
 NOW="$(date -u +%Y-%m-%dT%H:%M:%S)"
 END="$(date -u -d "+$DAYS days" +%Y-%m-%dT%H:%M:%S)"
 
