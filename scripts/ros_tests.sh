@@ -5,11 +5,14 @@
 #   1. the in-process ros2-client peer tests (tests/ros_node.rs and
 #      tests/ros_bad_input.rs, #[ignore]d in a plain `cargo test`);
 #   2. the rosbags/cyclonedds byte-layout check of every published type;
-#   3. the independent Cyclone DDS python peer against the node binary;
-#   4. faults and load against the node binary (tests/ros_faults.rs: a
+#   3. the DDS Security tests (tests/ros_security.rs, feature `security`) and
+#      the wire check (tests/python/wire_check.py: the cloud's bytes appear
+#      in plain on lo without security, never with it);
+#   4. the independent Cyclone DDS python peer against the node binary;
+#   5. faults and load against the node binary (tests/ros_faults.rs: a
 #      vanishing subscriber, a dying pose publisher, SIGTERM during a
 #      transition, a CPU hog; #[ignore]d in a plain `cargo test`);
-#   5. a 60-second soak (scripts/soak.sh --seconds 60 --period 20).
+#   6. a 60-second soak (scripts/soak.sh --seconds 60 --period 20).
 # Installs cyclonedds==11.0.1 and rosbags with pip into a venv if missing.
 # Env: CARGO_TARGET_DIR (default target), SPH_VENV (default ~/.cache/adaptive_sph/venv).
 set -euo pipefail
@@ -44,6 +47,16 @@ echo "== in-process ros2-client peer tests (unshare -n)"
 unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --test ros_node -- --ignored --test-threads=1'
 echo "== bad input at the node (unshare -n)"
 unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --test ros_bad_input -- --ignored --test-threads=1'
+
+echo "== DDS Security tests, feature \`security\` (unshare -n)"
+cargo test --release -j"$JOBS" --features security --test ros_security --no-run
+unshare -n bash -c 'ip link set lo up && cargo test --release -j'"$JOBS"' --features security --test ros_security -- --ignored --test-threads=1'
+
+echo "== the cloud is encrypted on the wire (sniffing lo, unshare -n)"
+cargo build --release -j"$JOBS" --features security --example security_cost
+for MODE in plain secure; do
+  unshare -n bash -c 'ip link set lo up && "$1/bin/python" tests/python/wire_check.py "$2/release/examples/security_cost" "$3"' _ "$VENV" "$TARGET" "$MODE"
+done
 
 echo "== Cyclone DDS python peer (unshare -n)"
 LOG="$CDR/node.log"
