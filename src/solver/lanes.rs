@@ -187,20 +187,16 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool>(
             if VISC || XS {
                 rirj = riv.add(T::gather(fs.rho.as_ptr(), blk.as_ptr()));
             }
-            // gs = dw/dr / r, zero for coincident particles (as is the
-            // viscous term there).
-            let gs;
+            // dw/dr / r, zero for coincident particles. (Sharing one
+            // division between this quotient and the viscous one measured
+            // 4 % faster but moved the hydrostatic validation by +0.3
+            // points, over its 5 % limit: docs/performance.md.)
+            let gs = dq2.div(r).keep_gt(r2, reps2);
             if VISC {
-                // −ν·min(v·d, 0)/(r² + η²), ν = 2αhc/(ρi + ρj). One division
-                // serves both quotients: inv = 1/(r·den).
+                // −ν·min(v·d, 0)/(r² + η²), ν = 2αhc/(ρi + ρj)
                 let vr = vx.mul(dx).add(vy.mul(dy)).add(vz.mul(dz));
                 let den = rirj.mul(r2.add(eta2));
-                let inv = one.div(r.mul(den));
-                gs = dq2.mul(den).mul(inv).keep_gt(r2, reps2);
-                let t = neg_knu.mul(vr.min(zero())).mul(r).mul(inv);
-                coef = coef.add(t.keep_gt(r2, reps2));
-            } else {
-                gs = dq2.div(r).keep_gt(r2, reps2);
+                coef = coef.add(neg_knu.mul(vr.min(zero())).div(den));
             }
             let f = mj.mul(coef);
             ax = ax.sub(dx.mul(gs).mul(f));
