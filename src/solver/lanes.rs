@@ -1,16 +1,17 @@
-//! The pair loops (list build, density, forces) over padded neighbour
-//! lists, LANES = 8 pairs at a time with one partial sum per lane, added in
-//! a fixed order at the end.
+//! The pair loops over padded neighbour lists (density, forces, the
+//! compensation term of transitions), LANES = 8 pairs at a time with one
+//! partial sum per lane, added in a fixed order at the end; and the list
+//! build's candidate scan, in f32 (`scan32`).
 //!
 //! The loops are written once, generic over [`Lanes`], and compiled three
 //! times: portable (`[f64; 8]`), AVX2 (two 4-wide registers) and AVX-512
 //! (one 8-wide register); the widest the CPU has is chosen at run time.
 //! Every build performs the same IEEE operations in the same order with the
 //! same lane assignment (no FMA contraction, no approximate instructions),
-//! so all three give the same bits.
-//! `sqrt` and division are IEEE operations, exactly rounded, so they too
-//! agree. (Replacing them by Newton iterations from an f32 or a bit-pattern
-//! guess measured 25–30 % slower: docs/performance.md.)
+//! so all three give the same bits. `sqrt` and division are IEEE
+//! operations, exactly rounded, so they too agree. (Replacing them by
+//! Newton iterations from an f32 or a bit-pattern guess measured 15–30 %
+//! slower: docs/performance.md.)
 
 use super::{ForceConsts, KernelConsts, NbrChunk, Soa, BOUNDARY_PRESSURE_FACTOR, R4, V3};
 use crate::kernel::R_EPS;
