@@ -307,18 +307,19 @@ struct ListState {
     rebuilds: u64,
 }
 
-/// Appends to `out`, in slot order, the points of slots `run` (mapped to
-/// indices by `map` = (sorted list, offset), or the identity) closer than
-/// √r2 to `q`, except index `skip`. Branch-free: every candidate is written
-/// and the length only advances for the accepted ones.
+/// Appends to `out`, in slot order, the tool particles of the tool grid's
+/// slots `run` (boundary index = `sorted[slot] + off`) closer than √r2 to
+/// `q`. Branch-free: every candidate is written and the length only
+/// advances for the accepted ones. (Fluid and walls are scanned in f32 by
+/// `lanes::scan32`; tools are few and keep this scalar scan.)
 #[inline(always)]
-fn scan_run(
+fn scan_tools(
     rec: &[R4],
     run: std::ops::Range<usize>,
-    map: Option<(&[u32], u32)>,
+    sorted: &[u32],
+    off: u32,
     q: [f64; 3],
     r2: f64,
-    skip: usize,
     out: &mut Vec<u32>,
 ) {
     lanes::reserve_list(out, run.len() + LANES);
@@ -326,15 +327,12 @@ fn scan_run(
     let dst = out.spare_capacity_mut();
     let mut k = 0;
     for s in run {
-        let j = match map {
-            Some((sorted, off)) => (sorted[s] + off) as usize,
-            None => s,
-        };
+        let j = (sorted[s] + off) as usize;
         let p = &rec[j].0;
         let (dx, dy, dz) = (q[0] - p[0], q[1] - p[1], q[2] - p[2]);
         let d2 = dx * dx + dy * dy + dz * dz;
         dst[k].write(j as u32);
-        k += (d2 < r2 && j != skip) as usize;
+        k += (d2 < r2) as usize;
     }
     // SAFETY: the first k spare slots were written above.
     unsafe { out.set_len(base + k) };
@@ -1275,9 +1273,9 @@ impl Solver {
                         bnd.wall_grid.for_each_row(&p, |a, b| rows.push(a, b));
                         lanes::scan32(isa, w32, rows.get(), q32, r2_32, usize::MAX, &mut nc.b_idx);
                         if nb > nw {
-                            let tools = Some((bnd.tool_grid.sorted(), nw as u32));
+                            let sorted = bnd.tool_grid.sorted();
                             bnd.tool_grid.for_each_row(&p, |a, b| {
-                                scan_run(brec, a..b, tools, q, r2, usize::MAX, &mut nc.b_idx)
+                                scan_tools(brec, a..b, sorted, nw as u32, q, r2, &mut nc.b_idx)
                             });
                         }
                         while (nc.b_idx.len() - b0) % LANES != 0 {
