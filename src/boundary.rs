@@ -174,6 +174,112 @@ pub fn akinci_volumes(points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
     }));
 }
 
+/// Akinci volumes of a point set that never moves (the container walls) for
+/// a kernel radius that changes at every step of a count transition. The
+/// pairs closer than a reach ≥ h are found once with a grid and kept with
+/// their distances; the volumes for a new h are then one kernel sum over
+/// them, with no grid and no candidate outside the reach (a grid query at
+/// cell size h visits about ten candidates for each one inside the support
+/// of a flat layer). The pairs are found again when h outgrows the reach or
+/// falls below 1/[`StaticVolumes::SHRINK`] of it.
+#[derive(Debug, Clone, Default)]
+pub struct StaticVolumes {
+    /// Distance the pairs were collected for (0: none) [m].
+    reach: f64,
+    /// Pairs of point b: `dist[start[b]..start[b + 1]]`.
+    start: Vec<u32>,
+    /// |x_b − x_k| of every pair within the reach, b's own 0 included [m].
+    dist: Vec<f64>,
+}
+
+impl StaticVolumes {
+    /// Reach collected for a kernel radius h [-].
+    pub const GROW: f64 = 1.25;
+    /// A reach above this many h is collected again (fewer dead pairs) [-].
+    pub const SHRINK: f64 = 1.6;
+
+    /// V_b = 1 / Σ_k w(|x_b − x_k|, h) for the points, as
+    /// [`akinci_volumes`] computes them up to the order of the sum. The
+    /// points must be the same as at the previous call (or the cache is
+    /// empty): their number is checked, not their positions.
+    pub fn volumes(&mut self, points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
+        let stale =
+            self.start.len() != points.len() + 1 || h > self.reach || h * Self::SHRINK < self.reach;
+        if stale {
+            self.collect(points, h * Self::GROW);
+        }
+        let (start, dist) = (&self.start, &self.dist);
+        // kernel::w with 1/h hoisted out of the loop (a product per pair
+        // instead of a quotient; the value differs from kernel::w by an ulp)
+        let (inv_h, c) = (1.0 / h, kernel::w(0.0, h));
+        let w = move |r: f64| {
+            let q = (1.0 - r * inv_h).max(0.0);
+            c * q * q * q
+        };
+        out.clear();
+        out.par_extend((0..points.len()).into_par_iter().map(|b| {
+            let d = &dist[start[b] as usize..start[b + 1] as usize];
+            // Four partial sums in a fixed order: the adds are independent,
+            // so they pipeline, and the result does not depend on threads.
+            let mut acc = [0.0f64; 4];
+            let mut quads = d.chunks_exact(4);
+            for q in &mut quads {
+                for (a, &r) in acc.iter_mut().zip(q) {
+                    *a += w(r);
+                }
+            }
+            for (a, &r) in acc.iter_mut().zip(quads.remainder()) {
+                *a += w(r);
+            }
+            1.0 / ((acc[0] + acc[1]) + (acc[2] + acc[3]))
+        }));
+    }
+
+    fn collect(&mut self, points: &[Vector3<f64>], reach: f64) {
+        self.start.clear();
+        self.dist.clear();
+        self.start.push(0);
+        self.reach = reach;
+        if points.is_empty() {
+            return;
+        }
+        let (mut lo, mut hi) = (points[0], points[0]);
+        for p in points {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        let mut g = CellGrid::new(lo, hi, reach);
+        g.build(points);
+        let per_point: Vec<Vec<f64>> = points
+            .par_iter()
+            .map(|p| {
+                let mut d = Vec::new();
+                g.for_each_candidate(p, |k| {
+                    let r = (points[k as usize] - p).norm();
+                    if r < reach {
+                        d.push(r);
+                    }
+                });
+                d
+            })
+            .collect();
+        for d in per_point {
+            self.dist.extend_from_slice(&d);
+            self.start.push(self.dist.len() as u32);
+        }
+    }
+
+    /// Frees the pairs.
+    pub fn clear(&mut self) {
+        *self = StaticVolumes::default();
+    }
+
+    /// Heap memory held [bytes].
+    pub fn heap_bytes(&self) -> usize {
+        4 * self.start.capacity() + 8 * self.dist.capacity()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -204,6 +310,34 @@ mod tests {
             .unwrap();
         let expect = 1.0 / kernel::plane_lattice_sum(dx, h);
         assert!((v[centre] - expect).abs() < 1e-12 * expect);
+    }
+
+    /// The cached volumes equal the grid's at every h of a 800 → 100 style
+    /// growth and back (h × 2 then ÷ 2, through re-collections). Tolerance:
+    /// the two sum the same terms in another order, a few ulp of a sum of
+    /// ~20 positive terms.
+    #[test]
+    fn static_volumes_match_a_fresh_grid_sum_as_h_changes() {
+        let dx = 0.05;
+        let pts = sample_container(Vector3::zeros(), Vector3::new(0.5, 0.4, 0.3), dx);
+        let mut cache = StaticVolumes::default();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let hs: Vec<f64> = (0..=40)
+            .map(|k| 0.1 * 2f64.powf(k as f64 / 20.0))
+            .chain((0..=40).rev().map(|k| 0.1 * 2f64.powf(k as f64 / 20.0)))
+            .collect();
+        for h in hs {
+            cache.volumes(&pts, h, &mut a);
+            akinci_volumes(&pts, h, &mut b);
+            assert_eq!(a.len(), pts.len());
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() <= 1e-13 * y, "h {h}: {x} vs {y}");
+            }
+            assert!(cache.reach >= h && cache.reach <= StaticVolumes::SHRINK * h);
+        }
+        assert!(cache.heap_bytes() > 0);
+        cache.clear();
+        assert_eq!(cache.heap_bytes(), 0);
     }
 
     #[test]

@@ -455,6 +455,8 @@ struct Boundary {
     owner: Vec<u16>,
     n_walls: usize,
     wall_volumes: Vec<f64>,
+    /// Wall pairs for the volumes while a transition changes h.
+    wall_pairs: boundary::StaticVolumes,
     wall_grid: CellGrid,
     tool_grid: CellGrid,
     /// h the volumes were computed for.
@@ -498,18 +500,20 @@ pub struct Solver {
     steps: u64,
     quarantined_total: u64,
     pub(crate) transition: TransitionTerms,
-    pool: rayon::ThreadPool,
+    pool: std::sync::Arc<rayon::ThreadPool>,
     next_id: u32,
 }
 
-fn build_pool(threads: usize) -> rayon::ThreadPool {
+fn build_pool(threads: usize) -> std::sync::Arc<rayon::ThreadPool> {
     let mut b = rayon::ThreadPoolBuilder::new();
     if threads > 0 {
         b = b.num_threads(threads);
     }
-    b.thread_name(|i| format!("sph-worker-{i}"))
-        .build()
-        .expect("thread pool")
+    std::sync::Arc::new(
+        b.thread_name(|i| format!("sph-worker-{i}"))
+            .build()
+            .expect("thread pool"),
+    )
 }
 
 impl Solver {
@@ -544,6 +548,7 @@ impl Solver {
             + b(&bd.psi)
             + b(&bd.owner)
             + b(&bd.wall_volumes)
+            + bd.wall_pairs.heap_bytes()
             + b(&self.bsoa.a)
             + b(&self.bsoa.b);
         let grids = self.grid.heap_bytes() + bd.wall_grid.heap_bytes() + bd.tool_grid.heap_bytes();
@@ -698,6 +703,14 @@ impl Solver {
     /// Worker threads of the solver's pool.
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()
+    }
+    /// The solver's worker pool. A caller that steps the solver many times
+    /// can run its whole loop inside `pool().install(..)`: the solver's own
+    /// parallel sections then start on a worker directly instead of handing
+    /// each one over from the calling thread (with one thread, no hand-over
+    /// at all). The pool is replaced when `threads` changes.
+    pub fn pool(&self) -> std::sync::Arc<rayon::ThreadPool> {
+        self.pool.clone()
     }
     /// Neighbour-list builds since the start (the lists are reused between
     /// steps while no particle can have entered another's support).
@@ -867,8 +880,18 @@ impl Solver {
         let h = self.h;
         let nw = self.bnd.n_walls;
         let (bnd, tools) = (&mut self.bnd, &mut self.tools);
+        let cached = self.transition.active;
         self.pool.install(|| {
-            boundary::akinci_volumes(&bnd.pos[..nw], h, &mut bnd.wall_volumes);
+            // While a transition runs, h changes at every step: the walls'
+            // pairs are kept. Otherwise (the start, the end of a transition)
+            // the grid sum, and the pairs are freed.
+            if cached {
+                bnd.wall_pairs
+                    .volumes(&bnd.pos[..nw], h, &mut bnd.wall_volumes);
+            } else {
+                bnd.wall_pairs.clear();
+                boundary::akinci_volumes(&bnd.pos[..nw], h, &mut bnd.wall_volumes);
+            }
             for t in tools.iter_mut() {
                 let mut v = std::mem::take(&mut t.volumes);
                 boundary::akinci_volumes(&t.local_points, h, &mut v);
@@ -959,6 +982,16 @@ impl Solver {
     /// Advances the simulation by dt (in sub-steps if the CFL check asks for
     /// them). Returns the step's report, or an error with the state unchanged.
     pub fn step(&mut self) -> Result<StepReport, StepError> {
+        // The whole step runs on a worker of the pool: its parallel sections
+        // then start there, instead of each being handed over from the
+        // calling thread and back (a futex wake and wait per section, which
+        // at a few thousand particles cost a third of a one-thread step).
+        // Called from a worker already (the node's loop), this is direct.
+        let pool = self.pool.clone();
+        pool.install(|| self.step_on_pool())
+    }
+
+    fn step_on_pool(&mut self) -> Result<StepReport, StepError> {
         let t0 = Instant::now();
         let (pre, vmax, amax) = self.quarantine_state();
         let cfl = self.cfl_for_speed(vmax);

@@ -155,31 +155,81 @@ pub fn spawn(
 
 fn sim_loop(
     scene: Scene,
-    mut params: NodeParams,
-    mut engine: Engine,
+    params: NodeParams,
+    engine: Engine,
     shared: Arc<Shared>,
     commands: Receiver<Command>,
 ) {
-    let mut debt = Debt::default();
-    let mut last = Instant::now();
-    let mut next_tick = last;
-    let (mut win_wall, mut win_sim) = (0.0f64, 0.0f64);
-    let mut st = Status {
+    let now = Instant::now();
+    let st = Status {
         real_time_factor: 1.0,
         tools: tool_states(&engine),
         report: engine.report(),
         adapt: engine.adapt_params().clone(),
         ..Default::default()
     };
-    while !shared.stop.load(Ordering::SeqCst) {
-        for cmd in commands.try_iter() {
+    let mut l = Loop {
+        scene,
+        params,
+        engine,
+        shared,
+        commands,
+        debt: Debt::default(),
+        last: now,
+        next_tick: now,
+        win_wall: 0.0,
+        win_sim: 0.0,
+        st,
+    };
+    // The ticks run on a worker of the solver's pool, so the solver's
+    // parallel sections start there without a hand-over per section (each
+    // hand-over waits for the scheduler, which costs whole time slices when
+    // another process loads the core). A new pool (the `threads` parameter)
+    // takes effect at the next tick.
+    loop {
+        let pool = l.engine.solver().pool();
+        let stopped = pool.install(|| loop {
+            if !l.tick() {
+                return true;
+            }
+            if !Arc::ptr_eq(&pool, &l.engine.solver().pool()) {
+                return false;
+            }
+        });
+        if stopped {
+            break;
+        }
+    }
+}
+
+/// The simulation thread's state between ticks.
+struct Loop {
+    scene: Scene,
+    params: NodeParams,
+    engine: Engine,
+    shared: Arc<Shared>,
+    commands: Receiver<Command>,
+    debt: Debt,
+    last: Instant,
+    next_tick: Instant,
+    win_wall: f64,
+    win_sim: f64,
+    st: Status,
+}
+
+impl Loop {
+    /// Applies the queued commands.
+    fn commands(&mut self) {
+        let st = &mut self.st;
+        let engine = &mut self.engine;
+        for cmd in self.commands.try_iter() {
             match cmd {
                 Command::Params(p) => {
                     match engine.apply(&p) {
                         Ok(()) => st.last_error = None,
                         Err(e) => st.last_error = Some(format!("parameters not applied: {e}")),
                     }
-                    params = *p;
+                    self.params = *p;
                 }
                 Command::ToolTarget(i, pose) => {
                     if let Err(e) = engine.solver_mut().set_tool_target(i, pose) {
@@ -193,10 +243,10 @@ fn sim_loop(
                         }
                     }
                 }
-                Command::Reset => match build_engine(&scene, &params) {
+                Command::Reset => match build_engine(&self.scene, &self.params) {
                     Ok(e) => {
-                        engine = e;
-                        debt = Debt::default();
+                        *engine = e;
+                        self.debt = Debt::default();
                         st.resets += 1;
                         st.sim_time = 0.0;
                         st.step_error = None;
@@ -206,12 +256,22 @@ fn sim_loop(
                 },
             }
         }
+    }
+
+    /// One tick: commands, the steps owed, the shared status, then the wait
+    /// for the next tick. False once asked to stop.
+    fn tick(&mut self) -> bool {
+        if self.shared.stop.load(Ordering::SeqCst) {
+            return false;
+        }
+        self.commands();
+        let (engine, st, debt) = (&mut self.engine, &mut self.st, &mut self.debt);
         let now = Instant::now();
-        let elapsed = (now - last).as_secs_f64();
-        last = now;
+        let elapsed = (now - self.last).as_secs_f64();
+        self.last = now;
         let dt = engine.solver().params().dt;
-        debt.add(elapsed, params.max_lag, dt);
-        let period = Duration::from_secs_f64(1.0 / params.tick_rate);
+        debt.add(elapsed, self.params.max_lag, dt);
+        let period = Duration::from_secs_f64(1.0 / self.params.tick_rate);
         let tick_end = now + period;
         let sim_before = st.sim_time;
         while debt.due(dt) {
@@ -226,7 +286,7 @@ fn sim_loop(
                 }
                 Err(e) => {
                     st.step_error = Some(e.to_string());
-                    debt = Debt {
+                    *debt = Debt {
                         dropped: debt.dropped + debt.debt,
                         debt: 0.0,
                     };
@@ -242,37 +302,38 @@ fn sim_loop(
             st.deadline_misses += 1;
         }
         st.dropped_time = debt.dropped;
-        win_wall += elapsed;
-        win_sim += st.sim_time - sim_before;
-        if win_wall >= 1.0 {
-            st.real_time_factor = win_sim / win_wall;
-            win_wall = 0.0;
-            win_sim = 0.0;
+        self.win_wall += elapsed;
+        self.win_sim += st.sim_time - sim_before;
+        if self.win_wall >= 1.0 {
+            st.real_time_factor = self.win_sim / self.win_wall;
+            self.win_wall = 0.0;
+            self.win_sim = 0.0;
         }
-        st.tools = tool_states(&engine);
+        st.tools = tool_states(engine);
         st.adapt = engine.adapt_params().clone();
-        *shared.status.lock().unwrap() = st.clone();
-        if shared.want_frame.swap(false, Ordering::SeqCst) {
+        *self.shared.status.lock().unwrap() = st.clone();
+        if self.shared.want_frame.swap(false, Ordering::SeqCst) {
             let f = engine.solver().fluid();
-            *shared.frame.lock().unwrap() = Some(Frame {
+            *self.shared.frame.lock().unwrap() = Some(Frame {
                 pos: f.pos.clone(),
                 vel: f.vel.clone(),
                 density: f.density.clone(),
                 sim_time: st.sim_time,
             });
         }
-        next_tick += period;
+        self.next_tick += period;
         let now = Instant::now();
-        if next_tick < now {
-            next_tick = now;
+        if self.next_tick < now {
+            self.next_tick = now;
         }
-        while !shared.stop.load(Ordering::SeqCst) {
+        while !self.shared.stop.load(Ordering::SeqCst) {
             let now = Instant::now();
-            if now >= next_tick {
+            if now >= self.next_tick {
                 break;
             }
-            std::thread::sleep((next_tick - now).min(Duration::from_millis(20)));
+            std::thread::sleep((self.next_tick - now).min(Duration::from_millis(20)));
         }
+        true
     }
 }
 
