@@ -55,7 +55,9 @@ pub struct AdaptParams {
     pub budget: f64,
     /// Time between controller decisions [s of wall-clock compute]. Default 1.
     pub decision_period: f64,
-    /// Time constant of the exponential filter on dt_c [s]. Default 0.5.
+    /// Time constant of the exponential filter on dt_c [s of simulated
+    /// time]: the filter averages over the steps of about this much
+    /// simulated time, each step weighing the same. Default 0.5.
     pub filter_time: f64,
     /// Dead band: no change while |n_n/n − 1| is below this [-]. Default 0.1.
     pub hysteresis: f64,
@@ -201,8 +203,6 @@ pub struct Controller {
     filtered: Option<f64>,
     /// Clock time of the last decision (or of the first sample) [s].
     last_decision: Option<f64>,
-    /// Clock time of the last sample [s].
-    last_sample: Option<f64>,
 }
 
 impl Default for Controller {
@@ -216,7 +216,6 @@ impl Controller {
         Controller {
             filtered: None,
             last_decision: None,
-            last_sample: None,
         }
     }
 
@@ -227,20 +226,25 @@ impl Controller {
         self.last_decision = Some(now);
     }
 
-    /// Feeds one step's compute time `dtc` [s] measured at clock time `now` [s].
-    /// The filter is exponential with time constant `filter_time` in clock
-    /// time: weight 1 − exp(−Δt/τ) for the new sample.
-    pub fn observe(&mut self, dtc: f64, now: f64, p: &AdaptParams) {
+    /// Feeds one step's compute time `dtc` [s], for a step of `dt` [s] of
+    /// simulated time, measured at clock time `now` [s]. The filter is
+    /// exponential with time constant `filter_time` in simulated time:
+    /// weight 1 − exp(−dt/τ) for every new sample, so it estimates the mean
+    /// compute time per step, which is what holding real time needs.
+    /// (Weighted by the clock time between samples, as it once was, a step
+    /// stretched by preemption weighs in proportion to its own length: under
+    /// a CPU hog, steps of 0.4 ms with one in ten stretched to 5 ms by the
+    /// hog's time slice then filtered to 3 ms instead of their 0.86 ms mean,
+    /// and the controller cut the count again and again.)
+    pub fn observe(&mut self, dtc: f64, dt: f64, now: f64, p: &AdaptParams) {
         if !dtc.is_finite() || dtc < 0.0 {
             return;
         }
-        let elapsed = self.last_sample.map(|t| (now - t).max(0.0)).unwrap_or(0.0);
-        self.last_sample = Some(now);
         self.filtered = Some(match self.filtered {
             None => dtc,
             Some(f) => {
-                let w = if p.filter_time > 0.0 {
-                    1.0 - (-elapsed / p.filter_time).exp()
+                let w = if p.filter_time > 0.0 && dt.is_finite() && dt > 0.0 {
+                    1.0 - (-dt / p.filter_time).exp()
                 } else {
                     1.0
                 };
@@ -363,7 +367,7 @@ mod tests {
         let mut decision = None;
         for _ in 0..1000 {
             t += 0.0016;
-            c.observe(0.0016, t, &p);
+            c.observe(0.0016, dt, t, &p);
             if let Some(n) = c.decide(800, dt, t, &p, 1000) {
                 decision = Some((t, n));
                 break;
@@ -389,9 +393,37 @@ mod tests {
             let noise = ((rng >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.3; // ±15 %
             let dtc = 0.8 * dt * (1.0 + noise);
             t += dtc;
-            c.observe(dtc, t, &p);
+            c.observe(dtc, dt, t, &p);
             assert_eq!(c.decide(800, dt, t, &p, 1000), None);
         }
+    }
+
+    /// Regression (CPU hog, 2026-12-13): steps stretched by preemption must
+    /// not dominate the filter. Nine steps of 0.4 ms and one of 5 ms, over
+    /// and over, have a mean of 0.86 ms per step; the filter must give that
+    /// mean (within 5 %: the exponential filter still ripples by about one
+    /// sample's weight times the 4.6 ms spread, (1 − exp(−1/200))·4.6 ≈
+    /// 0.02 ms), not the 2.0 ms a clock-time weighting gives here (each
+    /// sample weighted by its 1 or 5 ms of clock time).
+    #[test]
+    fn filter_weighs_steps_not_clock_time_so_preempted_steps_do_not_dominate() {
+        let p = AdaptParams {
+            filter_time: 0.2,
+            ..params()
+        };
+        let mut c = Controller::new();
+        let dt = 0.001;
+        let mut t = 0.0;
+        for k in 0..20000 {
+            let dtc: f64 = if k % 10 == 9 { 0.005 } else { 0.0004 };
+            t += dtc.max(dt);
+            c.observe(dtc, dt, t, &p);
+        }
+        let f = c.filtered().unwrap();
+        assert!((f / 0.00086 - 1.0).abs() < 0.05, "filtered {f}");
+        // and it decides by that mean: 0.8·1 ms / 0.86 ms = 0.93, inside the
+        // 0.1 dead band, so no change
+        assert_eq!(c.decide(800, dt, t + 2.0, &p, 1000), None);
     }
 
     /// Fast steps raise the count, bounded by n_max.
@@ -404,7 +436,7 @@ mod tests {
         // 1.2 s of 0.2 ms steps: the first decision comes after one period.
         for _ in 0..6000 {
             t += 0.0002;
-            c.observe(0.0002, t, &p);
+            c.observe(0.0002, 0.001, t, &p);
             if let Some(n) = c.decide(900, 0.001, t, &p, 1000) {
                 got = Some(n);
                 break;

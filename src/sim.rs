@@ -256,7 +256,8 @@ impl Simulation {
         let t1 = (self.clock)();
         let dtc = (t1 - t0).max(0.0);
         if self.transition.is_none() {
-            self.controller.observe(dtc, t1, &self.params);
+            self.controller
+                .observe(dtc, self.solver.params().dt, t1, &self.params);
         }
         if self.transition.is_none() {
             if let Some(n) = self.queued.take() {
