@@ -1,44 +1,63 @@
-//! Cost of a transition against steady steps: the `default` scene at one
-//! thread, 200 steady steps timed, then a 4000 → 3000 transition timed step
-//! by step, with its phases. `cargo run --release --example transition_cost`
+//! Cost of a transition against steady steps, on the `default` scene at one
+//! thread: the count is set to N (instantly) and settles for 3 s, 500 steady
+//! steps are timed, then a decrease by a quarter (the controller's default
+//! `max_change`) over T_b is timed step by step, with its phases.
+//! `cargo run --release --example transition_cost -- [N=2000] [T_b=2]`
 use adaptive_sph::solver::PhaseTimes;
 use adaptive_sph::{Scene, Simulation};
 
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |k: usize, d: f64| -> f64 {
+        args.get(k)
+            .map(|s| s.parse().expect("a number"))
+            .unwrap_or(d)
+    };
+    let (n, tb) = (arg(1, 2000.0) as usize, arg(2, 2.0));
     let mut sc = Scene::load("default").expect("built-in scene");
     sc.solver.threads = 1;
     sc.adaptation.enabled = false;
+    sc.adaptation.transition_time = 0.0;
     let mut sim = Simulation::new(&sc).expect("valid scene");
-    for _ in 0..200 {
+    sim.request_count(n).expect("valid count");
+    let settle = (3.0 / sim.solver().params().dt).round() as usize;
+    for _ in 0..settle {
         sim.step().expect("stable");
     }
+    let mut p = sim.adapt_params().clone();
+    p.transition_time = tb;
+    sim.set_adapt_params(p).expect("valid T_b");
     let n0 = sim.solver().fluid().len();
-    let t = std::time::Instant::now();
-    for _ in 0..200 {
-        sim.step().expect("stable");
-    }
-    let steady = t.elapsed().as_secs_f64() / 200.0 * 1e3;
-    sim.request_count(n0 * 3 / 4).expect("valid count");
-    let mut ph = PhaseTimes::default();
-    let r0 = sim.solver().neighbour_rebuilds();
-    let t = std::time::Instant::now();
-    let mut k = 0;
-    while sim.transition().is_some() && k < 400 {
-        ph.add(&sim.step().expect("stable").step.phases);
-        k += 1;
-    }
-    let tr = t.elapsed().as_secs_f64() / k as f64 * 1e3;
-    ph.scale(1.0 / k as f64);
+    let timed = |sim: &mut Simulation, steps: Option<usize>| {
+        let mut ph = PhaseTimes::default();
+        let r0 = sim.solver().neighbour_rebuilds();
+        let t = std::time::Instant::now();
+        let mut k = 0;
+        while steps.map_or(sim.transition().is_some(), |s| k < s) {
+            ph.add(&sim.step().expect("stable").step.phases);
+            k += 1;
+        }
+        let ms = t.elapsed().as_secs_f64() / k as f64 * 1e3;
+        ph.scale(1.0 / k as f64);
+        let rebuilds = (sim.solver().neighbour_rebuilds() - r0) as f64 / k as f64;
+        (ms, k, rebuilds, ph)
+    };
+    let show = |what: &str, (ms, k, rebuilds, ph): (f64, usize, f64, PhaseTimes)| {
+        println!(
+            "{what}: {ms:.3} ms/step over {k} steps, {rebuilds:.3} list builds/step; phases \
+             [ms/step]: neighbours {:.3}, density {:.3}, forces {:.3}, boundaries {:.3}, \
+             integration {:.3}",
+            ph.neighbours, ph.density, ph.forces, ph.boundaries, ph.integration
+        );
+    };
     println!(
-        "{n0} particles, {} wall particles: steady {steady:.3} ms/step; transition {tr:.3} ms/step \
-         over {k} steps, {:.2} list rebuilds/step; transition phases [ms/step]: neighbours {:.3}, \
-         density {:.3}, forces {:.3}, boundaries {:.3}, integration {:.3}",
-        sim.solver().wall_particle_count(),
-        (sim.solver().neighbour_rebuilds() - r0) as f64 / k as f64,
-        ph.neighbours,
-        ph.density,
-        ph.forces,
-        ph.boundaries,
-        ph.integration
+        "{n0} particles, {} wall particles, T_b = {tb} s",
+        sim.solver().wall_particle_count()
     );
+    let steady = timed(&mut sim, Some(500));
+    show("steady", steady);
+    sim.request_count(n0 * 3 / 4).expect("valid count");
+    let tr = timed(&mut sim, None);
+    show(&format!("transition {n0} -> {}", n0 * 3 / 4), tr);
+    println!("transition / steady: {:.2}", tr.0 / steady.0);
 }

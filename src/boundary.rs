@@ -175,21 +175,29 @@ pub fn akinci_volumes(points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
 }
 
 /// Akinci volumes of a point set that never moves (the container walls) for
-/// a kernel radius that changes at every step of a count transition. The
-/// pairs closer than a reach ≥ h are found once with a grid and kept with
-/// their distances; the volumes for a new h are then one kernel sum over
-/// them, with no grid and no candidate outside the reach (a grid query at
-/// cell size h visits about ten candidates for each one inside the support
-/// of a flat layer). The pairs are found again when h outgrows the reach or
-/// falls below 1/[`StaticVolumes::SHRINK`] of it.
+/// a kernel radius that changes at every step of a count transition.
+///
+/// Once (and again when h outgrows the reach, or falls below
+/// 1/[`StaticVolumes::SHRINK`] of it) the distances from every point to the
+/// points closer than a reach ≥ h are found with a grid and sorted. Points
+/// with the same sorted distances (to the bit) form a class: on a wall
+/// lattice almost every point of a face's interior shares one class, and
+/// the rest sit in a few per edge and corner. A new h then costs one kernel
+/// sum per class, with no grid and no candidate outside the reach (a grid
+/// query at cell size h visits about ten candidates for each one inside the
+/// support of a flat layer), and the memory is one class index per point.
 #[derive(Debug, Clone, Default)]
 pub struct StaticVolumes {
-    /// Distance the pairs were collected for (0: none) [m].
+    /// Distance the classes were collected for (0: none) [m].
     reach: f64,
-    /// Pairs of point b: `dist[start[b]..start[b + 1]]`.
+    /// Class of each point.
+    class: Vec<u32>,
+    /// Distances of class c: `dist[start[c]..start[c + 1]]`, ascending.
     start: Vec<u32>,
-    /// |x_b − x_k| of every pair within the reach, b's own 0 included [m].
+    /// |x_b − x_k| within the reach, b's own 0 included [m].
     dist: Vec<f64>,
+    /// Volume of each class at the last h (scratch).
+    vol: Vec<f64>,
 }
 
 impl StaticVolumes {
@@ -204,7 +212,7 @@ impl StaticVolumes {
     /// empty): their number is checked, not their positions.
     pub fn volumes(&mut self, points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
         let stale =
-            self.start.len() != points.len() + 1 || h > self.reach || h * Self::SHRINK < self.reach;
+            self.class.len() != points.len() || h > self.reach || h * Self::SHRINK < self.reach;
         if stale {
             self.collect(points, h * Self::GROW);
         }
@@ -216,26 +224,32 @@ impl StaticVolumes {
             let q = (1.0 - r * inv_h).max(0.0);
             c * q * q * q
         };
-        out.clear();
-        out.par_extend((0..points.len()).into_par_iter().map(|b| {
-            let d = &dist[start[b] as usize..start[b + 1] as usize];
-            // Four partial sums in a fixed order: the adds are independent,
-            // so they pipeline, and the result does not depend on threads.
-            let mut acc = [0.0f64; 4];
-            let mut quads = d.chunks_exact(4);
-            for q in &mut quads {
-                for (a, &r) in acc.iter_mut().zip(q) {
+        self.vol.clear();
+        self.vol
+            .par_extend((0..start.len().saturating_sub(1)).into_par_iter().map(|k| {
+                let d = &dist[start[k] as usize..start[k + 1] as usize];
+                // Four partial sums in a fixed order: the adds are
+                // independent, so they pipeline, and the result does not
+                // depend on threads.
+                let mut acc = [0.0f64; 4];
+                let mut quads = d.chunks_exact(4);
+                for q in &mut quads {
+                    for (a, &r) in acc.iter_mut().zip(q) {
+                        *a += w(r);
+                    }
+                }
+                for (a, &r) in acc.iter_mut().zip(quads.remainder()) {
                     *a += w(r);
                 }
-            }
-            for (a, &r) in acc.iter_mut().zip(quads.remainder()) {
-                *a += w(r);
-            }
-            1.0 / ((acc[0] + acc[1]) + (acc[2] + acc[3]))
-        }));
+                1.0 / ((acc[0] + acc[1]) + (acc[2] + acc[3]))
+            }));
+        let vol = &self.vol;
+        out.clear();
+        out.par_extend(self.class.par_iter().map(|&k| vol[k as usize]));
     }
 
     fn collect(&mut self, points: &[Vector3<f64>], reach: f64) {
+        self.class.clear();
         self.start.clear();
         self.dist.clear();
         self.start.push(0);
@@ -250,33 +264,50 @@ impl StaticVolumes {
         }
         let mut g = CellGrid::new(lo, hi, reach);
         g.build(points);
-        let per_point: Vec<Vec<f64>> = points
+        // Sorted distance bits per point (non-negative f64s order as their
+        // bits do).
+        let per_point: Vec<Vec<u64>> = points
             .par_iter()
             .map(|p| {
                 let mut d = Vec::new();
                 g.for_each_candidate(p, |k| {
                     let r = (points[k as usize] - p).norm();
                     if r < reach {
-                        d.push(r);
+                        d.push(r.to_bits());
                     }
                 });
+                d.sort_unstable();
                 d
             })
             .collect();
+        let mut classes: std::collections::HashMap<Vec<u64>, u32> = Default::default();
         for d in per_point {
-            self.dist.extend_from_slice(&d);
-            self.start.push(self.dist.len() as u32);
+            let next = classes.len() as u32;
+            let k = *classes.entry(d).or_insert_with_key(|d| {
+                self.dist.extend(d.iter().map(|&b| f64::from_bits(b)));
+                self.start.push(self.dist.len() as u32);
+                next
+            });
+            self.class.push(k);
         }
+        self.class.shrink_to_fit();
+        self.dist.shrink_to_fit();
     }
 
-    /// Frees the pairs.
+    /// Number of classes (distinct neighbourhoods) collected.
+    pub fn classes(&self) -> usize {
+        self.start.len().saturating_sub(1)
+    }
+
+    /// Frees the classes.
     pub fn clear(&mut self) {
         *self = StaticVolumes::default();
     }
 
     /// Heap memory held [bytes].
     pub fn heap_bytes(&self) -> usize {
-        4 * self.start.capacity() + 8 * self.dist.capacity()
+        4 * (self.class.capacity() + self.start.capacity())
+            + 8 * (self.dist.capacity() + self.vol.capacity())
     }
 }
 
@@ -336,6 +367,19 @@ mod tests {
             assert!(cache.reach >= h && cache.reach <= StaticVolumes::SHRINK * h);
         }
         assert!(cache.heap_bytes() > 0);
+        // A larger box at h = 2 spacings: points of a face's interior share
+        // classes (not all: positions a + k·step round differently, so some
+        // equal distances differ in their last bits)
+        let big = sample_container(Vector3::zeros(), Vector3::new(1.0, 0.6, 0.6), 0.025);
+        let mut vb = Vec::new();
+        let mut cb = StaticVolumes::default();
+        cb.volumes(&big, 0.05, &mut vb);
+        assert!(
+            cb.classes() * 3 < big.len(),
+            "{} classes of {}",
+            cb.classes(),
+            big.len()
+        );
         cache.clear();
         assert_eq!(cache.heap_bytes(), 0);
     }

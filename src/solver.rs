@@ -1530,14 +1530,11 @@ impl Solver {
                 .zip(xsph.par_chunks_mut(CHUNK))
                 .zip(nbrs.par_iter())
                 .for_each(|((a_c, x_c), nc)| {
-                    lanes::force_chunk(isa, nc, fs, bs, &fc, a_c, x_c);
-                    match vterm {
-                        VelocityTerm::None => return,
-                        VelocityTerm::Unweighted { .. } => {
-                            lanes::compensation_chunk(isa, nc, fs, kj, h2, dt, a_c);
-                            return;
-                        }
-                        VelocityTerm::KernelWeighted => {}
+                    let cp = lanes::Comp { kj, h2, dt };
+                    let unweighted = matches!(vterm, VelocityTerm::Unweighted { .. });
+                    lanes::force_chunk(isa, nc, fs, bs, &fc, unweighted.then_some(&cp), a_c, x_c);
+                    if !matches!(vterm, VelocityTerm::KernelWeighted) {
+                        return;
                     }
                     for li in 0..a_c.len() {
                         let i = nc.start + li;
@@ -1556,7 +1553,7 @@ impl Solver {
                                 continue;
                             }
                             // The kernel-weighted reading (the unweighted one
-                            // runs in `lanes::compensation_chunk`).
+                            // runs in the force loop, `lanes::force_chunk`).
                             let r = r2.sqrt();
                             let vij = vi - vel[j];
                             let k = 2.0 * rate[j] / rho[j] * kernel::w(r, h);

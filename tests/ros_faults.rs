@@ -787,24 +787,37 @@ impl Recorder {
 
 /// A CPU hog on the node's core: the controller lowers the count and the
 /// simulation keeps pace with wall time again within 2·T_b of the hog's
-/// start; once the hog stops the count rises again.
+/// start, on the wall clock and on the simulation's; once the hog stops the
+/// count rises again.
 ///
 /// Determinism on a shared 2-core machine: the node is pinned with taskset
 /// to the last core and runs its solver on one thread (`threads:=1`); the
 /// hog is a busy loop pinned to the same core; each runs in a session of its
 /// own raised to nice -10 ([`raise`]), so the two split the core evenly and
 /// other load on the machine hardly matters: while the hog runs the node
-/// gets half of what it had. Controller knobs for a prompt reaction:
-/// decision_period 0.5 s, filter_time 0.2 s, budget 0.6, max_change at its
-/// default 0.25 (a smaller step is a cheaper transition: the vanishing
-/// particles are computed until T_b ends, with h growing towards the new
-/// count's). T_b = 2 s during the test (0.3 s while the count first settles
+/// gets half of what it had. Controller knobs for a prompt reaction and a
+/// count that settles: decision_period 0.25 s, filter_time 0.2 s, dead band
+/// 0.2, budget 0.5 (half the step for headroom), max_change at its default
+/// 0.25. T_b = 4 s during the test (0.3 s while the count first settles
 /// from 4000).
+///
+/// Why the wall clock needs the headroom: a decrease keeps computing the
+/// vanishing particles until T_b ends, with h (and the neighbour count)
+/// growing towards the new count's, so a transition step costs about 1.4
+/// steady ones. With half the core, the transition then runs at about
+/// 0.5 / (1.4 · budget) of real time (0.7 at budget 0.5; 0.6–0.65
+/// measured), and T_b of simulated time takes about T_b / 0.65 of wall
+/// time, plus the time to notice.
+/// At T_b = 2 s that is 3.7–4.0 s (docs/reliability.md), at the bound; at
+/// T_b = 4 s, 6.1–6.7 s against 8.
 #[test]
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
     use ros2_client::ParameterValue as V;
-    const TB: f64 = 2.0;
+    // T_b [s]; ADAPTIVE_SPH_HOG_TB overrides it (docs/reliability.md
+    // records T_b = 2 s too)
+    let tb_env = std::env::var("ADAPTIVE_SPH_HOG_TB").ok();
+    let tb: f64 = tb_env.map_or(4.0, |v| v.parse().expect("ADAPTIVE_SPH_HOG_TB: seconds"));
     let cpu = std::thread::available_parallelism().map_or(1, |n| n.get()) - 1;
     let node = spawn_node(
         54,
@@ -813,13 +826,15 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
             "-p",
             "threads:=1",
             "-p",
-            "budget:=0.6",
+            "budget:=0.5",
             "-p",
             "transition_time:=0.3",
             "-p",
-            "decision_period:=0.5",
+            "decision_period:=0.25",
             "-p",
             "filter_time:=0.2",
+            "-p",
+            "hysteresis:=0.2",
         ],
         Sched::Pinned(cpu),
     );
@@ -836,7 +851,7 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
     .expect("a state");
 
     // 1. settle: no transition for 4 s and real time kept over the last 2 s
-    let settle_end = Instant::now() + Duration::from_secs(90);
+    let settle_end = Instant::now() + Duration::from_secs(120);
     let mut settled = None;
     let mut tb_set = false;
     while Instant::now() < settle_end {
@@ -856,7 +871,7 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
                 .is_some_and(|r| r >= 0.98)
         {
             if !tb_set {
-                set_params(&set, &[("transition_time", V::Double(TB))]);
+                set_params(&set, &[("transition_time", V::Double(tb))]);
                 tb_set = true;
                 continue;
             }
@@ -920,15 +935,19 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
         (n_low as f64) < 0.9 * n_settled as f64,
         "count {n_settled} -> {n_low}: not lowered by the hog"
     );
-    // T_b is simulated time (the transition ramps over the solver's clock),
-    // so the bound is checked on that clock; the wall-clock time is printed
-    // and recorded in docs/reliability.md (a transition step costs several
-    // steady steps, so under the hog the transition runs below real time)
+    // T_b is simulated time (the transition ramps over the solver's clock);
+    // the bound holds on both clocks
     assert!(
-        sim_regain <= 2.0 * TB,
+        wall_regain <= 2.0 * tb,
+        "real time regained {wall_regain:.2} s of wall time after the hog started \
+         (2 T_b = {} s); count {n_settled} -> {n_low} decided at {t_decide:.2} s",
+        2.0 * tb
+    );
+    assert!(
+        sim_regain <= 2.0 * tb,
         "real time regained {sim_regain:.2} s of simulated time after the hog started \
          (2 T_b = {} s); count {n_settled} -> {n_low} decided at {t_decide:.2} s",
-        2.0 * TB
+        2.0 * tb
     );
 
     // 3. the hog stops: the count rises again
@@ -936,7 +955,7 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
     let t_off = Instant::now();
     let low_now = rec.samples[i_off - 1].target;
     let mut risen = None;
-    let end = Instant::now() + Duration::from_secs_f64(3.0 * TB + 5.0);
+    let end = Instant::now() + Duration::from_secs_f64(3.0 * tb + 5.0);
     while Instant::now() < end && risen.is_none() {
         rec.run_for(Duration::from_millis(100));
         risen = rec.samples[i_off..]
@@ -951,6 +970,6 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
          real time regained after {sim_regain:.2} s simulated = {wall_regain:.2} s wall (2 T_b = {:.0} s; \
          worst 0.5 s RTF {behind:.2}); \
          hog off: target {n_up} at {t_up:.2} s",
-        2.0 * TB
+        2.0 * tb
     );
 }

@@ -141,15 +141,28 @@ unsafe fn density<T: Lanes>(
     }
 }
 
-/// Accelerations (without the compensation terms) and XSPH corrections of
-/// one chunk: fluid pressure (eq 4), artificial viscosity (VISC), XSPH (XS),
-/// boundary pressure and boundary friction (BF), gravity.
+/// Inputs of the unweighted velocity term of the mass-change compensation
+/// (eq 14, src/compensation.rs): a_i −= Σ_j k_j (v_i − v_j) over fluid
+/// neighbours closer than h, with k_j = 2ṁ_j/m_j precomputed per particle
+/// (0 where the reading ignores j; the phantom's entry is 0), then the
+/// explicit limit Σ|k_j|·dt ≤ 0.5.
+pub(super) struct Comp<'a> {
+    pub kj: &'a [f64],
+    pub h2: f64,
+    pub dt: f64,
+}
+
+/// Accelerations and XSPH corrections of one chunk: fluid pressure (eq 4),
+/// artificial viscosity (VISC), XSPH (XS), boundary pressure and boundary
+/// friction (BF), gravity, and the unweighted compensation term (CP, during
+/// transitions), summed over the same fluid list in the same pass.
 #[inline(always)]
-unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool>(
+unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, const CP: bool>(
     nc: &NbrChunk,
     fs: &Soa,
     bs: &Soa,
     c: &ForceConsts,
+    cp: &Comp,
     a_c: &mut [V3],
     x_c: &mut [V3],
 ) {
@@ -162,6 +175,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool>(
     );
     let reps2 = T::splat(R_EPS * R_EPS);
     let (neg_knu, eta2, e2) = (T::splat(-c.knu), T::splat(c.eta2), T::splat(c.e2));
+    let h2v = T::splat(cp.h2);
     for li in 0..a_c.len() {
         let i = nc.start + li;
         let [xi, yi, zi, _] = fs.a[i].0;
@@ -174,6 +188,8 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool>(
         let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
         let (mut ax, mut ay, mut az) = (zero::<T>(), zero::<T>(), zero::<T>());
         let (mut ux, mut uy, mut uz) = (zero::<T>(), zero::<T>(), zero::<T>());
+        let (mut cx, mut cy, mut cz) = (zero::<T>(), zero::<T>(), zero::<T>());
+        let mut rate = zero::<T>();
         for blk in fl.chunks_exact(LANES) {
             let [x, y, z, mj] = T::load8(fs.a.as_ptr(), blk.as_ptr());
             let [vx, vy, vz, ptj] = T::load8(fs.b.as_ptr(), blk.as_ptr());
@@ -210,6 +226,14 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool>(
                 uy = uy.sub(vy.mul(s));
                 uz = uz.sub(vz.mul(s));
             }
+            if CP {
+                // eq 14, unweighted: −Σ_j k_j (v_i − v_j) over r < h
+                let k = T::gather(cp.kj.as_ptr(), blk.as_ptr()).keep_gt(h2v, r2);
+                cx = cx.sub(vx.mul(k));
+                cy = cy.sub(vy.mul(k));
+                cz = cz.sub(vz.mul(k));
+                rate = rate.add(k.max(zero::<T>().sub(k)));
+            }
         }
         let mut a = c.g + V3::new(ax.hsum(), ay.hsum(), az.hsum());
         if !bl.is_empty() {
@@ -239,6 +263,16 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool>(
                 bz = bz.sub(dz.mul(gs).mul(f));
             }
             a += V3::new(bx.hsum(), by.hsum(), bz.hsum());
+        }
+        if CP {
+            // Added last, after the rest is summed (as when it had a pass
+            // of its own: the same bits). Limited so that dt·Σ|k_j| ≤ 0.5.
+            let mut comp = V3::new(cx.hsum(), cy.hsum(), cz.hsum());
+            let rate = rate.hsum();
+            if rate * cp.dt > 0.5 {
+                comp *= 0.5 / (rate * cp.dt);
+            }
+            a += comp;
         }
         a_c[li] = a;
         x_c[li] = V3::new(ux.hsum(), uy.hsum(), uz.hsum());
@@ -742,49 +776,6 @@ pub(super) fn reserve_list(out: &mut Vec<u32>, need: usize) {
     }
 }
 
-/// The unweighted velocity term of the mass-change compensation (eq 14,
-/// src/compensation.rs): a_i −= Σ_j k_j (v_i − v_j) over fluid neighbours
-/// closer than h, with k_j = 2ṁ_j/m_j precomputed per particle (0 where
-/// the reading ignores j; the phantom's entry is 0), then the explicit
-/// limit Σ|k_j|·dt ≤ 0.5.
-#[inline(always)]
-unsafe fn compensation<T: Lanes>(
-    nc: &NbrChunk,
-    fs: &Soa,
-    kj: &[f64],
-    h2: f64,
-    dt: f64,
-    a_c: &mut [V3],
-) {
-    let h2v = T::splat(h2);
-    for (li, a) in a_c.iter_mut().enumerate() {
-        let i = nc.start + li;
-        let [xi, yi, zi, _] = fs.a[i].0;
-        let [vxi, vyi, vzi, _] = fs.b[i].0;
-        let (xiv, yiv, ziv) = (T::splat(xi), T::splat(yi), T::splat(zi));
-        let (vxiv, vyiv, vziv) = (T::splat(vxi), T::splat(vyi), T::splat(vzi));
-        let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
-        let (mut cx, mut cy, mut cz) = (zero::<T>(), zero::<T>(), zero::<T>());
-        let mut rate = zero::<T>();
-        for blk in fl.chunks_exact(LANES) {
-            let [x, y, z, _] = T::load8(fs.a.as_ptr(), blk.as_ptr());
-            let [vx, vy, vz, _] = T::load8(fs.b.as_ptr(), blk.as_ptr());
-            let r2 = dist2(xiv.sub(x), yiv.sub(y), ziv.sub(z));
-            let k = T::gather(kj.as_ptr(), blk.as_ptr()).keep_gt(h2v, r2);
-            cx = cx.sub(vxiv.sub(vx).mul(k));
-            cy = cy.sub(vyiv.sub(vy).mul(k));
-            cz = cz.sub(vziv.sub(vz).mul(k));
-            rate = rate.add(k.max(zero::<T>().sub(k)));
-        }
-        let mut comp = V3::new(cx.hsum(), cy.hsum(), cz.hsum());
-        let rate = rate.hsum();
-        if rate * dt > 0.5 {
-            comp *= 0.5 / (rate * dt);
-        }
-        *a += comp;
-    }
-}
-
 /// Appends to `out`, in order, the indices s in the `runs` (half-open
 /// ranges of slots) with |q − p_s|² < r2 in f32 arithmetic, except `skip`.
 /// Every build computes each candidate with the same f32 operations, so
@@ -860,11 +851,6 @@ macro_rules! builds {
     };
 }
 
-mod c {
-    use super::*;
-    builds!(run<>(nc: &NbrChunk, fs: &Soa, kj: &[f64], h2: f64, dt: f64, a_c: &mut [V3]) => compensation);
-}
-
 mod d {
     use super::*;
     builds!(run<>(nc: &NbrChunk, fs: &Soa, bs: &Soa, k: &KernelConsts, w0: f64, rho_c: &mut [f64]) => density);
@@ -872,7 +858,7 @@ mod d {
 
 mod f {
     use super::*;
-    builds!(run<VISC, XS, BF>(nc: &NbrChunk, fs: &Soa, bs: &Soa, c: &ForceConsts, a_c: &mut [V3], x_c: &mut [V3]) => force);
+    builds!(run<VISC, XS, BF, CP>(nc: &NbrChunk, fs: &Soa, bs: &Soa, c: &ForceConsts, cp: &Comp, a_c: &mut [V3], x_c: &mut [V3]) => force);
 }
 
 /// Summed density of one chunk (before the floor and the EOS).
@@ -890,51 +876,66 @@ pub(super) fn density_chunk(
     unsafe { d::run(isa, nc, fs, bs, k, w0, rho_c) }
 }
 
-/// Adds the unweighted compensation term to one chunk's accelerations
-/// (`kj`: k_j per fluid particle plus 0 for the phantom).
-pub(super) fn compensation_chunk(
-    isa: Isa,
-    nc: &NbrChunk,
-    fs: &Soa,
-    kj: &[f64],
-    h2: f64,
-    dt: f64,
-    a_c: &mut [V3],
-) {
-    // Only the fluid lists are read.
-    assert!(nc.f_bound as usize <= fs.len() && nc.start + nc.f_off.len() - 1 <= fs.len());
-    assert!(nc.f_idx.len().is_multiple_of(LANES));
-    assert!(fs.b.len() >= fs.len() && kj.len() >= fs.len());
-    // SAFETY: `isa` runs on this CPU; indices checked above.
-    unsafe { c::run(isa, nc, fs, kj, h2, dt, a_c) }
-}
-
-/// Accelerations (without the compensation terms) and the XSPH
-/// correction of one chunk.
+/// Accelerations and the XSPH correction of one chunk, with the unweighted
+/// compensation term when `cp` is given.
 pub(super) fn force_chunk(
     isa: Isa,
     nc: &NbrChunk,
     fs: &Soa,
     bs: &Soa,
     c: &ForceConsts,
+    cp: Option<&Comp>,
     a_c: &mut [V3],
     x_c: &mut [V3],
 ) {
     check(nc, fs, bs);
     // Boundary velocities exist only with boundary friction.
     assert!(c.alpha_b <= 0.0 || bs.b.len() >= bs.len());
+    if let Some(cp) = cp {
+        assert!(cp.kj.len() >= fs.len());
+    }
+    let none = Comp {
+        kj: &[],
+        h2: 0.0,
+        dt: 0.0,
+    };
     // SAFETY: `isa` runs on this CPU; indices checked above.
     unsafe {
-        match (c.alpha > 0.0, c.eps_xsph > 0.0, c.alpha_b > 0.0) {
-            (false, false, false) => f::run::<false, false, false>(isa, nc, fs, bs, c, a_c, x_c),
-            (false, false, true) => f::run::<false, false, true>(isa, nc, fs, bs, c, a_c, x_c),
-            (false, true, false) => f::run::<false, true, false>(isa, nc, fs, bs, c, a_c, x_c),
-            (false, true, true) => f::run::<false, true, true>(isa, nc, fs, bs, c, a_c, x_c),
-            (true, false, false) => f::run::<true, false, false>(isa, nc, fs, bs, c, a_c, x_c),
-            (true, false, true) => f::run::<true, false, true>(isa, nc, fs, bs, c, a_c, x_c),
-            (true, true, false) => f::run::<true, true, false>(isa, nc, fs, bs, c, a_c, x_c),
-            (true, true, true) => f::run::<true, true, true>(isa, nc, fs, bs, c, a_c, x_c),
+        match cp {
+            Some(cp) => force_with::<true>(isa, nc, fs, bs, c, cp, a_c, x_c),
+            None => force_with::<false>(isa, nc, fs, bs, c, &none, a_c, x_c),
         }
+    }
+}
+
+/// # Safety
+/// As `f::run`.
+#[allow(clippy::too_many_arguments)]
+unsafe fn force_with<const CP: bool>(
+    isa: Isa,
+    nc: &NbrChunk,
+    fs: &Soa,
+    bs: &Soa,
+    c: &ForceConsts,
+    cp: &Comp,
+    a_c: &mut [V3],
+    x_c: &mut [V3],
+) {
+    let args = (nc, fs, bs, c, cp);
+    macro_rules! go {
+        ($v:literal, $x:literal, $b:literal) => {
+            f::run::<$v, $x, $b, CP>(isa, args.0, args.1, args.2, args.3, args.4, a_c, x_c)
+        };
+    }
+    match (c.alpha > 0.0, c.eps_xsph > 0.0, c.alpha_b > 0.0) {
+        (false, false, false) => go!(false, false, false),
+        (false, false, true) => go!(false, false, true),
+        (false, true, false) => go!(false, true, false),
+        (false, true, true) => go!(false, true, true),
+        (true, false, false) => go!(true, false, false),
+        (true, false, true) => go!(true, false, true),
+        (true, true, false) => go!(true, true, false),
+        (true, true, true) => go!(true, true, true),
     }
 }
 
