@@ -150,3 +150,23 @@ fn tradeoff_writes_table_and_plot() {
     let e = shipped["hydrostatic_error_pct"].as_f64().unwrap();
     assert!((e - 100.0 * hydro.worst_rel).abs() < 0.01, "{e}");
 }
+
+/// Regression (2026-12-13): the README's example scene named the removed
+/// compensation mode `offset` and did not load. Every ```yaml block of the
+/// README that is a scene (has a `container:` key) must load as one.
+#[test]
+fn readme_scene_examples_load() {
+    let readme = include_str!("../README.md");
+    let mut found = 0;
+    for block in readme.split("```yaml\n").skip(1) {
+        let yaml = block.split("```").next().unwrap_or("");
+        if !yaml.lines().any(|l| l.starts_with("container:")) {
+            continue;
+        }
+        found += 1;
+        if let Err(e) = adaptive_sph::Scene::from_yaml(yaml, "README.md") {
+            panic!("a README scene does not load: {e}\n{yaml}");
+        }
+    }
+    assert!(found >= 1, "no scene example found in the README");
+}

@@ -818,6 +818,14 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
     // records T_b = 2 s too)
     let tb_env = std::env::var("ADAPTIVE_SPH_HOG_TB").ok();
     let tb: f64 = tb_env.map_or(4.0, |v| v.parse().expect("ADAPTIVE_SPH_HOG_TB: seconds"));
+    // the budget; ADAPTIVE_SPH_HOG_BUDGET overrides it (the record has 0.8,
+    // the default, too)
+    let budget = std::env::var("ADAPTIVE_SPH_HOG_BUDGET").map_or("0.5".to_string(), |v| {
+        v.parse::<f64>()
+            .expect("ADAPTIVE_SPH_HOG_BUDGET: a fraction");
+        v
+    });
+    let budget_arg = format!("budget:={budget}");
     let cpu = std::thread::available_parallelism().map_or(1, |n| n.get()) - 1;
     let node = spawn_node(
         54,
@@ -826,7 +834,7 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
             "-p",
             "threads:=1",
             "-p",
-            "budget:=0.5",
+            &budget_arg,
             "-p",
             "transition_time:=0.3",
             "-p",
