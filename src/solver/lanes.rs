@@ -839,6 +839,7 @@ macro_rules! builds {
         }
         /// # Safety
         /// `isa` runs on this CPU; list indices are in bounds.
+        #[allow(clippy::too_many_arguments)]
         pub(super) unsafe fn $name<$(const $c: bool),*>(isa: Isa, $($a: $t),*) {
             match isa {
                 #[cfg(target_arch = "x86_64")]
@@ -878,6 +879,7 @@ pub(super) fn density_chunk(
 
 /// Accelerations and the XSPH correction of one chunk, with the unweighted
 /// compensation term when `cp` is given.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn force_chunk(
     isa: Isa,
     nc: &NbrChunk,
