@@ -151,6 +151,19 @@ pub fn tool_contains(shape: &ToolShape, p: &Vector3<f64>, margin: f64) -> bool {
     }
 }
 
+/// A grid of cell size `cell` over the bounding box of `points` (not
+/// empty), holding them.
+fn grid_over(points: &[Vector3<f64>], cell: f64) -> CellGrid {
+    let (mut lo, mut hi) = (points[0], points[0]);
+    for p in points {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let mut g = CellGrid::new(lo, hi, cell);
+    g.build(points);
+    g
+}
+
 /// Akinci volumes V_b = 1 / Σ_k w(|x_b − x_k|, h) over the given points (one
 /// object), k including b itself.
 pub fn akinci_volumes(points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
@@ -158,13 +171,7 @@ pub fn akinci_volumes(points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
     if points.is_empty() {
         return;
     }
-    let (mut lo, mut hi) = (points[0], points[0]);
-    for p in points {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
-    }
-    let mut g = CellGrid::new(lo, hi, h);
-    g.build(points);
+    let g = grid_over(points, h);
     // In parallel (on the caller's rayon pool); each sum is serial, so the
     // result does not depend on the thread count.
     out.par_extend(points.par_iter().map(|p| {
@@ -257,13 +264,7 @@ impl StaticVolumes {
         if points.is_empty() {
             return;
         }
-        let (mut lo, mut hi) = (points[0], points[0]);
-        for p in points {
-            lo = lo.inf(p);
-            hi = hi.sup(p);
-        }
-        let mut g = CellGrid::new(lo, hi, reach);
-        g.build(points);
+        let g = grid_over(points, reach);
         // Sorted distance bits per point (non-negative f64s order as their
         // bits do).
         let per_point: Vec<Vec<u64>> = points
