@@ -265,30 +265,54 @@ impl StaticVolumes {
             return;
         }
         let g = grid_over(points, reach);
-        // Sorted distance bits per point (non-negative f64s order as their
-        // bits do).
-        let per_point: Vec<Vec<u64>> = points
-            .par_iter()
-            .map(|p| {
-                let mut d = Vec::new();
-                g.for_each_candidate(p, |k| {
-                    let r = (points[k as usize] - p).norm();
-                    if r < reach {
-                        d.push(r.to_bits());
-                    }
-                });
-                d.sort_unstable();
-                d
-            })
-            .collect();
-        let mut classes: std::collections::HashMap<Vec<u64>, u32> = Default::default();
-        for d in per_point {
-            let next = classes.len() as u32;
-            let k = *classes.entry(d).or_insert_with_key(|d| {
-                self.dist.extend(d.iter().map(|&b| f64::from_bits(b)));
-                self.start.push(self.dist.len() as u32);
-                next
+        // One point at a time into one buffer, and classes into flat arrays
+        // found through a map from a hash of the sorted distances: no small
+        // allocation per point or per class, which a node that collects at
+        // every transition would leave behind as heap fragments (a 10-minute
+        // soak's RSS grew 7 % with a Vec per point).
+        let mut buf: Vec<f64> = Vec::new();
+        let mut by_hash: std::collections::HashMap<u64, u32> = Default::default();
+        // classes sharing a hash, chained: next[c] = the next class or MAX
+        let mut next: Vec<u32> = Vec::new();
+        for p in points {
+            buf.clear();
+            g.for_each_candidate(p, |k| {
+                let r = (points[k as usize] - p).norm();
+                if r < reach {
+                    buf.push(r);
+                }
             });
+            // non-negative f64s order as their bits do
+            buf.sort_unstable_by_key(|r| r.to_bits());
+            let mut hasher = std::collections::hash_map::DefaultHasher::new();
+            for r in &buf {
+                std::hash::Hash::hash(&r.to_bits(), &mut hasher);
+            }
+            let key = std::hash::Hasher::finish(&hasher);
+            let (start, dist) = (&self.start, &self.dist);
+            let same = |c: u32| {
+                let d = &dist[start[c as usize] as usize..start[c as usize + 1] as usize];
+                d.len() == buf.len() && d.iter().zip(&buf).all(|(a, b)| a.to_bits() == b.to_bits())
+            };
+            let mut found = None;
+            let mut c = by_hash.get(&key).copied().unwrap_or(u32::MAX);
+            while c != u32::MAX {
+                if same(c) {
+                    found = Some(c);
+                    break;
+                }
+                c = next[c as usize];
+            }
+            let k = match found {
+                Some(c) => c,
+                None => {
+                    let c = next.len() as u32;
+                    next.push(by_hash.insert(key, c).unwrap_or(u32::MAX));
+                    self.dist.extend_from_slice(&buf);
+                    self.start.push(self.dist.len() as u32);
+                    c
+                }
+            };
             self.class.push(k);
         }
         self.class.shrink_to_fit();
