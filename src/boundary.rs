@@ -151,6 +151,14 @@ pub fn tool_contains(shape: &ToolShape, p: &Vector3<f64>, margin: f64) -> bool {
     }
 }
 
+/// `x` (finite, ≥ 0) rounded to the nearest value with 40 bits of mantissa.
+fn round_mantissa(x: f64) -> f64 {
+    const DROP: u32 = 52 - 40;
+    let b = x.to_bits();
+    let half = 1u64 << (DROP - 1);
+    f64::from_bits((b + half) & !((1u64 << DROP) - 1))
+}
+
 /// A grid of cell size `cell` over the bounding box of `points` (not
 /// empty), holding them.
 fn grid_over(points: &[Vector3<f64>], cell: f64) -> CellGrid {
@@ -282,7 +290,15 @@ impl StaticVolumes {
                     buf.push(r);
                 }
             });
-            // non-negative f64s order as their bits do
+            // Each distance rounded to 40 bits of mantissa (relative 2^-41,
+            // 5e-13): equal lattice distances that differ only in their last
+            // bits (positions a + k·step round differently) then fall in one
+            // class; unrounded, a box's walls at a large h had a class for
+            // most points (+1.7 MB while a transition ran at 500 particles in
+            // the default scene). Non-negative f64s order as their bits do.
+            for r in buf.iter_mut() {
+                *r = round_mantissa(*r);
+            }
             buf.sort_unstable_by_key(|r| r.to_bits());
             let mut hasher = std::collections::hash_map::DefaultHasher::new();
             for r in &buf {
@@ -370,8 +386,10 @@ mod tests {
 
     /// The cached volumes equal the grid's at every h of a 800 → 100 style
     /// growth and back (h × 2 then ÷ 2, through re-collections). Tolerance:
-    /// the two sum the same terms in another order, a few ulp of a sum of
-    /// ~20 positive terms.
+    /// the classes' distances are rounded to 40 bits of mantissa (5e-13
+    /// relative), which moves a term w by 3r/(h − r) times that; a sum of
+    /// positive terms moves by at most the largest such factor over its
+    /// terms that are not negligible, well under 1e-10.
     #[test]
     fn static_volumes_match_a_fresh_grid_sum_as_h_changes() {
         let dx = 0.05;
@@ -387,26 +405,39 @@ mod tests {
             akinci_volumes(&pts, h, &mut b);
             assert_eq!(a.len(), pts.len());
             for (x, y) in a.iter().zip(&b) {
-                assert!((x - y).abs() <= 1e-13 * y, "h {h}: {x} vs {y}");
+                assert!((x - y).abs() <= 1e-10 * y, "h {h}: {x} vs {y}");
             }
             assert!(cache.reach >= h && cache.reach <= StaticVolumes::SHRINK * h);
         }
         assert!(cache.heap_bytes() > 0);
-        // A larger box at h = 2 spacings: points of a face's interior share
-        // classes (not all: positions a + k·step round differently, so some
-        // equal distances differ in their last bits)
+        // A larger box at h = 2 spacings: the points of a face's interior
+        // share a class, the rest sit in a few per edge and corner
         let big = sample_container(Vector3::zeros(), Vector3::new(1.0, 0.6, 0.6), 0.025);
         let mut vb = Vec::new();
         let mut cb = StaticVolumes::default();
         cb.volumes(&big, 0.05, &mut vb);
         assert!(
-            cb.classes() * 3 < big.len(),
+            cb.classes() * 10 < big.len(),
             "{} classes of {}",
             cb.classes(),
             big.len()
         );
         cache.clear();
         assert_eq!(cache.heap_bytes(), 0);
+    }
+
+    /// Rounding to 40 bits of mantissa: within 2^-41 relative, and values an
+    /// ulp apart (away from a rounding boundary) become equal.
+    #[test]
+    fn round_mantissa_merges_last_bit_differences() {
+        for x in [0.05f64, 0.1, 0.0707, 0.123456789, 1.5, 3.0] {
+            let y = round_mantissa(x);
+            assert!((y - x).abs() <= x * 2f64.powi(-41), "{x} -> {y}");
+            assert_eq!(y.to_bits() & ((1 << 12) - 1), 0);
+            let up = f64::from_bits(x.to_bits() + 1);
+            assert_eq!(round_mantissa(up), y, "{x}");
+        }
+        assert_eq!(round_mantissa(0.0), 0.0);
     }
 
     #[test]
