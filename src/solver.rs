@@ -1517,6 +1517,8 @@ impl Solver {
             self.comp_k.push(0.0);
         }
         let kj = &self.comp_k;
+        let cp = lanes::Comp { kj, h2, dt };
+        let unweighted = matches!(vterm, VelocityTerm::Unweighted { .. }).then_some(&cp);
         let f = &mut self.fluid;
         let (pos, vel, rho) = (&f.pos, &f.vel, &f.density);
         let rate = &f.mass_rate;
@@ -1530,9 +1532,7 @@ impl Solver {
                 .zip(xsph.par_chunks_mut(CHUNK))
                 .zip(nbrs.par_iter())
                 .for_each(|((a_c, x_c), nc)| {
-                    let cp = lanes::Comp { kj, h2, dt };
-                    let unweighted = matches!(vterm, VelocityTerm::Unweighted { .. });
-                    lanes::force_chunk(isa, nc, fs, bs, &fc, unweighted.then_some(&cp), a_c, x_c);
+                    lanes::force_chunk(isa, nc, fs, bs, &fc, unweighted, a_c, x_c);
                     if !matches!(vterm, VelocityTerm::KernelWeighted) {
                         return;
                     }

@@ -923,10 +923,9 @@ unsafe fn force_with<const CP: bool>(
     a_c: &mut [V3],
     x_c: &mut [V3],
 ) {
-    let args = (nc, fs, bs, c, cp);
     macro_rules! go {
         ($v:literal, $x:literal, $b:literal) => {
-            f::run::<$v, $x, $b, CP>(isa, args.0, args.1, args.2, args.3, args.4, a_c, x_c)
+            f::run::<$v, $x, $b, CP>(isa, nc, fs, bs, c, cp, a_c, x_c)
         };
     }
     match (c.alpha > 0.0, c.eps_xsph > 0.0, c.alpha_b > 0.0) {
