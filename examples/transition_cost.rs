@@ -2,6 +2,8 @@
 //! thread: the count is set to N (instantly) and settles for 3 s, 500 steady
 //! steps are timed, then a decrease by a quarter (the controller's default
 //! `max_change`) over T_b is timed step by step, with its phases.
+//! The boundary heap before and during the transition shows what the walls'
+//! kept classes cost.
 //! `cargo run --release --example transition_cost -- [N=2000] [T_b=2]`
 use adaptive_sph::solver::PhaseTimes;
 use adaptive_sph::{Scene, Simulation};
@@ -18,6 +20,7 @@ fn main() {
     sc.solver.threads = 1;
     sc.adaptation.enabled = false;
     sc.adaptation.transition_time = 0.0;
+    sc.adaptation.min_particles = 1;
     let mut sim = Simulation::new(&sc).expect("valid scene");
     sim.request_count(n).expect("valid count");
     let settle = (3.0 / sim.solver().params().dt).round() as usize;
@@ -56,8 +59,25 @@ fn main() {
     );
     let steady = timed(&mut sim, Some(500));
     show("steady", steady);
+    let boundary_heap = |sim: &Simulation| {
+        let h = sim.solver().heap_bytes();
+        h.iter()
+            .find(|(k, _)| *k == "boundary")
+            .map_or(0, |(_, b)| *b)
+    };
+    let heap_steady = boundary_heap(&sim);
     sim.request_count(n0 * 3 / 4).expect("valid count");
+    // (h first differs from its start value at the second step)
+    for _ in 0..3 {
+        sim.step().expect("stable");
+    }
+    let heap_transition = boundary_heap(&sim);
     let tr = timed(&mut sim, None);
     show(&format!("transition {n0} -> {}", n0 * 3 / 4), tr);
     println!("transition / steady: {:.2}", tr.0 / steady.0);
+    println!(
+        "boundary heap: {:.1} kB steady, {:.1} kB in the transition (the walls' kept classes)",
+        heap_steady as f64 / 1024.0,
+        heap_transition as f64 / 1024.0
+    );
 }
