@@ -268,17 +268,31 @@ const REACH: usize = 1;
 /// Coordinate of the phantom neighbour [m].
 const PHANTOM_POS: f64 = 1e30;
 
-/// Neighbour lists of one chunk of fluid particles (CSR), padded to LANES.
+/// Neighbour lists of one chunk of fluid particles (CSR, 16-bit where the
+/// chunk's indices allow: `pair_list`).
 #[derive(Debug, Clone, Default)]
 struct NbrChunk {
     start: usize,
-    f_off: Vec<u32>,
-    f_idx: Vec<u32>,
-    b_off: Vec<u32>,
-    b_idx: Vec<u32>,
-    /// 1 + the largest index in `f_idx` / `b_idx` (0 if empty).
-    f_bound: u32,
-    b_bound: u32,
+    /// Fluid neighbours.
+    f: PairList,
+    /// Boundary neighbours (walls in wall-record order, then tools).
+    b: PairList,
+}
+
+/// One worker's 32-bit lists of the chunk it is building, before they are
+/// stored compactly: (fluid indices, fluid ends, boundary indices,
+/// boundary ends). Kept per thread, so a build allocates only while they
+/// grow to the largest chunk's size.
+#[derive(Default)]
+struct BuildScratch {
+    f: Vec<u32>,
+    f_end: Vec<u32>,
+    b: Vec<u32>,
+    b_end: Vec<u32>,
+}
+
+thread_local! {
+    static BUILD_SCRATCH: std::cell::RefCell<BuildScratch> = std::cell::RefCell::default();
 }
 
 /// What the current neighbour lists were built for.
@@ -488,6 +502,9 @@ pub struct Solver {
     bnd_gen: u64,
     /// Build of the pair loops that runs (the widest this CPU has).
     isa: Isa,
+    /// Lists stored as 32-bit indices even where 16-bit offsets would do
+    /// (tests compare the two forms).
+    wide_lists: bool,
     /// XSPH corrections of the last force pass. Also the V3 scratch of the
     /// re-sort at a list build (as `fsoa.rho` is the f64 one): both are
     /// dead then and refilled before they are read.
@@ -538,7 +555,7 @@ impl Solver {
         let lists: usize = self
             .nbrs
             .iter()
-            .map(|c| b(&c.f_idx) + b(&c.f_off) + b(&c.b_idx) + b(&c.b_off))
+            .map(|c| c.f.heap_bytes() + c.b.heap_bytes())
             .sum();
         let nl = &self.nl;
         let scan_copies = 12 * (nl.pos32.len() + nl.wall32.len()) + b(&nl.ref_tool);
@@ -637,6 +654,7 @@ impl Solver {
             bsoa: Soa::default(),
             bnd_gen: 1,
             isa: Isa::detect(),
+            wide_lists: false,
             xsph: Vec::new(),
             perm: Vec::new(),
             comp_k: Vec::new(),
@@ -1273,52 +1291,44 @@ impl Solver {
         let brec = &self.bsoa.a;
         let grid = &self.grid;
         let bnd = &self.bnd;
-        let (fpad, bpad) = (n as u32, nb as u32);
-        let isa = self.isa;
+        let (isa, wide_lists) = (self.isa, self.wide_lists);
         self.pool.install(|| {
             self.nbrs.par_iter_mut().enumerate().for_each(|(c, nc)| {
                 let start = c * CHUNK;
                 let end = (start + CHUNK).min(n);
                 nc.start = start;
-                nc.f_off.clear();
-                nc.f_idx.clear();
-                nc.b_off.clear();
-                nc.b_idx.clear();
-                nc.f_off.push(0);
-                nc.b_off.push(0);
-                for i in start..end {
-                    let p = pos[i];
-                    let f0 = nc.f_idx.len();
-                    let q = [p.x, p.y, p.z];
-                    let q32 = p32.get(i);
-                    // Fluid is in cell order: slots are indices.
-                    let mut rows = Rows::default();
-                    grid.for_each_row(&p, |a, b| rows.push(a, b));
-                    lanes::scan32(isa, p32, rows.get(), q32, r2_32, i, &mut nc.f_idx);
-                    while (nc.f_idx.len() - f0) % LANES != 0 {
-                        nc.f_idx.push(fpad);
-                    }
-                    nc.f_off.push(nc.f_idx.len() as u32);
-                    if use_bnd {
-                        let b0 = nc.b_idx.len();
-                        // Wall records are in cell order too: slots are indices.
+                BUILD_SCRATCH.with(|s| {
+                    let s = &mut *s.borrow_mut();
+                    s.f.clear();
+                    s.f_end.clear();
+                    s.b.clear();
+                    s.b_end.clear();
+                    for i in start..end {
+                        let p = pos[i];
+                        let q = [p.x, p.y, p.z];
+                        let q32 = p32.get(i);
+                        // Fluid is in cell order: slots are indices.
                         let mut rows = Rows::default();
-                        bnd.wall_grid.for_each_row(&p, |a, b| rows.push(a, b));
-                        lanes::scan32(isa, w32, rows.get(), q32, r2_32, usize::MAX, &mut nc.b_idx);
-                        if nb > nw {
-                            let sorted = bnd.tool_grid.sorted();
-                            bnd.tool_grid.for_each_row(&p, |a, b| {
-                                scan_tools(brec, a..b, sorted, nw as u32, q, r2, &mut nc.b_idx)
-                            });
+                        grid.for_each_row(&p, |a, b| rows.push(a, b));
+                        lanes::scan32(isa, p32, rows.get(), q32, r2_32, i, &mut s.f);
+                        s.f_end.push(s.f.len() as u32);
+                        if use_bnd {
+                            // Wall records are in cell order too: slots are indices.
+                            let mut rows = Rows::default();
+                            bnd.wall_grid.for_each_row(&p, |a, b| rows.push(a, b));
+                            lanes::scan32(isa, w32, rows.get(), q32, r2_32, usize::MAX, &mut s.b);
+                            if nb > nw {
+                                let sorted = bnd.tool_grid.sorted();
+                                bnd.tool_grid.for_each_row(&p, |a, b| {
+                                    scan_tools(brec, a..b, sorted, nw as u32, q, r2, &mut s.b)
+                                });
+                            }
                         }
-                        while (nc.b_idx.len() - b0) % LANES != 0 {
-                            nc.b_idx.push(bpad);
-                        }
+                        s.b_end.push(s.b.len() as u32);
                     }
-                    nc.b_off.push(nc.b_idx.len() as u32);
-                }
-                nc.f_bound = nc.f_idx.iter().max().map_or(0, |&j| j + 1);
-                nc.b_bound = nc.b_idx.iter().max().map_or(0, |&j| j + 1);
+                    nc.f.set(&s.f, &s.f_end, !wide_lists);
+                    nc.b.set(&s.b, &s.b_end, !wide_lists);
+                });
             });
         });
         let nl = &mut self.nl;
@@ -1541,16 +1551,15 @@ impl Solver {
                         let (pi, vi) = (pos[i], vel[i]);
                         let mut comp = V3::zeros();
                         let mut comp_rate = 0.0;
-                        let fr = nc.f_off[li] as usize..nc.f_off[li + 1] as usize;
-                        for &j in &nc.f_idx[fr] {
+                        nc.f.for_each(li, |j| {
                             let j = j as usize;
                             if j >= n {
-                                continue;
+                                return;
                             }
                             let d = pi - pos[j];
                             let r2 = d.norm_squared();
                             if r2 >= h2 {
-                                continue;
+                                return;
                             }
                             // The kernel-weighted reading (the unweighted one
                             // runs in the force loop, `lanes::force_chunk`).
@@ -1559,7 +1568,7 @@ impl Solver {
                             let k = 2.0 * rate[j] / rho[j] * kernel::w(r, h);
                             comp -= vij * k;
                             comp_rate += k.abs();
-                        }
+                        });
                         // Explicit stability limit of the velocity compensation:
                         // its rate Σ|k| times dt is kept ≤ 0.5.
                         if comp_rate * dt > 0.5 {
@@ -1587,42 +1596,41 @@ impl Solver {
         let nw = self.bnd.n_walls as u32;
         let nb = self.bnd.pos.len() as u32;
         let f = &self.fluid;
+        let (bnd, tools, grad_gain) = (&self.bnd, &mut self.tools, self.grad_gain);
         for nc in &self.nbrs {
-            for li in 0..nc.b_off.len() - 1 {
-                let br = nc.b_off[li] as usize..nc.b_off[li + 1] as usize;
+            for li in 0..nc.b.particles() {
                 let i = nc.start + li;
-                for &b in &nc.b_idx[br] {
+                nc.b.for_each(li, |b| {
                     if b < nw || b >= nb {
-                        continue;
+                        return;
                     }
                     let b = b as usize;
-                    let d = f.pos[i] - self.bnd.pos[b];
+                    let d = f.pos[i] - bnd.pos[b];
                     let r2 = d.norm_squared();
                     if r2 >= h2 {
-                        continue;
+                        return;
                     }
                     let r = r2.sqrt();
                     if r <= kernel::R_EPS {
-                        continue;
+                        return;
                     }
                     let ri = f.density[i];
                     let grad = d * (kernel::dw_dr(r, h) / r);
-                    let mut coef =
-                        BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / self.grad_gain;
+                    let mut coef = BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / grad_gain;
                     if alpha_b > 0.0 {
-                        let vr = (f.vel[i] - self.bnd.vel[b - nw as usize]).dot(&d);
+                        let vr = (f.vel[i] - bnd.vel[b - nw as usize]).dot(&d);
                         if vr < 0.0 {
                             coef += -(alpha_b * h * c / ri) * vr / (r2 + eta2);
                         }
                     }
                     // Force on fluid i from b: −m_i Ψ_b coef ∇w; on the tool: the opposite.
-                    let force_on_tool = grad * (f.mass[i] * self.bnd.psi[b] * coef * weight);
-                    let k = self.bnd.owner[b] as usize - 1;
-                    let t = &mut self.tools[k];
+                    let force_on_tool = grad * (f.mass[i] * bnd.psi[b] * coef * weight);
+                    let k = bnd.owner[b] as usize - 1;
+                    let t = &mut tools[k];
                     t.wrench.force += force_on_tool;
                     t.wrench.torque +=
-                        (self.bnd.pos[b] - t.pose.translation.vector).cross(&force_on_tool);
-                }
+                        (bnd.pos[b] - t.pose.translation.vector).cross(&force_on_tool);
+                });
             }
         }
     }
@@ -1718,7 +1726,9 @@ impl Solver {
 }
 
 mod lanes;
+mod pair_list;
 pub use lanes::Isa;
+use pair_list::PairList;
 
 /// Hooks for tests that must put the solver in states no valid input
 /// produces (a non-finite velocity, to exercise the quarantine).
@@ -1731,6 +1741,13 @@ pub mod testing {
     pub fn set_isa(s: &mut Solver, isa: Isa) {
         assert!(Isa::available().contains(&isa), "{isa:?} not on this CPU");
         s.isa = isa;
+    }
+
+    /// Stores the neighbour lists as 32-bit indices from the next build on
+    /// (`wide`), instead of 16-bit offsets where a chunk's span allows.
+    pub fn set_wide_lists(s: &mut Solver, wide: bool) {
+        s.wide_lists = wide;
+        s.nl.valid = false;
     }
 
     /// Sets every component of particle `i`'s velocity to `v`.

@@ -56,7 +56,9 @@ fn serial_and_parallel_identical() {
 /// The portable, AVX2 and AVX-512 builds of the pair loops give the same
 /// bits (tolerance zero: they perform the same IEEE operations in the same
 /// order, src/solver/lanes.rs), with every force term on: artificial
-/// viscosity, XSPH, boundary friction, walls and a moving tool.
+/// viscosity, XSPH, boundary friction, walls and a moving tool; and so do
+/// lists stored as 32-bit indices instead of 16-bit offsets
+/// (src/solver/pair_list.rs: same entries, same lanes).
 #[test]
 fn simd_builds_bitwise_identical() {
     use adaptive_sph::solver::{testing, Isa};
@@ -67,9 +69,13 @@ fn simd_builds_bitwise_identical() {
     for v in variants {
         let sc = scene(v);
         let mut bits = Vec::new();
-        for isa in Isa::available() {
+        let forms = Isa::available()
+            .into_iter()
+            .flat_map(|i| [(i, false), (i, true)]);
+        for (isa, wide) in forms {
             let mut s = Solver::new(&sc).unwrap();
             testing::set_isa(&mut s, isa);
+            testing::set_wide_lists(&mut s, wide);
             if s.tools().len() == 1 {
                 let target = Isometry3::from_parts(
                     Translation3::new(0.2, 0.2, 0.2),
@@ -78,12 +84,12 @@ fn simd_builds_bitwise_identical() {
                 s.set_tool_target(0, target).unwrap();
             }
             let s = run(s, 60);
-            bits.push((isa, state_bits(&s)));
+            bits.push(((isa, wide), state_bits(&s)));
         }
-        for (isa, b) in &bits[1..] {
+        for (form, b) in &bits[1..] {
             assert!(
                 b == &bits[0].1,
-                "{isa:?} differs from {:?} for {v}",
+                "{form:?} differs from {:?} for {v}",
                 bits[0].0
             );
         }

@@ -13,6 +13,7 @@
 //! Newton iterations from an f32 or a bit-pattern guess measured 15–30 %
 //! slower: docs/performance.md.)
 
+use super::pair_list::Row;
 use super::{ForceConsts, KernelConsts, NbrChunk, Soa, BOUNDARY_PRESSURE_FACTOR, R4, V3};
 use crate::kernel::R_EPS;
 
@@ -84,10 +85,17 @@ pub(super) unsafe trait Lanes: Copy {
     unsafe fn sqrt(self) -> Self;
     /// `self` where `a > b`, else +0.
     unsafe fn keep_gt(self, a: Self, b: Self) -> Self;
-    /// Fields (0, 1, 2, 3) of the records at indices `j[0..8]`.
-    unsafe fn load8(recs: *const R4, j: *const u32) -> [Self; 4];
-    /// `v[j[l]]` for each lane.
-    unsafe fn gather(v: *const f64, j: *const u32) -> Self;
+    /// Fields (0, 1, 2, 3) of the records at `recs + j[l]` in the lanes
+    /// l < `live`, and of `fill` (the phantom's record) in the others. All
+    /// eight entries and their records are readable.
+    unsafe fn load8<I: Idx>(
+        recs: *const R4,
+        j: *const I,
+        live: usize,
+        fill: &[f64; 4],
+    ) -> [Self; 4];
+    /// `v[j[l]]` in the lanes l < `live`, `fill` in the others (as load8).
+    unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize, fill: f64) -> Self;
     /// ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)).
     unsafe fn hsum(self) -> f64;
 }
@@ -102,18 +110,84 @@ unsafe fn dist2<T: Lanes>(dx: T, dy: T, dz: T) -> T {
     dx.mul(dx).add(dy.mul(dy)).add(dz.mul(dz))
 }
 
+/// A list entry: a 32-bit index, or a 16-bit offset from a row's base.
+pub(super) trait Idx: Copy {
+    /// True for 32-bit entries.
+    const WIDE: bool;
+    fn get(self) -> usize;
+}
+
+impl Idx for u16 {
+    const WIDE: bool = false;
+    #[inline(always)]
+    fn get(self) -> usize {
+        self as usize
+    }
+}
+
+impl Idx for u32 {
+    const WIDE: bool = true;
+    #[inline(always)]
+    fn get(self) -> usize {
+        self as usize
+    }
+}
+
+/// The phantom's records, which the lanes past a row's end hold: far away
+/// with zero mass (`a`), at rest (`b`), ρ = 1, k = 0 (as `Soa::set_phantom`).
+const FILL_A: [f64; 4] = [
+    super::PHANTOM_POS,
+    super::PHANTOM_POS,
+    super::PHANTOM_POS,
+    0.0,
+];
+const FILL_B: [f64; 4] = [0.0; 4];
+
+/// Runs `$body` for each block of LANES entries of a list row, with `$j`
+/// the block's entries, `$live` the number of them in the row (LANES but
+/// in the last block), and `$base` the index entry 0 stands for (record
+/// pointers are offset by it). A macro rather than a function taking a
+/// closure: closures do not inherit `#[target_feature]`, and the
+/// intrinsics inside would not be inlined.
+macro_rules! for_blocks {
+    ($row:expr, |$j:ident, $live:ident, $base:ident| $body:block) => {
+        match $row {
+            Row::Wide { e, len } => {
+                let $base = 0usize;
+                let mut k = 0;
+                while k < len {
+                    let $j = e.as_ptr().add(k);
+                    let $live = (len - k).min(LANES);
+                    $body
+                    k += LANES;
+                }
+            }
+            Row::Narrow { e, base, len } => {
+                let $base = base as usize;
+                let mut k = 0;
+                while k < len {
+                    let $j = e.as_ptr().add(k);
+                    let $live = (len - k).min(LANES);
+                    $body
+                    k += LANES;
+                }
+            }
+        }
+    };
+}
+
 /// Σ_j m_j w(r_ij) over one padded list.
 #[inline(always)]
-unsafe fn kernel_sum<T: Lanes>(list: &[u32], s: &Soa, k: &KernelConsts, xi: [T; 3]) -> f64 {
+unsafe fn kernel_sum<T: Lanes>(list: Row, s: &Soa, k: &KernelConsts, xi: [T; 3]) -> f64 {
     let (one, inv_h, wc) = (T::splat(1.0), T::splat(k.inv_h), T::splat(k.wc));
     let mut acc = zero::<T>();
-    for blk in list.chunks_exact(LANES) {
-        let [x, y, z, m] = T::load8(s.a.as_ptr(), blk.as_ptr());
+    for_blocks!(list, |j, live, base| {
+        let [x, y, z, m] = T::load8(s.a.as_ptr().add(base), j, live, &FILL_A);
         let r2 = dist2(xi[0].sub(x), xi[1].sub(y), xi[2].sub(z));
         let r = r2.sqrt();
         let q = one.sub(r.mul(inv_h)).max(zero());
         acc = acc.add(m.mul(wc.mul(q).mul(q).mul(q)));
-    }
+    });
     acc.hsum()
 }
 
@@ -131,10 +205,9 @@ unsafe fn density<T: Lanes>(
         let i = nc.start + li;
         let [xi, yi, zi, mi] = fs.a[i].0;
         let xv = [T::splat(xi), T::splat(yi), T::splat(zi)];
-        let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
-        let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
+        let (fl, bl) = (nc.f.row(li), nc.b.row(li));
         let mut rho = mi * w0 + kernel_sum(fl, fs, k, xv);
-        if !bl.is_empty() {
+        if bl.len() > 0 {
             rho += kernel_sum(bl, bs, k, xv);
         }
         *rho_out = rho;
@@ -184,15 +257,14 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
         let (xiv, yiv, ziv) = (T::splat(xi), T::splat(yi), T::splat(zi));
         let (vxiv, vyiv, vziv) = (T::splat(vxi), T::splat(vyi), T::splat(vzi));
         let (riv, priv_) = (T::splat(ri), T::splat(pri));
-        let fl = &nc.f_idx[nc.f_off[li] as usize..nc.f_off[li + 1] as usize];
-        let bl = &nc.b_idx[nc.b_off[li] as usize..nc.b_off[li + 1] as usize];
+        let (fl, bl) = (nc.f.row(li), nc.b.row(li));
         let (mut ax, mut ay, mut az) = (zero::<T>(), zero::<T>(), zero::<T>());
         let (mut ux, mut uy, mut uz) = (zero::<T>(), zero::<T>(), zero::<T>());
         let (mut cx, mut cy, mut cz) = (zero::<T>(), zero::<T>(), zero::<T>());
         let mut rate = zero::<T>();
-        for blk in fl.chunks_exact(LANES) {
-            let [x, y, z, mj] = T::load8(fs.a.as_ptr(), blk.as_ptr());
-            let [vx, vy, vz, ptj] = T::load8(fs.b.as_ptr(), blk.as_ptr());
+        for_blocks!(fl, |blk, live, base| {
+            let [x, y, z, mj] = T::load8(fs.a.as_ptr().add(base), blk, live, &FILL_A);
+            let [vx, vy, vz, ptj] = T::load8(fs.b.as_ptr().add(base), blk, live, &FILL_B);
             let (dx, dy, dz) = (xiv.sub(x), yiv.sub(y), ziv.sub(z));
             let r2 = dist2(dx, dy, dz);
             let r = r2.sqrt();
@@ -202,7 +274,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             let (vx, vy, vz) = (vxiv.sub(vx), vyiv.sub(vy), vziv.sub(vz));
             let mut rirj = zero::<T>();
             if VISC || XS {
-                rirj = riv.add(T::gather(fs.rho.as_ptr(), blk.as_ptr()));
+                rirj = riv.add(T::gather(fs.rho.as_ptr().add(base), blk, live, 1.0));
             }
             // dw/dr / r, zero for coincident particles. (Sharing one
             // division between this quotient and the viscous one measured
@@ -228,20 +300,20 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             }
             if CP {
                 // eq 14, unweighted: −Σ_j k_j (v_i − v_j) over r < h
-                let k = T::gather(cp.kj.as_ptr(), blk.as_ptr()).keep_gt(h2v, r2);
+                let k = T::gather(cp.kj.as_ptr().add(base), blk, live, 0.0).keep_gt(h2v, r2);
                 cx = cx.sub(vx.mul(k));
                 cy = cy.sub(vy.mul(k));
                 cz = cz.sub(vz.mul(k));
                 rate = rate.add(k.max(zero::<T>().sub(k)));
             }
-        }
+        });
         let mut a = c.g + V3::new(ax.hsum(), ay.hsum(), az.hsum());
-        if !bl.is_empty() {
+        if bl.len() > 0 {
             let (mut bx, mut by, mut bz) = (zero::<T>(), zero::<T>(), zero::<T>());
             let pbf = T::splat(BOUNDARY_PRESSURE_FACTOR * pri);
             let neg_nu = T::splat(-(c.knu_b / ri));
-            for blk in bl.chunks_exact(LANES) {
-                let [x, y, z, psi] = T::load8(bs.a.as_ptr(), blk.as_ptr());
+            for_blocks!(bl, |blk, live, base| {
+                let [x, y, z, psi] = T::load8(bs.a.as_ptr().add(base), blk, live, &FILL_A);
                 let (dx, dy, dz) = (xiv.sub(x), yiv.sub(y), ziv.sub(z));
                 let r2 = dist2(dx, dy, dz);
                 let r = r2.sqrt();
@@ -249,7 +321,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
                 let gs = dwc.mul(q).mul(q).div(r).keep_gt(r2, reps2);
                 let mut coef = pbf;
                 if BF {
-                    let [bvx, bvy, bvz, _] = T::load8(bs.b.as_ptr(), blk.as_ptr());
+                    let [bvx, bvy, bvz, _] = T::load8(bs.b.as_ptr().add(base), blk, live, &FILL_B);
                     let vr = vxiv
                         .sub(bvx)
                         .mul(dx)
@@ -261,7 +333,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
                 bx = bx.sub(dx.mul(gs).mul(f));
                 by = by.sub(dy.mul(gs).mul(f));
                 bz = bz.sub(dz.mul(gs).mul(f));
-            }
+            });
             a += V3::new(bx.hsum(), by.hsum(), bz.hsum());
         }
         if CP {
@@ -340,10 +412,19 @@ unsafe impl Lanes for P8 {
         P8(r)
     }
     #[inline(always)]
-    unsafe fn load8(recs: *const R4, j: *const u32) -> [Self; 4] {
+    unsafe fn load8<I: Idx>(
+        recs: *const R4,
+        j: *const I,
+        live: usize,
+        fill: &[f64; 4],
+    ) -> [Self; 4] {
         let mut f = [[0.0; LANES]; 4];
         for l in 0..LANES {
-            let r = &(*recs.add(*j.add(l) as usize)).0;
+            let r = if l < live {
+                &(*recs.add((*j.add(l)).get())).0
+            } else {
+                fill
+            };
             for (c, fc) in f.iter_mut().enumerate() {
                 fc[l] = r[c];
             }
@@ -351,10 +432,10 @@ unsafe impl Lanes for P8 {
         [P8(f[0]), P8(f[1]), P8(f[2]), P8(f[3])]
     }
     #[inline(always)]
-    unsafe fn gather(v: *const f64, j: *const u32) -> Self {
-        let mut r = [0.0; LANES];
-        for (l, rl) in r.iter_mut().enumerate() {
-            *rl = *v.add(*j.add(l) as usize);
+    unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize, fill: f64) -> Self {
+        let mut r = [fill; LANES];
+        for (l, rl) in r.iter_mut().enumerate().take(live) {
+            *rl = *v.add((*j.add(l)).get());
         }
         P8(r)
     }
@@ -369,7 +450,7 @@ unsafe impl Lanes for P8 {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Lanes, LANES, R4};
+    use super::{Idx, Lanes, LANES, R4};
     use std::arch::x86_64::*;
 
     #[derive(Clone, Copy)]
@@ -400,8 +481,26 @@ mod avx2 {
     }
 
     #[inline(always)]
-    unsafe fn rec(recs: *const R4, j: *const u32, l: usize) -> *const f64 {
-        recs.add(*j.add(l) as usize) as *const f64
+    unsafe fn rec<I: Idx>(recs: *const R4, j: *const I, l: usize) -> *const f64 {
+        recs.add((*j.add(l)).get()) as *const f64
+    }
+
+    /// Lanes 4h..4h + 4 below `live`, as a blend mask.
+    #[inline(always)]
+    unsafe fn live_mask(live: usize, h: usize) -> __m256d {
+        let iota = _mm256_setr_epi64x(0, 1, 2, 3);
+        let lim = _mm256_set1_epi64x(live as i64 - 4 * h as i64);
+        _mm256_castsi256_pd(_mm256_cmpgt_epi64(lim, iota))
+    }
+
+    /// Four entries as 32-bit indices.
+    #[inline(always)]
+    pub(super) unsafe fn idx4<I: Idx>(j: *const I) -> __m128i {
+        if I::WIDE {
+            _mm_loadu_si128(j as *const __m128i)
+        } else {
+            _mm_cvtepu16_epi32(_mm_loadl_epi64(j as *const __m128i))
+        }
     }
 
     #[inline(always)]
@@ -454,19 +553,32 @@ mod avx2 {
             A2([_mm256_and_pd(m0, self.0[0]), _mm256_and_pd(m1, self.0[1])])
         }
         #[inline(always)]
-        unsafe fn load8(recs: *const R4, j: *const u32) -> [Self; 4] {
-            let a = transpose4([
+        unsafe fn load8<I: Idx>(
+            recs: *const R4,
+            j: *const I,
+            live: usize,
+            fill: &[f64; 4],
+        ) -> [Self; 4] {
+            let mut a = transpose4([
                 rec(recs, j, 0),
                 rec(recs, j, 1),
                 rec(recs, j, 2),
                 rec(recs, j, 3),
             ]);
-            let b = transpose4([
+            let mut b = transpose4([
                 rec(recs, j, 4),
                 rec(recs, j, 5),
                 rec(recs, j, 6),
                 rec(recs, j, 7),
             ]);
+            if live < LANES {
+                let (ma, mb) = (live_mask(live, 0), live_mask(live, 1));
+                for c in 0..4 {
+                    let f = _mm256_set1_pd(fill[c]);
+                    a[c] = _mm256_blendv_pd(f, a[c], ma);
+                    b[c] = _mm256_blendv_pd(f, b[c], mb);
+                }
+            }
             [
                 A2([a[0], b[0]]),
                 A2([a[1], b[1]]),
@@ -475,13 +587,20 @@ mod avx2 {
             ]
         }
         #[inline(always)]
-        unsafe fn gather(v: *const f64, j: *const u32) -> Self {
-            let i0 = _mm_loadu_si128(j as *const __m128i);
-            let i1 = _mm_loadu_si128(j.add(4) as *const __m128i);
-            A2([
-                _mm256_i32gather_pd::<8>(v, i0),
-                _mm256_i32gather_pd::<8>(v, i1),
-            ])
+        unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize, fill: f64) -> Self {
+            let (i0, i1) = (idx4(j), idx4(j.add(4)));
+            if live < LANES {
+                let f = _mm256_set1_pd(fill);
+                A2([
+                    _mm256_mask_i32gather_pd::<8>(f, v, i0, live_mask(live, 0)),
+                    _mm256_mask_i32gather_pd::<8>(f, v, i1, live_mask(live, 1)),
+                ])
+            } else {
+                A2([
+                    _mm256_i32gather_pd::<8>(v, i0),
+                    _mm256_i32gather_pd::<8>(v, i1),
+                ])
+            }
         }
         #[inline(always)]
         unsafe fn hsum(self) -> f64 {
@@ -495,7 +614,7 @@ mod avx2 {
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    use super::{Lanes, R4};
+    use super::{Idx, Lanes, LANES, R4};
     use std::arch::x86_64::*;
 
     #[derive(Clone, Copy)]
@@ -576,15 +695,40 @@ mod avx512 {
             A5(_mm512_maskz_mov_pd(m, self.0))
         }
         #[inline(always)]
-        unsafe fn load8(recs: *const R4, j: *const u32) -> [Self; 4] {
-            let p = |l: usize| recs.add(*j.add(l) as usize) as *const f64;
-            let t = transpose8([p(0), p(1), p(2), p(3), p(4), p(5), p(6), p(7)]);
+        unsafe fn load8<I: Idx>(
+            recs: *const R4,
+            j: *const I,
+            live: usize,
+            fill: &[f64; 4],
+        ) -> [Self; 4] {
+            let p = |l: usize| recs.add((*j.add(l)).get()) as *const f64;
+            let mut t = transpose8([p(0), p(1), p(2), p(3), p(4), p(5), p(6), p(7)]);
+            if live < LANES {
+                let m = ((1u32 << live) - 1) as __mmask8;
+                for c in 0..4 {
+                    t[c] = _mm512_mask_blend_pd(m, _mm512_set1_pd(fill[c]), t[c]);
+                }
+            }
             [A5(t[0]), A5(t[1]), A5(t[2]), A5(t[3])]
         }
         #[inline(always)]
-        unsafe fn gather(v: *const f64, j: *const u32) -> Self {
-            let idx = _mm256_loadu_si256(j as *const __m256i);
-            A5(_mm512_i32gather_pd::<8>(idx, v))
+        unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize, fill: f64) -> Self {
+            let idx = if I::WIDE {
+                _mm256_loadu_si256(j as *const __m256i)
+            } else {
+                _mm256_cvtepu16_epi32(_mm_loadu_si128(j as *const __m128i))
+            };
+            if live < LANES {
+                let m = ((1u32 << live) - 1) as __mmask8;
+                A5(_mm512_mask_i32gather_pd::<8>(
+                    _mm512_set1_pd(fill),
+                    m,
+                    idx,
+                    v,
+                ))
+            } else {
+                A5(_mm512_i32gather_pd::<8>(idx, v))
+            }
         }
         #[inline(always)]
         unsafe fn hsum(self) -> f64 {
@@ -770,7 +914,7 @@ mod scan_simd {
 /// an eighth at a time instead of doubling: lists are rebuilt into the same
 /// buffers, so the first build sets their size, and doubling would leave up
 /// to half of that memory unused.
-pub(super) fn reserve_list(out: &mut Vec<u32>, need: usize) {
+pub(super) fn reserve_list<T>(out: &mut Vec<T>, need: usize) {
     if out.capacity() - out.len() < need {
         out.reserve_exact(need.max(out.len() / 8));
     }
@@ -816,12 +960,11 @@ pub(super) fn scan32(
 // ----- dispatch ----------------------------------------------------------
 
 fn check(nc: &NbrChunk, fs: &Soa, bs: &Soa) {
-    // Every list index is below the bounds recorded at the build, so the
-    // unchecked loads stay in bounds.
-    assert!(nc.f_bound as usize <= fs.len() && nc.b_bound as usize <= bs.len());
+    // Every list index decodes below the bounds recorded at the build, so
+    // the unchecked loads stay in bounds.
+    assert!(nc.f.bound() as usize <= fs.len() && nc.b.bound() as usize <= bs.len());
     assert!(fs.rho.len() >= fs.len() && fs.b.len() >= fs.len());
-    assert!(nc.start + nc.f_off.len() - 1 <= fs.len());
-    assert!(nc.f_idx.len().is_multiple_of(LANES) && nc.b_idx.len().is_multiple_of(LANES));
+    assert!(nc.start + nc.f.particles() <= fs.len());
 }
 
 /// Instantiates a generic loop for each build, behind `#[target_feature]`.
