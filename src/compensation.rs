@@ -111,6 +111,9 @@ pub struct TransitionTerms {
     pub mode: CompensationMode,
     /// Artificial-viscosity α added while a transition runs [-].
     pub extra_viscosity: f64,
+    /// Rate of the mass ramp [1/s]: particle j's ṁ_j is this times
+    /// (m_target,j − m_start,j), set by the adaptation before each step.
+    pub ramp_rate: f64,
 }
 
 impl Default for TransitionTerms {
@@ -119,6 +122,7 @@ impl Default for TransitionTerms {
             active: false,
             mode: CompensationMode::Off,
             extra_viscosity: 0.0,
+            ramp_rate: 0.0,
         }
     }
 }

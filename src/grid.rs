@@ -15,9 +15,6 @@ pub struct CellGrid {
     cell_start: Vec<u32>,
     /// Point indices in cell order.
     sorted: Vec<u32>,
-    keys: Vec<u32>,
-    /// Write cursors of the counting sort (kept to avoid allocation).
-    next: Vec<u32>,
     cell: f64,
     /// Cells scanned on each side of a point's cell (≥ 1).
     reach: usize,
@@ -26,10 +23,7 @@ pub struct CellGrid {
 impl CellGrid {
     /// Bytes of heap memory held (capacities).
     pub fn heap_bytes(&self) -> usize {
-        4 * (self.cell_start.capacity()
-            + self.sorted.capacity()
-            + self.keys.capacity()
-            + self.next.capacity())
+        4 * (self.cell_start.capacity() + self.sorted.capacity())
     }
 
     /// Creates an empty grid over the box [lo, hi] with cells of size `cell`.
@@ -119,28 +113,36 @@ impl CellGrid {
     /// Counting sort of the points by cell. Afterwards `sorted()` lists point
     /// indices cell by cell, in increasing index order inside each cell
     /// (stable, so deterministic).
+    ///
+    /// No memory beyond the cell starts and the sorted list: the keys are
+    /// computed twice (counting, then placing), and the placing pass uses
+    /// `cell_start[c + 1]` as cell c's write cursor, which leaves it at
+    /// cell c's end; one shift then restores the starts.
     pub fn build(&mut self, points: &[Vector3<f64>]) {
         let ncell = self.cell_start.len() - 1;
-        let mut keys = std::mem::take(&mut self.keys);
-        keys.clear();
-        keys.extend(points.iter().map(|p| self.key_of(p)));
-        self.keys = keys;
         self.cell_start.iter_mut().for_each(|c| *c = 0);
-        for &k in &self.keys {
-            self.cell_start[k as usize + 1] += 1;
+        // cell_start[c + 2] = count of cell c, then prefix sums: cell_start[c + 1]
+        // = start of cell c (cell_start[ncell + 1] does not exist: the last
+        // cell's count is not needed for its start).
+        for p in points {
+            let k = self.key_of(p) as usize;
+            if k + 2 <= ncell {
+                self.cell_start[k + 2] += 1;
+            }
         }
-        for c in 0..ncell {
+        for c in 1..ncell {
             self.cell_start[c + 1] += self.cell_start[c];
         }
         self.sorted.clear();
         self.sorted.resize(points.len(), 0);
-        self.next.clear();
-        self.next.extend_from_slice(&self.cell_start);
-        for (i, &k) in self.keys.iter().enumerate() {
-            let slot = &mut self.next[k as usize];
+        for (i, p) in points.iter().enumerate() {
+            let k = self.key_of(p) as usize;
+            let slot = &mut self.cell_start[k + 1];
             self.sorted[*slot as usize] = i as u32;
             *slot += 1;
         }
+        // Now cell_start[c + 1] = end of cell c = start of cell c + 1, and
+        // cell_start[0] = 0: the starts, with the end of the last cell.
     }
 
     /// Declares that the points were permuted into `sorted()` order, so the
@@ -151,14 +153,17 @@ impl CellGrid {
         }
     }
 
+    /// Hands the cell order (`sorted()`) to `apply`, which permutes the
+    /// points into it and may overwrite the slice as it goes; then the
+    /// sorted list becomes the identity, as after `assume_sorted`.
+    pub fn apply_order(&mut self, apply: impl FnOnce(&mut [u32])) {
+        apply(&mut self.sorted);
+        self.assume_sorted();
+    }
+
     /// Point indices in cell order (valid after `build`).
     pub fn sorted(&self) -> &[u32] {
         &self.sorted
-    }
-
-    /// The cell key of each point from the last `build`.
-    pub fn keys(&self) -> &[u32] {
-        &self.keys
     }
 
     /// Calls `f(a, b)` for each run `sorted()[a..b]` of points in the cells

@@ -303,15 +303,15 @@ impl Simulation {
         for i in 0..f.len() {
             let dm = f.mass_target[i] - f.mass_start[i];
             f.mass[i] = f.mass_start[i] + r * dm;
-            f.mass_rate[i] = rate * dm;
         }
         self.solver.set_h_and_stiffness(h, beta);
-        self.solver.transition = self.terms(true);
+        self.solver.transition = self.terms(true, rate);
     }
 
-    fn terms(&self, active: bool) -> TransitionTerms {
+    fn terms(&self, active: bool, ramp_rate: f64) -> TransitionTerms {
         TransitionTerms {
             active,
+            ramp_rate,
             mode: self.params.compensation,
             extra_viscosity: self.params.transition_viscosity
                 + self.params.compensation.extra_viscosity(),
@@ -324,11 +324,10 @@ impl Simulation {
         for i in 0..f.len() {
             f.mass[i] = f.mass_target[i];
             f.mass_start[i] = f.mass_target[i];
-            f.mass_rate[i] = 0.0;
         }
         f.retain_by(&keep);
         self.solver.set_h_and_stiffness(tr.h_to, tr.beta_to);
-        self.solver.transition = self.terms(false);
+        self.solver.transition = self.terms(false, 0.0);
         self.transition = None;
         self.solver.compute_density_only();
         let now = (self.clock)();

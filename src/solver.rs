@@ -43,8 +43,6 @@ pub struct FluidParticles {
     pub mass_start: Vec<f64>,
     /// Mass at the end of the running transition [kg].
     pub mass_target: Vec<f64>,
-    /// ṁ [kg/s], set by the adaptation before each step.
-    pub mass_rate: Vec<f64>,
     /// Density from the last step [kg/m³].
     pub density: Vec<f64>,
     /// Pressure from the last step [Pa].
@@ -70,7 +68,6 @@ impl FluidParticles {
         self.mass.push(mass);
         self.mass_start.push(mass);
         self.mass_target.push(mass);
-        self.mass_rate.push(0.0);
         self.density.push(0.0);
         self.pressure.push(0.0);
         self.acc.push(V3::zeros());
@@ -94,7 +91,6 @@ impl FluidParticles {
         f(&mut self.mass, keep);
         f(&mut self.mass_start, keep);
         f(&mut self.mass_target, keep);
-        f(&mut self.mass_rate, keep);
         f(&mut self.density, keep);
         f(&mut self.pressure, keep);
         f(&mut self.acc, keep);
@@ -108,30 +104,87 @@ impl FluidParticles {
         self.mass.shrink_to_fit();
         self.mass_start.shrink_to_fit();
         self.mass_target.shrink_to_fit();
-        self.mass_rate.shrink_to_fit();
         self.density.shrink_to_fit();
         self.pressure.shrink_to_fit();
         self.acc.shrink_to_fit();
         self.id.shrink_to_fit();
     }
 
-    fn permute(&mut self, perm: &[u32], s3: &mut Vec<V3>, s1: &mut Vec<f64>, su: &mut Vec<u32>) {
-        fn p<T: Copy>(v: &mut Vec<T>, perm: &[u32], s: &mut Vec<T>) {
-            s.clear();
-            s.extend(perm.iter().map(|&k| v[k as usize]));
-            std::mem::swap(v, s);
+    /// All of particle i's fields.
+    #[inline]
+    fn get(&self, i: usize) -> ParticleRow {
+        ParticleRow {
+            pos: self.pos[i],
+            vel: self.vel[i],
+            acc: self.acc[i],
+            mass: self.mass[i],
+            mass_start: self.mass_start[i],
+            mass_target: self.mass_target[i],
+            density: self.density[i],
+            pressure: self.pressure[i],
+            id: self.id[i],
         }
-        p(&mut self.pos, perm, s3);
-        p(&mut self.vel, perm, s3);
-        p(&mut self.acc, perm, s3);
-        p(&mut self.mass, perm, s1);
-        p(&mut self.mass_start, perm, s1);
-        p(&mut self.mass_target, perm, s1);
-        p(&mut self.mass_rate, perm, s1);
-        p(&mut self.density, perm, s1);
-        p(&mut self.pressure, perm, s1);
-        p(&mut self.id, perm, su);
     }
+
+    #[inline]
+    fn set(&mut self, i: usize, r: ParticleRow) {
+        self.pos[i] = r.pos;
+        self.vel[i] = r.vel;
+        self.acc[i] = r.acc;
+        self.mass[i] = r.mass;
+        self.mass_start[i] = r.mass_start;
+        self.mass_target[i] = r.mass_target;
+        self.density[i] = r.density;
+        self.pressure[i] = r.pressure;
+        self.id[i] = r.id;
+    }
+
+    /// Reorders the particles so that new particle i is old particle
+    /// `order[i]` (a permutation of 0..len), in place: each cycle of the
+    /// permutation is followed once, with one particle held aside, so no
+    /// array is copied. `order` is overwritten (entries become u32::MAX as
+    /// they are done).
+    fn permute_in_place(&mut self, order: &mut [u32]) {
+        const DONE: u32 = u32::MAX;
+        assert_eq!(order.len(), self.len());
+        for i in 0..order.len() {
+            let first = order[i];
+            if first == DONE {
+                continue;
+            }
+            if first as usize == i {
+                order[i] = DONE;
+                continue;
+            }
+            let held = self.get(i);
+            let mut j = i;
+            loop {
+                let k = order[j] as usize;
+                order[j] = DONE;
+                if k == i {
+                    self.set(j, held);
+                    break;
+                }
+                let r = self.get(k);
+                self.set(j, r);
+                j = k;
+            }
+        }
+    }
+}
+
+/// One particle's fields, while `FluidParticles::permute_in_place` moves it.
+#[derive(Clone, Copy)]
+struct ParticleRow {
+    pos: V3,
+    vel: V3,
+    acc: V3,
+    mass: f64,
+    mass_start: f64,
+    mass_target: f64,
+    density: f64,
+    pressure: f64,
+    id: u32,
 }
 
 /// Wall-clock time spent per phase [ms].
@@ -377,25 +430,26 @@ struct R4([f64; 4]);
 
 /// Particle data in the layout of the neighbour kernels, with one phantom
 /// entry at the end: `a` = (x, y, z, m), `b` = (vx, vy, vz, P/ρ²/K) for
-/// fluid, (vx, vy, vz, 0) for boundary, where m is the mass or Ψ.
+/// fluid, (vx, vy, vz, 0) for boundary, where m is the mass or Ψ. (The
+/// kernels read the fluid's ρ from `FluidParticles::density`. No list
+/// entry points at the phantom any more: the lanes past a row's end take
+/// its values from `lanes::FILL_*`.)
 #[derive(Debug, Clone, Default)]
 struct Soa {
     a: Vec<R4>,
     b: Vec<R4>,
-    rho: Vec<f64>,
     /// Boundary generation the wall part was copied at.
     gen: u64,
 }
 
 impl Soa {
-    /// Fluid records: `a`, `b` and `rho`.
+    /// Fluid records: `a` and `b`.
     fn resize(&mut self, len: usize) {
         self.a.resize(len, R4::default());
         self.b.resize(len, R4::default());
-        self.rho.resize(len, 0.0);
     }
     /// Boundary records: `a`, and `b` only if `with_b` (the kernels read
-    /// boundary velocities only for boundary friction, and no boundary ρ).
+    /// boundary velocities only for boundary friction).
     fn resize_boundary(&mut self, len: usize, with_b: bool) {
         self.a.resize(len, R4::default());
         if with_b {
@@ -403,10 +457,9 @@ impl Soa {
         } else {
             self.b = Vec::new();
         }
-        self.rho = Vec::new();
     }
-    /// Records addressable by list indices (`a`; `b` and `rho` are checked
-    /// where they are read).
+    /// Records addressable by list indices (`a`; `b` is checked where it
+    /// is read).
     fn len(&self) -> usize {
         self.a.len()
     }
@@ -414,9 +467,6 @@ impl Soa {
         self.a[k] = R4([PHANTOM_POS, PHANTOM_POS, PHANTOM_POS, 0.0]);
         if let Some(b) = self.b.get_mut(k) {
             *b = R4([0.0; 4]);
-        }
-        if let Some(r) = self.rho.get_mut(k) {
-            *r = 1.0;
         }
     }
 }
@@ -463,9 +513,13 @@ struct Boundary {
     /// Velocities of the tool particles (boundary index − n_walls); the
     /// container's walls are at rest.
     vel: Vec<V3>,
-    /// Pseudo-mass Ψ_b = ρ0 V_b [kg].
+    /// Pseudo-mass Ψ_b = ρ0 V_b of the tool particles (boundary index −
+    /// n_walls) [kg]. A wall's Ψ is `wall_rho0 · wall_volumes[b]`, computed
+    /// where its kernel record is written.
     psi: Vec<f64>,
-    /// 0 for the container, k + 1 for tool k.
+    /// ρ0·κ of the last Ψ refresh [kg/m³].
+    wall_rho0: f64,
+    /// Tool of each tool particle (boundary index − n_walls).
     owner: Vec<u16>,
     n_walls: usize,
     wall_volumes: Vec<f64>,
@@ -505,12 +559,8 @@ pub struct Solver {
     /// Lists stored as 32-bit indices even where 16-bit offsets would do
     /// (tests compare the two forms).
     wide_lists: bool,
-    /// XSPH corrections of the last force pass. Also the V3 scratch of the
-    /// re-sort at a list build (as `fsoa.rho` is the f64 one): both are
-    /// dead then and refilled before they are read.
+    /// XSPH corrections of the last force pass.
     xsph: Vec<V3>,
-    perm: Vec<u32>,
-    su: Vec<u32>,
     /// k_j of the unweighted compensation term (transitions only).
     comp_k: Vec<f64>,
     time: f64,
@@ -547,11 +597,10 @@ impl Solver {
             + b(&f.mass)
             + b(&f.mass_start)
             + b(&f.mass_target)
-            + b(&f.mass_rate)
             + b(&f.density)
             + b(&f.pressure)
             + b(&f.id);
-        let kernel_records = b(&self.fsoa.a) + b(&self.fsoa.b) + b(&self.fsoa.rho);
+        let kernel_records = b(&self.fsoa.a) + b(&self.fsoa.b);
         let lists: usize = self
             .nbrs
             .iter()
@@ -569,7 +618,7 @@ impl Solver {
             + b(&self.bsoa.a)
             + b(&self.bsoa.b);
         let grids = self.grid.heap_bytes() + bd.wall_grid.heap_bytes() + bd.tool_grid.heap_bytes();
-        let scratch = b(&self.xsph) + b(&self.perm) + b(&self.su);
+        let scratch = b(&self.xsph);
         vec![
             ("fluid_state", fluid),
             ("kernel_records", kernel_records),
@@ -630,8 +679,10 @@ impl Solver {
         if scene.terms.boundaries {
             bnd.pos = boundary::sample_container(lo, hi, dx);
         }
+        // (The sampling's pushes leave spare capacity; tools are appended
+        // later, a few hundred points.)
+        bnd.pos.shrink_to_fit();
         bnd.n_walls = bnd.pos.len();
-        bnd.owner = vec![0; bnd.n_walls];
         let margin = V3::repeat(2.0 * h + dx);
         let mut s = Solver {
             grid: CellGrid::new(lo - margin, hi + margin, h),
@@ -656,9 +707,7 @@ impl Solver {
             isa: Isa::detect(),
             wide_lists: false,
             xsph: Vec::new(),
-            perm: Vec::new(),
             comp_k: Vec::new(),
-            su: Vec::new(),
             time: 0.0,
             steps: 0,
             quarantined_total: 0,
@@ -879,12 +928,9 @@ impl Solver {
         let kappa = kernel::plane_lattice_sum(self.spacing, self.h)
             / kernel::lattice_sum(self.spacing, self.h);
         let rho0 = self.params.rest_density * kappa;
-        let nw = self.bnd.n_walls;
         self.bnd_gen += 1;
-        for b in 0..nw {
-            self.bnd.psi[b] = rho0 * self.bnd.wall_volumes[b];
-        }
-        let mut k = nw;
+        self.bnd.wall_rho0 = rho0;
+        let mut k = 0;
         for t in &self.tools {
             for v in &t.volumes {
                 self.bnd.psi[k] = rho0 * v;
@@ -917,17 +963,17 @@ impl Solver {
             }
         });
         let nt: usize = self.tools.iter().map(|t| t.local_points.len()).sum();
-        self.bnd.psi.resize(nw + nt, 0.0);
+        self.bnd.psi.resize(nt, 0.0);
         self.bnd.pos.truncate(nw);
         self.bnd.vel.clear();
-        self.bnd.owner.truncate(nw);
+        self.bnd.owner.clear();
         for (k, t) in self.tools.iter().enumerate() {
             for p in &t.local_points {
                 self.bnd
                     .pos
                     .push(t.pose.rotation * p + t.pose.translation.vector);
                 self.bnd.vel.push(V3::zeros());
-                self.bnd.owner.push(k as u16 + 1);
+                self.bnd.owner.push(k as u16);
             }
         }
         self.refresh_psi();
@@ -1242,11 +1288,8 @@ impl Solver {
             self.nl.grid_cell = rad;
         }
         self.grid.build(&self.fluid.pos);
-        self.perm.clear();
-        self.perm.extend_from_slice(self.grid.sorted());
-        self.fluid
-            .permute(&self.perm, &mut self.xsph, &mut self.fsoa.rho, &mut self.su);
-        self.grid.assume_sorted();
+        let fluid = &mut self.fluid;
+        self.grid.apply_order(|order| fluid.permute_in_place(order));
         let use_bnd = self.terms.boundaries;
         let nw = self.bnd.n_walls;
         let nb = self.bnd.pos.len();
@@ -1373,7 +1416,12 @@ impl Solver {
             } else {
                 self.bnd.vel[k - nw]
             };
-            b.a[k] = R4([p.x, p.y, p.z, self.bnd.psi[src]]);
+            let psi = if k < nw {
+                self.bnd.wall_rho0 * self.bnd.wall_volumes[src]
+            } else {
+                self.bnd.psi[k - nw]
+            };
+            b.a[k] = R4([p.x, p.y, p.z, psi]);
             if with_b {
                 b.b[k] = R4([v.x, v.y, v.z, 0.0]);
             }
@@ -1410,18 +1458,20 @@ impl Solver {
             s.set_phantom(n);
         }
         let kc = KernelConsts::new(h);
+        let inv_k = 1.0 / self.grad_gain;
         let f = &mut self.fluid;
-        let (fs, bs) = (&self.fsoa, &self.bsoa);
+        let (fa, fb, bs) = (&self.fsoa.a, &mut self.fsoa.b, &self.bsoa);
         let nbrs = &self.nbrs;
         let isa = self.isa;
-        let (density, pressure) = (&mut f.density, &mut f.pressure);
+        let (density, pressure, vel) = (&mut f.density, &mut f.pressure, &f.vel);
         self.pool.install(|| {
             density
                 .par_chunks_mut(CHUNK)
                 .zip(pressure.par_chunks_mut(CHUNK))
+                .zip(fb[..n].par_chunks_mut(CHUNK))
                 .zip(nbrs.par_iter())
-                .for_each(|((rho_c, p_c), nc)| {
-                    lanes::density_chunk(isa, nc, fs, bs, &kc, w0, rho_c);
+                .for_each(|(((rho_c, p_c), b_c), nc)| {
+                    lanes::density_chunk(isa, nc, fa, bs, &kc, w0, rho_c);
                     for li in 0..rho_c.len() {
                         // A particle of vanishing mass alone could have ρ → 0.
                         let rho = rho_c[li].max(1e-6 * rho0);
@@ -1431,6 +1481,9 @@ impl Solver {
                             p = 0.0;
                         }
                         p_c[li] = p;
+                        // The force pass's velocity record (no pass of its own).
+                        let v = vel[nc.start + li];
+                        b_c[li] = R4([v.x, v.y, v.z, p / (rho * rho) * inv_k]);
                     }
                 });
         });
@@ -1477,28 +1530,15 @@ impl Solver {
             VelocityTerm::None
         };
         let h2 = h * h;
-        let inv_k = 1.0 / self.grad_gain;
         let n = self.fluid.len();
         debug_assert_eq!(self.nl.n, n);
-        self.xsph.resize(n, V3::zeros());
-        {
-            let s = &mut self.fsoa;
-            let f = &self.fluid;
-            let src = f.vel.par_chunks(CHUNK).zip(f.density.par_chunks(CHUNK));
-            self.pool.install(|| {
-                s.b[..n]
-                    .par_chunks_mut(CHUNK)
-                    .zip(s.rho[..n].par_chunks_mut(CHUNK))
-                    .zip(src.zip(f.pressure.par_chunks(CHUNK)))
-                    .for_each(|((b, rho), ((v, d), p))| {
-                        for k in 0..b.len() {
-                            let (v, ri) = (v[k], d[k]);
-                            b[k] = R4([v.x, v.y, v.z, p[k] / (ri * ri) * inv_k]);
-                            rho[k] = ri;
-                        }
-                    })
-            });
+        // XSPH corrections exist only with the XSPH model.
+        if eps_xsph > 0.0 {
+            self.xsph.resize(n, V3::zeros());
+        } else if self.xsph.capacity() > 0 {
+            self.xsph = Vec::new();
         }
+        // (The velocity records `fsoa.b` were written by the density pass.)
         let fc = ForceConsts {
             k: KernelConsts::new(h),
             g,
@@ -1518,8 +1558,9 @@ impl Solver {
             self.comp_k.clear();
             self.comp_k.extend((0..n).map(|j| {
                 let m = f.mass[j].max(PAPER_MASS_FLOOR * f.mass_start[j].max(f.mass_target[j]));
-                if (f.mass_rate[j] >= 0.0 || vanishing) && m > 0.0 {
-                    2.0 * f.mass_rate[j] / m
+                let mdot = tr.ramp_rate * (f.mass_target[j] - f.mass_start[j]);
+                if (mdot >= 0.0 || vanishing) && m > 0.0 {
+                    2.0 * mdot / m
                 } else {
                     0.0
                 }
@@ -1531,52 +1572,60 @@ impl Solver {
         let unweighted = matches!(vterm, VelocityTerm::Unweighted { .. }).then_some(&cp);
         let f = &mut self.fluid;
         let (pos, vel, rho) = (&f.pos, &f.vel, &f.density);
-        let rate = &f.mass_rate;
+        let (m_start, m_target, ramp) = (&f.mass_start, &f.mass_target, tr.ramp_rate);
         let (fs, bs) = (&self.fsoa, &self.bsoa);
         let nbrs = &self.nbrs;
         let isa = self.isa;
         let acc = &mut f.acc;
         let xsph = &mut self.xsph;
-        self.pool.install(|| {
-            acc.par_chunks_mut(CHUNK)
-                .zip(xsph.par_chunks_mut(CHUNK))
-                .zip(nbrs.par_iter())
-                .for_each(|((a_c, x_c), nc)| {
-                    lanes::force_chunk(isa, nc, fs, bs, &fc, unweighted, a_c, x_c);
-                    if !matches!(vterm, VelocityTerm::KernelWeighted) {
+        let chunk = |a_c: &mut [V3], x_c: &mut [V3], nc: &NbrChunk| {
+            lanes::force_chunk(isa, nc, fs, rho, bs, &fc, unweighted, a_c, x_c);
+            if !matches!(vterm, VelocityTerm::KernelWeighted) {
+                return;
+            }
+            for li in 0..a_c.len() {
+                let i = nc.start + li;
+                let (pi, vi) = (pos[i], vel[i]);
+                let mut comp = V3::zeros();
+                let mut comp_rate = 0.0;
+                nc.f.for_each(li, |j| {
+                    let j = j as usize;
+                    if j >= n {
                         return;
                     }
-                    for li in 0..a_c.len() {
-                        let i = nc.start + li;
-                        let (pi, vi) = (pos[i], vel[i]);
-                        let mut comp = V3::zeros();
-                        let mut comp_rate = 0.0;
-                        nc.f.for_each(li, |j| {
-                            let j = j as usize;
-                            if j >= n {
-                                return;
-                            }
-                            let d = pi - pos[j];
-                            let r2 = d.norm_squared();
-                            if r2 >= h2 {
-                                return;
-                            }
-                            // The kernel-weighted reading (the unweighted one
-                            // runs in the force loop, `lanes::force_chunk`).
-                            let r = r2.sqrt();
-                            let vij = vi - vel[j];
-                            let k = 2.0 * rate[j] / rho[j] * kernel::w(r, h);
-                            comp -= vij * k;
-                            comp_rate += k.abs();
-                        });
-                        // Explicit stability limit of the velocity compensation:
-                        // its rate Σ|k| times dt is kept ≤ 0.5.
-                        if comp_rate * dt > 0.5 {
-                            comp *= 0.5 / (comp_rate * dt);
-                        }
-                        a_c[li] += comp;
+                    let d = pi - pos[j];
+                    let r2 = d.norm_squared();
+                    if r2 >= h2 {
+                        return;
                     }
+                    // The kernel-weighted reading (the unweighted one
+                    // runs in the force loop, `lanes::force_chunk`).
+                    let r = r2.sqrt();
+                    let vij = vi - vel[j];
+                    let mdot = ramp * (m_target[j] - m_start[j]);
+                    let k = 2.0 * mdot / rho[j] * kernel::w(r, h);
+                    comp -= vij * k;
+                    comp_rate += k.abs();
                 });
+                // Explicit stability limit of the velocity compensation:
+                // its rate Σ|k| times dt is kept ≤ 0.5.
+                if comp_rate * dt > 0.5 {
+                    comp *= 0.5 / (comp_rate * dt);
+                }
+                a_c[li] += comp;
+            }
+        };
+        self.pool.install(|| {
+            if eps_xsph > 0.0 {
+                acc.par_chunks_mut(CHUNK)
+                    .zip(xsph.par_chunks_mut(CHUNK))
+                    .zip(nbrs.par_iter())
+                    .for_each(|((a_c, x_c), nc)| chunk(a_c, x_c, nc));
+            } else {
+                acc.par_chunks_mut(CHUNK)
+                    .zip(nbrs.par_iter())
+                    .for_each(|(a_c, nc)| chunk(a_c, &mut [], nc));
+            }
         });
     }
 
@@ -1624,8 +1673,9 @@ impl Solver {
                         }
                     }
                     // Force on fluid i from b: −m_i Ψ_b coef ∇w; on the tool: the opposite.
-                    let force_on_tool = grad * (f.mass[i] * bnd.psi[b] * coef * weight);
-                    let k = bnd.owner[b] as usize - 1;
+                    let force_on_tool =
+                        grad * (f.mass[i] * bnd.psi[b - nw as usize] * coef * weight);
+                    let k = bnd.owner[b - nw as usize] as usize;
                     let t = &mut tools[k];
                     t.wrench.force += force_on_tool;
                     t.wrench.torque +=
@@ -1643,6 +1693,7 @@ impl Solver {
         let walls = self.terms.boundaries;
         let f = &mut self.fluid;
         let xsph = &self.xsph;
+        let xs_on = xsph.len() == f.len();
         let acc = &f.acc;
         let (pos, vel) = (&mut f.pos, &mut f.vel);
         self.pool.install(|| {
@@ -1654,7 +1705,9 @@ impl Solver {
                     let mut cl = 0;
                     for li in 0..p_c.len() {
                         let i = c * CHUNK + li;
-                        let v = v_c[li] + acc[i] * dt + xsph[i];
+                        // (+0 without XSPH, as the zero correction added before.)
+                        let xs = if xs_on { xsph[i] } else { V3::zeros() };
+                        let v = v_c[li] + acc[i] * dt + xs;
                         let mut x = p_c[li] + v * dt;
                         let mut v = v;
                         if !(x.iter().all(|e| e.is_finite()) && v.iter().all(|e| e.is_finite())) {

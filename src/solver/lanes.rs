@@ -178,11 +178,11 @@ macro_rules! for_blocks {
 
 /// Σ_j m_j w(r_ij) over one padded list.
 #[inline(always)]
-unsafe fn kernel_sum<T: Lanes>(list: Row, s: &Soa, k: &KernelConsts, xi: [T; 3]) -> f64 {
+unsafe fn kernel_sum<T: Lanes>(list: Row, recs: &[R4], k: &KernelConsts, xi: [T; 3]) -> f64 {
     let (one, inv_h, wc) = (T::splat(1.0), T::splat(k.inv_h), T::splat(k.wc));
     let mut acc = zero::<T>();
     for_blocks!(list, |j, live, base| {
-        let [x, y, z, m] = T::load8(s.a.as_ptr().add(base), j, live, &FILL_A);
+        let [x, y, z, m] = T::load8(recs.as_ptr().add(base), j, live, &FILL_A);
         let r2 = dist2(xi[0].sub(x), xi[1].sub(y), xi[2].sub(z));
         let r = r2.sqrt();
         let q = one.sub(r.mul(inv_h)).max(zero());
@@ -195,7 +195,7 @@ unsafe fn kernel_sum<T: Lanes>(list: Row, s: &Soa, k: &KernelConsts, xi: [T; 3])
 #[inline(always)]
 unsafe fn density<T: Lanes>(
     nc: &NbrChunk,
-    fs: &Soa,
+    fa: &[R4],
     bs: &Soa,
     k: &KernelConsts,
     w0: f64,
@@ -203,12 +203,12 @@ unsafe fn density<T: Lanes>(
 ) {
     for (li, rho_out) in rho_c.iter_mut().enumerate() {
         let i = nc.start + li;
-        let [xi, yi, zi, mi] = fs.a[i].0;
+        let [xi, yi, zi, mi] = fa[i].0;
         let xv = [T::splat(xi), T::splat(yi), T::splat(zi)];
         let (fl, bl) = (nc.f.row(li), nc.b.row(li));
-        let mut rho = mi * w0 + kernel_sum(fl, fs, k, xv);
+        let mut rho = mi * w0 + kernel_sum(fl, fa, k, xv);
         if bl.len() > 0 {
-            rho += kernel_sum(bl, bs, k, xv);
+            rho += kernel_sum(bl, &bs.a, k, xv);
         }
         *rho_out = rho;
     }
@@ -230,9 +230,11 @@ pub(super) struct Comp<'a> {
 /// friction (BF), gravity, and the unweighted compensation term (CP, during
 /// transitions), summed over the same fluid list in the same pass.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, const CP: bool>(
     nc: &NbrChunk,
     fs: &Soa,
+    rho: &[f64],
     bs: &Soa,
     c: &ForceConsts,
     cp: &Comp,
@@ -253,7 +255,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
         let i = nc.start + li;
         let [xi, yi, zi, _] = fs.a[i].0;
         let [vxi, vyi, vzi, pri] = fs.b[i].0;
-        let ri = fs.rho[i];
+        let ri = rho[i];
         let (xiv, yiv, ziv) = (T::splat(xi), T::splat(yi), T::splat(zi));
         let (vxiv, vyiv, vziv) = (T::splat(vxi), T::splat(vyi), T::splat(vzi));
         let (riv, priv_) = (T::splat(ri), T::splat(pri));
@@ -274,7 +276,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             let (vx, vy, vz) = (vxiv.sub(vx), vyiv.sub(vy), vziv.sub(vz));
             let mut rirj = zero::<T>();
             if VISC || XS {
-                rirj = riv.add(T::gather(fs.rho.as_ptr().add(base), blk, live, 1.0));
+                rirj = riv.add(T::gather(rho.as_ptr().add(base), blk, live, 1.0));
             }
             // dw/dr / r, zero for coincident particles. (Sharing one
             // division between this quotient and the viscous one measured
@@ -347,7 +349,9 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             a += comp;
         }
         a_c[li] = a;
-        x_c[li] = V3::new(ux.hsum(), uy.hsum(), uz.hsum());
+        if XS {
+            x_c[li] = V3::new(ux.hsum(), uy.hsum(), uz.hsum());
+        }
     }
 }
 
@@ -963,7 +967,7 @@ fn check(nc: &NbrChunk, fs: &Soa, bs: &Soa) {
     // Every list index decodes below the bounds recorded at the build, so
     // the unchecked loads stay in bounds.
     assert!(nc.f.bound() as usize <= fs.len() && nc.b.bound() as usize <= bs.len());
-    assert!(fs.rho.len() >= fs.len() && fs.b.len() >= fs.len());
+    assert!(fs.b.len() >= fs.len());
     assert!(nc.start + nc.f.particles() <= fs.len());
 }
 
@@ -972,11 +976,13 @@ macro_rules! builds {
     ($name:ident < $($c:ident),* > ($($a:ident : $t:ty),*) => $body:ident) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
         unsafe fn avx2_build<$(const $c: bool),*>($($a: $t),*) {
             $body::<avx2::A2 $(, $c)*>($($a),*)
         }
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx512f")]
+        #[allow(clippy::too_many_arguments)]
         unsafe fn avx512_build<$(const $c: bool),*>($($a: $t),*) {
             $body::<avx512::A5 $(, $c)*>($($a),*)
         }
@@ -997,36 +1003,41 @@ macro_rules! builds {
 
 mod d {
     use super::*;
-    builds!(run<>(nc: &NbrChunk, fs: &Soa, bs: &Soa, k: &KernelConsts, w0: f64, rho_c: &mut [f64]) => density);
+    builds!(run<>(nc: &NbrChunk, fa: &[R4], bs: &Soa, k: &KernelConsts, w0: f64, rho_c: &mut [f64]) => density);
 }
 
 mod f {
     use super::*;
-    builds!(run<VISC, XS, BF, CP>(nc: &NbrChunk, fs: &Soa, bs: &Soa, c: &ForceConsts, cp: &Comp, a_c: &mut [V3], x_c: &mut [V3]) => force);
+    builds!(run<VISC, XS, BF, CP>(nc: &NbrChunk, fs: &Soa, rho: &[f64], bs: &Soa, c: &ForceConsts, cp: &Comp, a_c: &mut [V3], x_c: &mut [V3]) => force);
 }
 
 /// Summed density of one chunk (before the floor and the EOS).
 pub(super) fn density_chunk(
     isa: Isa,
     nc: &NbrChunk,
-    fs: &Soa,
+    fa: &[R4],
     bs: &Soa,
     k: &KernelConsts,
     w0: f64,
     rho_c: &mut [f64],
 ) {
-    check(nc, fs, bs);
+    // Every entry decodes below the bounds recorded at the build.
+    assert!(nc.f.bound() as usize <= fa.len() && nc.b.bound() as usize <= bs.len());
+    assert!(nc.start + rho_c.len() <= fa.len());
     // SAFETY: `isa` runs on this CPU; indices checked above.
-    unsafe { d::run(isa, nc, fs, bs, k, w0, rho_c) }
+    unsafe { d::run(isa, nc, fa, bs, k, w0, rho_c) }
 }
 
 /// Accelerations and the XSPH correction of one chunk, with the unweighted
-/// compensation term when `cp` is given.
+/// compensation term when `cp` is given. `rho` is the fluid's density;
+/// `x_c` is written only with XSPH (`c.eps_xsph > 0`) and may be empty
+/// otherwise.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn force_chunk(
     isa: Isa,
     nc: &NbrChunk,
     fs: &Soa,
+    rho: &[f64],
     bs: &Soa,
     c: &ForceConsts,
     cp: Option<&Comp>,
@@ -1034,6 +1045,9 @@ pub(super) fn force_chunk(
     x_c: &mut [V3],
 ) {
     check(nc, fs, bs);
+    // Fluid indices (real ones: the lanes past a row's end gather nothing).
+    assert!(nc.f.bound() as usize <= rho.len().max(1) && nc.start + a_c.len() <= rho.len());
+    assert!(c.eps_xsph <= 0.0 || x_c.len() == a_c.len());
     // Boundary velocities exist only with boundary friction.
     assert!(c.alpha_b <= 0.0 || bs.b.len() >= bs.len());
     if let Some(cp) = cp {
@@ -1047,8 +1061,8 @@ pub(super) fn force_chunk(
     // SAFETY: `isa` runs on this CPU; indices checked above.
     unsafe {
         match cp {
-            Some(cp) => force_with::<true>(isa, nc, fs, bs, c, cp, a_c, x_c),
-            None => force_with::<false>(isa, nc, fs, bs, c, &none, a_c, x_c),
+            Some(cp) => force_with::<true>(isa, nc, fs, rho, bs, c, cp, a_c, x_c),
+            None => force_with::<false>(isa, nc, fs, rho, bs, c, &none, a_c, x_c),
         }
     }
 }
@@ -1060,6 +1074,7 @@ unsafe fn force_with<const CP: bool>(
     isa: Isa,
     nc: &NbrChunk,
     fs: &Soa,
+    rho: &[f64],
     bs: &Soa,
     c: &ForceConsts,
     cp: &Comp,
@@ -1068,7 +1083,7 @@ unsafe fn force_with<const CP: bool>(
 ) {
     macro_rules! go {
         ($v:literal, $x:literal, $b:literal) => {
-            f::run::<$v, $x, $b, CP>(isa, nc, fs, bs, c, cp, a_c, x_c)
+            f::run::<$v, $x, $b, CP>(isa, nc, fs, rho, bs, c, cp, a_c, x_c)
         };
     }
     match (c.alpha > 0.0, c.eps_xsph > 0.0, c.alpha_b > 0.0) {

@@ -11,7 +11,22 @@
 //! (`Lanes::load8` with `live` < LANES). That is what a row padded with
 //! the phantom gave, so the kernels compute the same bits.
 
-use super::lanes::{reserve_list, LANES};
+use super::lanes::LANES;
+
+/// Makes room for `need` entries in a list cleared for a rebuild. A list
+/// that must grow gets a quarter more than it needs: lists grow as the
+/// fluid settles against the walls and compresses (by about a quarter over
+/// a dam break at 100k particles), and growing each chunk's buffer a
+/// little at every rebuild left the freed smaller buffers as holes in the
+/// heap (peak RSS 621 B/particle after 200 steps where the heap held 448).
+/// The room beyond `need` is never written, so until it is used it costs
+/// address space, not resident memory.
+fn reserve_rebuilt<T>(v: &mut Vec<T>, need: usize) {
+    debug_assert!(v.is_empty());
+    if v.capacity() < need {
+        v.reserve_exact(need + need / 4);
+    }
+}
 
 /// One particle's entries, as the kernels read them: `e` holds the row's
 /// `len` entries followed by at least LANES − 1 more that may be read but
@@ -48,8 +63,7 @@ pub(super) struct PairList {
 impl PairList {
     /// Replaces the list by `idx` (indices) with the particles' ends
     /// `ends` (entry counts from the start of `idx`), narrow if the span
-    /// allows and `narrow_ok`. Buffers are reused; they grow by an eighth at
-    /// a time, as the builds' lists.
+    /// allows and `narrow_ok`. Buffers are reused (`reserve_rebuilt`).
     pub(super) fn set(&mut self, idx: &[u32], ends: &[u32], narrow_ok: bool) {
         assert_eq!(ends.last().copied().unwrap_or(0) as usize, idx.len());
         self.off.clear();
@@ -68,7 +82,7 @@ impl PairList {
                 self.wide = Vec::new();
             }
             self.narrow.clear();
-            reserve_list(&mut self.narrow, need);
+            reserve_rebuilt(&mut self.narrow, need);
             self.narrow.extend(idx.iter().map(|&j| (j - base) as u16));
             self.narrow.resize(need, 0);
         } else {
@@ -78,7 +92,7 @@ impl PairList {
                 self.narrow = Vec::new();
             }
             self.wide.clear();
-            reserve_list(&mut self.wide, need);
+            reserve_rebuilt(&mut self.wide, need);
             self.wide.extend_from_slice(idx);
             self.wide.resize(need, 0);
         }
