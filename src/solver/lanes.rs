@@ -85,17 +85,12 @@ pub(super) unsafe trait Lanes: Copy {
     unsafe fn sqrt(self) -> Self;
     /// `self` where `a > b`, else +0.
     unsafe fn keep_gt(self, a: Self, b: Self) -> Self;
-    /// Fields (0, 1, 2, 3) of the records at `recs + j[l]` in the lanes
-    /// l < `live`, and of `fill` (the phantom's record) in the others. All
-    /// eight entries and their records are readable.
-    unsafe fn load8<I: Idx>(
-        recs: *const R4,
-        j: *const I,
-        live: usize,
-        fill: &[f64; 4],
-    ) -> [Self; 4];
-    /// `v[j[l]]` in the lanes l < `live`, `fill` in the others (as load8).
-    unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize, fill: f64) -> Self;
+    /// Fields (0, 1, 2, 3) of the records at `recs + j[l]`, with field 3
+    /// (the mass or Ψ) +0 in the lanes l ≥ `live`. All eight entries and
+    /// their records are readable.
+    unsafe fn load8<I: Idx>(recs: *const R4, j: *const I, live: usize) -> [Self; 4];
+    /// `v[j[l]]` in the lanes l < `live`, +0 in the others (not read).
+    unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize) -> Self;
     /// ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)).
     unsafe fn hsum(self) -> f64;
 }
@@ -133,20 +128,11 @@ impl Idx for u32 {
     }
 }
 
-/// The phantom's records, which the lanes past a row's end hold: far away
-/// with zero mass (`a`), at rest (`b`), ρ = 1, k = 0 (as `Soa::set_phantom`).
-const FILL_A: [f64; 4] = [
-    super::PHANTOM_POS,
-    super::PHANTOM_POS,
-    super::PHANTOM_POS,
-    0.0,
-];
-const FILL_B: [f64; 4] = [0.0; 4];
-
 /// Runs `$body` for each block of LANES entries of a list row, with `$j`
-/// the block's entries, `$live` the number of them in the row (LANES but
-/// in the last block), and `$base` the index entry 0 stands for (record
-/// pointers are offset by it). A macro rather than a function taking a
+/// the block's entries, `$live` the number of them in the row (the
+/// constant LANES in the full blocks, so their loads test nothing; fewer in
+/// a last, partial block), and `$base` the index entry 0 stands for
+/// (record pointers are offset by it). A macro rather than a function taking a
 /// closure: closures do not inherit `#[target_feature]`, and the
 /// intrinsics inside would not be inlined.
 macro_rules! for_blocks {
@@ -154,22 +140,34 @@ macro_rules! for_blocks {
         match $row {
             Row::Wide { e, len } => {
                 let $base = 0usize;
+                let full = len / LANES * LANES;
                 let mut k = 0;
-                while k < len {
+                while k < full {
                     let $j = e.as_ptr().add(k);
-                    let $live = (len - k).min(LANES);
+                    let $live = LANES;
                     $body
                     k += LANES;
+                }
+                if k < len {
+                    let $j = e.as_ptr().add(k);
+                    let $live = len - k;
+                    $body
                 }
             }
             Row::Narrow { e, base, len } => {
                 let $base = base as usize;
+                let full = len / LANES * LANES;
                 let mut k = 0;
-                while k < len {
+                while k < full {
                     let $j = e.as_ptr().add(k);
-                    let $live = (len - k).min(LANES);
+                    let $live = LANES;
                     $body
                     k += LANES;
+                }
+                if k < len {
+                    let $j = e.as_ptr().add(k);
+                    let $live = len - k;
+                    $body
                 }
             }
         }
@@ -182,7 +180,7 @@ unsafe fn kernel_sum<T: Lanes>(list: Row, recs: &[R4], k: &KernelConsts, xi: [T;
     let (one, inv_h, wc) = (T::splat(1.0), T::splat(k.inv_h), T::splat(k.wc));
     let mut acc = zero::<T>();
     for_blocks!(list, |j, live, base| {
-        let [x, y, z, m] = T::load8(recs.as_ptr().add(base), j, live, &FILL_A);
+        let [x, y, z, m] = T::load8(recs.as_ptr().add(base), j, live);
         let r2 = dist2(xi[0].sub(x), xi[1].sub(y), xi[2].sub(z));
         let r = r2.sqrt();
         let q = one.sub(r.mul(inv_h)).max(zero());
@@ -265,8 +263,8 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
         let (mut cx, mut cy, mut cz) = (zero::<T>(), zero::<T>(), zero::<T>());
         let mut rate = zero::<T>();
         for_blocks!(fl, |blk, live, base| {
-            let [x, y, z, mj] = T::load8(fs.a.as_ptr().add(base), blk, live, &FILL_A);
-            let [vx, vy, vz, ptj] = T::load8(fs.b.as_ptr().add(base), blk, live, &FILL_B);
+            let [x, y, z, mj] = T::load8(fs.a.as_ptr().add(base), blk, live);
+            let [vx, vy, vz, ptj] = T::load8(fs.b.as_ptr().add(base), blk, LANES);
             let (dx, dy, dz) = (xiv.sub(x), yiv.sub(y), ziv.sub(z));
             let r2 = dist2(dx, dy, dz);
             let r = r2.sqrt();
@@ -276,7 +274,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             let (vx, vy, vz) = (vxiv.sub(vx), vyiv.sub(vy), vziv.sub(vz));
             let mut rirj = zero::<T>();
             if VISC || XS {
-                rirj = riv.add(T::gather(rho.as_ptr().add(base), blk, live, 1.0));
+                rirj = riv.add(T::gather(rho.as_ptr().add(base), blk, LANES));
             }
             // dw/dr / r, zero for coincident particles. (Sharing one
             // division between this quotient and the viscous one measured
@@ -302,7 +300,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             }
             if CP {
                 // eq 14, unweighted: −Σ_j k_j (v_i − v_j) over r < h
-                let k = T::gather(cp.kj.as_ptr().add(base), blk, live, 0.0).keep_gt(h2v, r2);
+                let k = T::gather(cp.kj.as_ptr().add(base), blk, live).keep_gt(h2v, r2);
                 cx = cx.sub(vx.mul(k));
                 cy = cy.sub(vy.mul(k));
                 cz = cz.sub(vz.mul(k));
@@ -315,7 +313,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             let pbf = T::splat(BOUNDARY_PRESSURE_FACTOR * pri);
             let neg_nu = T::splat(-(c.knu_b / ri));
             for_blocks!(bl, |blk, live, base| {
-                let [x, y, z, psi] = T::load8(bs.a.as_ptr().add(base), blk, live, &FILL_A);
+                let [x, y, z, psi] = T::load8(bs.a.as_ptr().add(base), blk, live);
                 let (dx, dy, dz) = (xiv.sub(x), yiv.sub(y), ziv.sub(z));
                 let r2 = dist2(dx, dy, dz);
                 let r = r2.sqrt();
@@ -323,7 +321,7 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
                 let gs = dwc.mul(q).mul(q).div(r).keep_gt(r2, reps2);
                 let mut coef = pbf;
                 if BF {
-                    let [bvx, bvy, bvz, _] = T::load8(bs.b.as_ptr().add(base), blk, live, &FILL_B);
+                    let [bvx, bvy, bvz, _] = T::load8(bs.b.as_ptr().add(base), blk, LANES);
                     let vr = vxiv
                         .sub(bvx)
                         .mul(dx)
@@ -416,28 +414,19 @@ unsafe impl Lanes for P8 {
         P8(r)
     }
     #[inline(always)]
-    unsafe fn load8<I: Idx>(
-        recs: *const R4,
-        j: *const I,
-        live: usize,
-        fill: &[f64; 4],
-    ) -> [Self; 4] {
+    unsafe fn load8<I: Idx>(recs: *const R4, j: *const I, live: usize) -> [Self; 4] {
         let mut f = [[0.0; LANES]; 4];
         for l in 0..LANES {
-            let r = if l < live {
-                &(*recs.add((*j.add(l)).get())).0
-            } else {
-                fill
-            };
+            let r = &(*recs.add((*j.add(l)).get())).0;
             for (c, fc) in f.iter_mut().enumerate() {
-                fc[l] = r[c];
+                fc[l] = if c == 3 && l >= live { 0.0 } else { r[c] };
             }
         }
         [P8(f[0]), P8(f[1]), P8(f[2]), P8(f[3])]
     }
     #[inline(always)]
-    unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize, fill: f64) -> Self {
-        let mut r = [fill; LANES];
+    unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize) -> Self {
+        let mut r = [0.0; LANES];
         for (l, rl) in r.iter_mut().enumerate().take(live) {
             *rl = *v.add((*j.add(l)).get());
         }
@@ -557,12 +546,7 @@ mod avx2 {
             A2([_mm256_and_pd(m0, self.0[0]), _mm256_and_pd(m1, self.0[1])])
         }
         #[inline(always)]
-        unsafe fn load8<I: Idx>(
-            recs: *const R4,
-            j: *const I,
-            live: usize,
-            fill: &[f64; 4],
-        ) -> [Self; 4] {
+        unsafe fn load8<I: Idx>(recs: *const R4, j: *const I, live: usize) -> [Self; 4] {
             let mut a = transpose4([
                 rec(recs, j, 0),
                 rec(recs, j, 1),
@@ -576,12 +560,8 @@ mod avx2 {
                 rec(recs, j, 7),
             ]);
             if live < LANES {
-                let (ma, mb) = (live_mask(live, 0), live_mask(live, 1));
-                for c in 0..4 {
-                    let f = _mm256_set1_pd(fill[c]);
-                    a[c] = _mm256_blendv_pd(f, a[c], ma);
-                    b[c] = _mm256_blendv_pd(f, b[c], mb);
-                }
+                a[3] = _mm256_and_pd(a[3], live_mask(live, 0));
+                b[3] = _mm256_and_pd(b[3], live_mask(live, 1));
             }
             [
                 A2([a[0], b[0]]),
@@ -591,10 +571,10 @@ mod avx2 {
             ]
         }
         #[inline(always)]
-        unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize, fill: f64) -> Self {
+        unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize) -> Self {
             let (i0, i1) = (idx4(j), idx4(j.add(4)));
             if live < LANES {
-                let f = _mm256_set1_pd(fill);
+                let f = _mm256_setzero_pd();
                 A2([
                     _mm256_mask_i32gather_pd::<8>(f, v, i0, live_mask(live, 0)),
                     _mm256_mask_i32gather_pd::<8>(f, v, i1, live_mask(live, 1)),
@@ -699,24 +679,17 @@ mod avx512 {
             A5(_mm512_maskz_mov_pd(m, self.0))
         }
         #[inline(always)]
-        unsafe fn load8<I: Idx>(
-            recs: *const R4,
-            j: *const I,
-            live: usize,
-            fill: &[f64; 4],
-        ) -> [Self; 4] {
+        unsafe fn load8<I: Idx>(recs: *const R4, j: *const I, live: usize) -> [Self; 4] {
             let p = |l: usize| recs.add((*j.add(l)).get()) as *const f64;
             let mut t = transpose8([p(0), p(1), p(2), p(3), p(4), p(5), p(6), p(7)]);
             if live < LANES {
                 let m = ((1u32 << live) - 1) as __mmask8;
-                for c in 0..4 {
-                    t[c] = _mm512_mask_blend_pd(m, _mm512_set1_pd(fill[c]), t[c]);
-                }
+                t[3] = _mm512_maskz_mov_pd(m, t[3]);
             }
             [A5(t[0]), A5(t[1]), A5(t[2]), A5(t[3])]
         }
         #[inline(always)]
-        unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize, fill: f64) -> Self {
+        unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize) -> Self {
             let idx = if I::WIDE {
                 _mm256_loadu_si256(j as *const __m256i)
             } else {
@@ -724,12 +697,7 @@ mod avx512 {
             };
             if live < LANES {
                 let m = ((1u32 << live) - 1) as __mmask8;
-                A5(_mm512_mask_i32gather_pd::<8>(
-                    _mm512_set1_pd(fill),
-                    m,
-                    idx,
-                    v,
-                ))
+                A5(_mm512_mask_i32gather_pd::<8>(_mm512_setzero_pd(), m, idx, v))
             } else {
                 A5(_mm512_i32gather_pd::<8>(idx, v))
             }
