@@ -47,8 +47,6 @@ pub struct FluidParticles {
     pub density: Vec<f64>,
     /// Pressure from the last step [Pa].
     pub pressure: Vec<f64>,
-    /// Acceleration from the last step [m/s²].
-    pub acc: Vec<V3>,
     /// Stable identifier.
     pub id: Vec<u32>,
 }
@@ -70,7 +68,6 @@ impl FluidParticles {
         self.mass_target.push(mass);
         self.density.push(0.0);
         self.pressure.push(0.0);
-        self.acc.push(V3::zeros());
         self.id.push(id);
     }
 
@@ -93,7 +90,6 @@ impl FluidParticles {
         f(&mut self.mass_target, keep);
         f(&mut self.density, keep);
         f(&mut self.pressure, keep);
-        f(&mut self.acc, keep);
         f(&mut self.id, keep);
     }
 
@@ -106,7 +102,6 @@ impl FluidParticles {
         self.mass_target.shrink_to_fit();
         self.density.shrink_to_fit();
         self.pressure.shrink_to_fit();
-        self.acc.shrink_to_fit();
         self.id.shrink_to_fit();
     }
 
@@ -116,7 +111,6 @@ impl FluidParticles {
         ParticleRow {
             pos: self.pos[i],
             vel: self.vel[i],
-            acc: self.acc[i],
             mass: self.mass[i],
             mass_start: self.mass_start[i],
             mass_target: self.mass_target[i],
@@ -130,7 +124,6 @@ impl FluidParticles {
     fn set(&mut self, i: usize, r: ParticleRow) {
         self.pos[i] = r.pos;
         self.vel[i] = r.vel;
-        self.acc[i] = r.acc;
         self.mass[i] = r.mass;
         self.mass_start[i] = r.mass_start;
         self.mass_target[i] = r.mass_target;
@@ -178,7 +171,6 @@ impl FluidParticles {
 struct ParticleRow {
     pos: V3,
     vel: V3,
-    acc: V3,
     mass: f64,
     mass_start: f64,
     mass_target: f64,
@@ -559,8 +551,11 @@ pub struct Solver {
     /// Lists stored as 32-bit indices even where 16-bit offsets would do
     /// (tests compare the two forms).
     wide_lists: bool,
-    /// XSPH corrections of the last force pass.
-    xsph: Vec<V3>,
+    /// Largest |a| of the last force pass [m/s²] (the force criterion).
+    amax: f64,
+    /// Largest squared fluid displacement from the lists' build positions,
+    /// measured by this step's quarantine pass for the first sub-step [m²].
+    disp_hint: Option<f64>,
     /// k_j of the unweighted compensation term (transitions only).
     comp_k: Vec<f64>,
     time: f64,
@@ -569,6 +564,82 @@ pub struct Solver {
     pub(crate) transition: TransitionTerms,
     pool: std::sync::Arc<rayon::ThreadPool>,
     next_id: u32,
+}
+
+/// What one chunk of the force pass reports.
+#[derive(Debug, Clone, Copy, Default)]
+struct ForceChunk {
+    /// Largest finite |a|² [m²/s⁴].
+    a2max: f64,
+    quarantined: usize,
+    clamped: usize,
+}
+
+impl ForceChunk {
+    /// A count and a maximum: any reduction order gives the same result.
+    fn merge(a: ForceChunk, b: ForceChunk) -> ForceChunk {
+        ForceChunk {
+            a2max: a.a2max.max(b.a2max),
+            quarantined: a.quarantined + b.quarantined,
+            clamped: a.clamped + b.clamped,
+        }
+    }
+}
+
+thread_local! {
+    /// One worker's accelerations and XSPH corrections of the chunk it is
+    /// integrating (CHUNK entries each, allocated once per thread).
+    static FORCE_SCRATCH: std::cell::RefCell<(Vec<V3>, Vec<V3>)> = std::cell::RefCell::default();
+}
+
+/// The kernel-weighted reading of the velocity compensation (eq 14 with
+/// w(r, h); the unweighted one runs in the force loop,
+/// `lanes::force_chunk`), added to the chunk's accelerations `a_c`.
+/// Positions and velocities come from the kernel records (the particles of
+/// chunks already integrated have moved). `masses` = (m_start, m_target,
+/// ramp rate): ṁ_j = rate·(m_target − m_start).
+fn kernel_weighted_compensation(
+    nc: &NbrChunk,
+    fs: &Soa,
+    rho: &[f64],
+    masses: (&[f64], &[f64], f64),
+    h: f64,
+    dt: f64,
+    a_c: &mut [V3],
+) {
+    let (m_start, m_target, ramp) = masses;
+    let n = rho.len();
+    let h2 = h * h;
+    let xyz = |r: &R4| V3::new(r.0[0], r.0[1], r.0[2]);
+    for (li, a) in a_c.iter_mut().enumerate() {
+        let i = nc.start + li;
+        let (pi, vi) = (xyz(&fs.a[i]), xyz(&fs.b[i]));
+        let mut comp = V3::zeros();
+        let mut comp_rate = 0.0;
+        nc.f.for_each(li, |j| {
+            let j = j as usize;
+            if j >= n {
+                return;
+            }
+            let d = pi - xyz(&fs.a[j]);
+            let r2 = d.norm_squared();
+            if r2 >= h2 {
+                return;
+            }
+            let r = r2.sqrt();
+            let vij = vi - xyz(&fs.b[j]);
+            let mdot = ramp * (m_target[j] - m_start[j]);
+            let k = 2.0 * mdot / rho[j] * kernel::w(r, h);
+            comp -= vij * k;
+            comp_rate += k.abs();
+        });
+        // Explicit stability limit of the velocity compensation: its rate
+        // Σ|k| times dt is kept ≤ 0.5.
+        if comp_rate * dt > 0.5 {
+            comp *= 0.5 / (comp_rate * dt);
+        }
+        *a += comp;
+    }
 }
 
 fn build_pool(threads: usize) -> std::sync::Arc<rayon::ThreadPool> {
@@ -593,7 +664,6 @@ impl Solver {
         let f = &self.fluid;
         let fluid = b(&f.pos)
             + b(&f.vel)
-            + b(&f.acc)
             + b(&f.mass)
             + b(&f.mass_start)
             + b(&f.mass_target)
@@ -618,7 +688,6 @@ impl Solver {
             + b(&self.bsoa.a)
             + b(&self.bsoa.b);
         let grids = self.grid.heap_bytes() + bd.wall_grid.heap_bytes() + bd.tool_grid.heap_bytes();
-        let scratch = b(&self.xsph);
         vec![
             ("fluid_state", fluid),
             ("kernel_records", kernel_records),
@@ -626,7 +695,6 @@ impl Solver {
             ("scan_copies", scan_copies),
             ("boundary", boundary),
             ("grids", grids),
-            ("scratch", scratch),
         ]
     }
 
@@ -706,7 +774,8 @@ impl Solver {
             bnd_gen: 1,
             isa: Isa::detect(),
             wide_lists: false,
-            xsph: Vec::new(),
+            amax: 0.0,
+            disp_hint: None,
             comp_k: Vec::new(),
             time: 0.0,
             steps: 0,
@@ -781,6 +850,12 @@ impl Solver {
     }
     /// Neighbour-list builds since the start (the lists are reused between
     /// steps while no particle can have entered another's support).
+    /// Largest |a| of the last force pass (finite accelerations only; a
+    /// particle with a non-finite one is quarantined) [m/s²].
+    pub fn max_acceleration(&self) -> f64 {
+        self.amax
+    }
+
     pub fn neighbour_rebuilds(&self) -> u64 {
         self.nl.rebuilds
     }
@@ -1116,47 +1191,56 @@ impl Solver {
     /// public API or the adaptation): a non-finite velocity becomes zero, a
     /// non-finite position coordinate the container's centre on that axis,
     /// a non-finite mass is impossible by construction and is not touched.
-    /// Returns (particles fixed, max fluid speed, max acceleration magnitude).
+    /// The same pass measures the fluid's largest displacement from the
+    /// lists' build positions, which the first sub-step's list validity test
+    /// then uses instead of a pass of its own (`disp_hint`).
+    /// Returns (particles fixed, max fluid speed, max acceleration magnitude
+    /// of the last force pass).
     fn quarantine_state(&mut self) -> (usize, f64, f64) {
         let mid = (self.lo + self.hi) * 0.5;
         let f = &mut self.fluid;
-        let (pos, vel, acc) = (&mut f.pos, &mut f.vel, &mut f.acc);
-        // (fixed, max |v|², max |a|²): a count and maxima, so any reduction
-        // order gives the same result.
-        let (n, v2, a2) = self.pool.install(|| {
+        let (pos, vel) = (&mut f.pos, &mut f.vel);
+        let refp = &self.nl.pos32;
+        let with_disp = refp.len() == pos.len();
+        // NaN → infinite: rebuild.
+        let nan_inf = |d2: f64| if d2.is_nan() { f64::INFINITY } else { d2 };
+        // (fixed, max |v|², max displacement²): a count and maxima, so any
+        // reduction order gives the same result.
+        let (n, v2, d2) = self.pool.install(|| {
             pos.par_chunks_mut(CHUNK)
                 .zip(vel.par_chunks_mut(CHUNK))
-                .zip(acc.par_chunks_mut(CHUNK))
-                .map(|((p_c, v_c), a_c)| {
-                    let (mut n, mut v2m, mut a2m) = (0usize, 0.0f64, 0.0f64);
-                    for ((p, v), a) in p_c.iter_mut().zip(v_c.iter_mut()).zip(a_c.iter_mut()) {
+                .enumerate()
+                .map(|(c, (p_c, v_c))| {
+                    let (mut n, mut v2m, mut d2m) = (0usize, 0.0f64, 0.0f64);
+                    for (k, (p, v)) in p_c.iter_mut().zip(v_c.iter_mut()).enumerate() {
                         let mut bad = false;
                         if !v.iter().all(|x| x.is_finite()) {
                             *v = V3::zeros();
                             bad = true;
                         }
-                        for k in 0..3 {
-                            if !p[k].is_finite() {
-                                p[k] = mid[k];
+                        for a in 0..3 {
+                            if !p[a].is_finite() {
+                                p[a] = mid[a];
                                 bad = true;
                             }
                         }
-                        if !a.iter().all(|x| x.is_finite()) {
-                            *a = V3::zeros();
-                            bad = true;
-                        }
                         n += bad as usize;
                         v2m = v2m.max(v.norm_squared());
-                        a2m = a2m.max(a.norm_squared());
+                        if with_disp {
+                            let [x, y, z] = refp.get(c * CHUNK + k);
+                            let d = *p - V3::new(x as f64, y as f64, z as f64);
+                            d2m = d2m.max(nan_inf(d.norm_squared()));
+                        }
                     }
-                    (n, v2m, a2m)
+                    (n, v2m, d2m)
                 })
                 .reduce(
                     || (0, 0.0, 0.0),
                     |x, y| (x.0 + y.0, x.1.max(y.1), x.2.max(y.2)),
                 )
         });
-        (n, v2.sqrt(), a2.sqrt())
+        self.disp_hint = with_disp.then_some(d2);
+        (n, v2.sqrt(), self.amax)
     }
 
     /// Statistics of the current state (no phase times). Sums are taken
@@ -1216,7 +1300,8 @@ impl Solver {
     /// (Verlet lists with a skin) unless a particle may have come within h
     /// of one not in its list, the particle set or h outgrew the lists.
     fn neighbour_search(&mut self) {
-        if !self.lists_valid() {
+        let hint = self.disp_hint.take();
+        if !self.lists_valid(hint) {
             self.rebuild_lists();
         }
     }
@@ -1224,7 +1309,9 @@ impl Solver {
     /// True if the lists built at radius R still hold every pair closer than
     /// the current h: h + 2·max fluid displacement < R (fluid–fluid and
     /// fluid–wall), h + max fluid + max tool displacement < R (fluid–tool).
-    fn lists_valid(&self) -> bool {
+    /// `hint`: the largest squared fluid displacement, if already measured
+    /// for the current positions (by `quarantine_state`).
+    fn lists_valid(&self, hint: Option<f64>) -> bool {
         let nl = &self.nl;
         let n = self.fluid.len();
         if !nl.valid
@@ -1248,17 +1335,19 @@ impl Solver {
         // Fluid displacements are measured from the f32 copy of the build
         // positions, whose rounding (at most eps32·extent per particle) is
         // added to the largest one.
-        let df2 = self.pool.install(|| {
-            pos.par_chunks(4 * CHUNK)
-                .enumerate()
-                .map(|(c, a)| {
-                    a.iter().enumerate().fold(0.0f64, |m, (k, p)| {
-                        let [x, y, z] = refp.get(c * 4 * CHUNK + k);
-                        let d = p - V3::new(x as f64, y as f64, z as f64);
-                        m.max(nan_inf(d.norm_squared()))
+        let df2 = hint.unwrap_or_else(|| {
+            self.pool.install(|| {
+                pos.par_chunks(4 * CHUNK)
+                    .enumerate()
+                    .map(|(c, a)| {
+                        a.iter().enumerate().fold(0.0f64, |m, (k, p)| {
+                            let [x, y, z] = refp.get(c * 4 * CHUNK + k);
+                            let d = p - V3::new(x as f64, y as f64, z as f64);
+                            m.max(nan_inf(d.norm_squared()))
+                        })
                     })
-                })
-                .reduce(|| 0.0, f64::max)
+                    .reduce(|| 0.0, f64::max)
+            })
         });
         let df = df2.sqrt() + f32::EPSILON as f64 * nl.extent;
         let lim = nl.radius * (1.0 - 1e-9);
@@ -1505,8 +1594,14 @@ impl Solver {
     }
 
     /// Accelerations: pressure (eq 4), boundary pressure (mirrored),
-    /// viscosity, gravity, compensation; XSPH velocity correction.
-    fn force_pass(&mut self, dt: f64) {
+    /// viscosity, gravity, compensation; XSPH velocity correction; and, if
+    /// `integrate`, the time integration of each chunk right after its
+    /// accelerations (the pair loops read the kernel records, not the
+    /// particles, so moving a chunk does not change what the others see).
+    /// One parallel section per sub-step for forces and integration, and no
+    /// acceleration array. Returns (quarantined, clamped, milliseconds of
+    /// integration, summed over the chunks and divided by the threads).
+    fn force_pass(&mut self, dt: f64, integrate: bool) -> (usize, usize, f64) {
         let h = self.h;
         let c = self.sound_speed();
         let g = if self.terms.gravity {
@@ -1532,12 +1627,6 @@ impl Solver {
         let h2 = h * h;
         let n = self.fluid.len();
         debug_assert_eq!(self.nl.n, n);
-        // XSPH corrections exist only with the XSPH model.
-        if eps_xsph > 0.0 {
-            self.xsph.resize(n, V3::zeros());
-        } else if self.xsph.capacity() > 0 {
-            self.xsph = Vec::new();
-        }
         // (The velocity records `fsoa.b` were written by the density pass.)
         let fc = ForceConsts {
             k: KernelConsts::new(h),
@@ -1570,63 +1659,106 @@ impl Solver {
         let kj = &self.comp_k;
         let cp = lanes::Comp { kj, h2, dt };
         let unweighted = matches!(vterm, VelocityTerm::Unweighted { .. }).then_some(&cp);
+        let (lo, hi) = (self.lo, self.hi);
+        let walls = self.terms.boundaries;
         let f = &mut self.fluid;
-        let (pos, vel, rho) = (&f.pos, &f.vel, &f.density);
+        let rho = &f.density;
         let (m_start, m_target, ramp) = (&f.mass_start, &f.mass_target, tr.ramp_rate);
         let (fs, bs) = (&self.fsoa, &self.bsoa);
         let nbrs = &self.nbrs;
         let isa = self.isa;
-        let acc = &mut f.acc;
-        let xsph = &mut self.xsph;
-        let chunk = |a_c: &mut [V3], x_c: &mut [V3], nc: &NbrChunk| {
-            lanes::force_chunk(isa, nc, fs, rho, bs, &fc, unweighted, a_c, x_c);
-            if !matches!(vterm, VelocityTerm::KernelWeighted) {
-                return;
-            }
-            for li in 0..a_c.len() {
-                let i = nc.start + li;
-                let (pi, vi) = (pos[i], vel[i]);
-                let mut comp = V3::zeros();
-                let mut comp_rate = 0.0;
-                nc.f.for_each(li, |j| {
-                    let j = j as usize;
-                    if j >= n {
-                        return;
-                    }
-                    let d = pi - pos[j];
-                    let r2 = d.norm_squared();
-                    if r2 >= h2 {
-                        return;
-                    }
-                    // The kernel-weighted reading (the unweighted one
-                    // runs in the force loop, `lanes::force_chunk`).
-                    let r = r2.sqrt();
-                    let vij = vi - vel[j];
-                    let mdot = ramp * (m_target[j] - m_start[j]);
-                    let k = 2.0 * mdot / rho[j] * kernel::w(r, h);
-                    comp -= vij * k;
-                    comp_rate += k.abs();
-                });
-                // Explicit stability limit of the velocity compensation:
-                // its rate Σ|k| times dt is kept ≤ 0.5.
-                if comp_rate * dt > 0.5 {
-                    comp *= 0.5 / (comp_rate * dt);
+        let integrate_ns = std::sync::atomic::AtomicU64::new(0);
+        let chunk = |p_c: &mut [V3], v_c: &mut [V3], nc: &NbrChunk| -> ForceChunk {
+            FORCE_SCRATCH.with(|s| {
+                let (a_c, x_c) = &mut *s.borrow_mut();
+                a_c.clear();
+                a_c.resize(p_c.len(), V3::zeros());
+                x_c.clear();
+                if eps_xsph > 0.0 {
+                    x_c.resize(p_c.len(), V3::zeros());
                 }
-                a_c[li] += comp;
-            }
+                lanes::force_chunk(isa, nc, fs, rho, bs, &fc, unweighted, a_c, x_c);
+                if matches!(vterm, VelocityTerm::KernelWeighted) {
+                    kernel_weighted_compensation(
+                        nc,
+                        fs,
+                        rho,
+                        (m_start, m_target, ramp),
+                        h,
+                        dt,
+                        a_c,
+                    );
+                }
+                // Largest |a| for the next step's force criterion (a
+                // non-finite one counts as 0: its particle is quarantined
+                // below, as the old separate pass zeroed it).
+                let a2max = a_c.iter().fold(0.0f64, |m, a| {
+                    let a2 = a.norm_squared();
+                    if a2.is_finite() {
+                        m.max(a2)
+                    } else {
+                        m
+                    }
+                });
+                let mut out = ForceChunk {
+                    a2max,
+                    ..ForceChunk::default()
+                };
+                if !integrate {
+                    return out;
+                }
+                let t0 = Instant::now();
+                // Symplectic Euler: v += dt·a (+ XSPH), x += dt·v; clamp
+                // into the container; a non-finite particle is restored to
+                // its last position, at rest.
+                for li in 0..p_c.len() {
+                    // (+0 without XSPH, as the zero correction added before.)
+                    let xs = if eps_xsph > 0.0 { x_c[li] } else { V3::zeros() };
+                    let v = v_c[li] + a_c[li] * dt + xs;
+                    let mut x = p_c[li] + v * dt;
+                    let mut v = v;
+                    if !(x.iter().all(|e| e.is_finite()) && v.iter().all(|e| e.is_finite())) {
+                        x = p_c[li];
+                        v = V3::zeros();
+                        out.quarantined += 1;
+                    }
+                    if walls {
+                        let mut clamped = false;
+                        for a in 0..3 {
+                            if x[a] < lo[a] {
+                                x[a] = lo[a];
+                                v[a] = v[a].max(0.0);
+                                clamped = true;
+                            } else if x[a] > hi[a] {
+                                x[a] = hi[a];
+                                v[a] = v[a].min(0.0);
+                                clamped = true;
+                            }
+                        }
+                        out.clamped += clamped as usize;
+                    }
+                    p_c[li] = x;
+                    v_c[li] = v;
+                }
+                integrate_ns.fetch_add(
+                    t0.elapsed().as_nanos() as u64,
+                    std::sync::atomic::Ordering::Relaxed,
+                );
+                out
+            })
         };
-        self.pool.install(|| {
-            if eps_xsph > 0.0 {
-                acc.par_chunks_mut(CHUNK)
-                    .zip(xsph.par_chunks_mut(CHUNK))
-                    .zip(nbrs.par_iter())
-                    .for_each(|((a_c, x_c), nc)| chunk(a_c, x_c, nc));
-            } else {
-                acc.par_chunks_mut(CHUNK)
-                    .zip(nbrs.par_iter())
-                    .for_each(|(a_c, nc)| chunk(a_c, &mut [], nc));
-            }
+        let (pos, vel) = (&mut f.pos, &mut f.vel);
+        let r = self.pool.install(|| {
+            pos.par_chunks_mut(CHUNK)
+                .zip(vel.par_chunks_mut(CHUNK))
+                .zip(nbrs.par_iter())
+                .map(|((p_c, v_c), nc)| chunk(p_c, v_c, nc))
+                .reduce(ForceChunk::default, ForceChunk::merge)
         });
+        self.amax = r.a2max.sqrt();
+        let threads = self.pool.current_num_threads().max(1);
+        let integrate_ms = integrate_ns.into_inner() as f64 * 1e-6 / threads as f64;
+        (r.quarantined, r.clamped, integrate_ms)
     }
 
     /// Fluid's wrench on each tool: minus the sum of the boundary forces the
@@ -1685,60 +1817,6 @@ impl Solver {
         }
     }
 
-    /// Symplectic Euler: v += dt·a (+ XSPH), x += dt·v; clamp into the
-    /// container; quarantine non-finite particles (restored to their last
-    /// finite position, at rest). Returns (quarantined, clamped).
-    fn integrate(&mut self, dt: f64) -> (usize, usize) {
-        let (lo, hi) = (self.lo, self.hi);
-        let walls = self.terms.boundaries;
-        let f = &mut self.fluid;
-        let xsph = &self.xsph;
-        let xs_on = xsph.len() == f.len();
-        let acc = &f.acc;
-        let (pos, vel) = (&mut f.pos, &mut f.vel);
-        self.pool.install(|| {
-            pos.par_chunks_mut(CHUNK)
-                .zip(vel.par_chunks_mut(CHUNK))
-                .enumerate()
-                .map(|(c, (p_c, v_c))| {
-                    let mut q = 0;
-                    let mut cl = 0;
-                    for li in 0..p_c.len() {
-                        let i = c * CHUNK + li;
-                        // (+0 without XSPH, as the zero correction added before.)
-                        let xs = if xs_on { xsph[i] } else { V3::zeros() };
-                        let v = v_c[li] + acc[i] * dt + xs;
-                        let mut x = p_c[li] + v * dt;
-                        let mut v = v;
-                        if !(x.iter().all(|e| e.is_finite()) && v.iter().all(|e| e.is_finite())) {
-                            x = p_c[li];
-                            v = V3::zeros();
-                            q += 1;
-                        }
-                        if walls {
-                            let mut clamped = false;
-                            for a in 0..3 {
-                                if x[a] < lo[a] {
-                                    x[a] = lo[a];
-                                    v[a] = v[a].max(0.0);
-                                    clamped = true;
-                                } else if x[a] > hi[a] {
-                                    x[a] = hi[a];
-                                    v[a] = v[a].min(0.0);
-                                    clamped = true;
-                                }
-                            }
-                            cl += clamped as usize;
-                        }
-                        p_c[li] = x;
-                        v_c[li] = v;
-                    }
-                    (q, cl)
-                })
-                .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
-        })
-    }
-
     fn substep(&mut self, dt: f64, wrench_weight: f64, ph: &mut PhaseTimes) -> (usize, usize) {
         let t = Instant::now();
         if self.terms.boundaries && self.bnd.volumes_h != self.h {
@@ -1753,15 +1831,15 @@ impl Solver {
         self.density_pass();
         let t3 = Instant::now();
         ph.density += (t3 - t2).as_secs_f64() * 1e3;
-        self.force_pass(dt);
-        let t4 = Instant::now();
-        ph.forces += (t4 - t3).as_secs_f64() * 1e3;
+        // The tools' wrench reads the state before this sub-step moves it.
         self.wrench_pass(wrench_weight);
-        let t5 = Instant::now();
-        ph.boundaries += (t5 - t4).as_secs_f64() * 1e3;
-        let r = self.integrate(dt);
-        ph.integration += t5.elapsed().as_secs_f64() * 1e3;
-        r
+        let t4 = Instant::now();
+        ph.boundaries += (t4 - t3).as_secs_f64() * 1e3;
+        let (q, c, integrate_ms) = self.force_pass(dt, true);
+        let total = t4.elapsed().as_secs_f64() * 1e3;
+        ph.forces += (total - integrate_ms).max(0.0);
+        ph.integration += integrate_ms.min(total);
+        (q, c)
     }
 
     /// Recomputes density, pressure and accelerations for the current
@@ -1774,7 +1852,7 @@ impl Solver {
         }
         self.neighbour_search();
         self.density_pass();
-        self.force_pass(self.params.dt);
+        self.force_pass(self.params.dt, false);
     }
 }
 
@@ -1815,7 +1893,6 @@ pub mod testing {
         for i in 0..f.len() {
             f.pos[i] = place(f.id[i]);
             f.vel[i] = nalgebra::Vector3::zeros();
-            f.acc[i] = nalgebra::Vector3::zeros();
         }
         s.nl.valid = false;
         s.compute_density_only();

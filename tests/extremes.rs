@@ -117,8 +117,8 @@ fn check(s: &Solver, r: &StepReport, mass: &Mass, ke_max: f64, ctx: &str, seen: 
         .pos
         .iter()
         .chain(&f.vel)
-        .chain(&f.acc)
         .all(|v| v.iter().all(|x| x.is_finite()))
+        && s.max_acceleration().is_finite()
         && f.mass.iter().all(|m| m.is_finite() && *m >= 0.0)
         && f.density.iter().chain(&f.pressure).all(|x| x.is_finite());
     assert!(all_finite, "{ctx}: non-finite state");

@@ -697,7 +697,12 @@ mod avx512 {
             };
             if live < LANES {
                 let m = ((1u32 << live) - 1) as __mmask8;
-                A5(_mm512_mask_i32gather_pd::<8>(_mm512_setzero_pd(), m, idx, v))
+                A5(_mm512_mask_i32gather_pd::<8>(
+                    _mm512_setzero_pd(),
+                    m,
+                    idx,
+                    v,
+                ))
             } else {
                 A5(_mm512_i32gather_pd::<8>(idx, v))
             }
