@@ -556,6 +556,9 @@ pub struct Solver {
     /// Largest squared fluid displacement from the lists' build positions,
     /// measured by this step's quarantine pass for the first sub-step [m²].
     disp_hint: Option<f64>,
+    /// `fsoa.a` holds the current positions and masses (written by the
+    /// quarantine pass or a list build since the last density pass).
+    records_fresh: bool,
     /// k_j of the unweighted compensation term (transitions only).
     comp_k: Vec<f64>,
     time: f64,
@@ -776,6 +779,7 @@ impl Solver {
             wide_lists: false,
             amax: 0.0,
             disp_hint: None,
+            records_fresh: false,
             comp_k: Vec::new(),
             time: 0.0,
             steps: 0,
@@ -1150,6 +1154,9 @@ impl Solver {
             .ceil();
         let needed = by_speed.max(by_force).max(by_visc).max(1.0);
         if !needed.is_finite() || needed > self.params.max_substeps as f64 {
+            // What the quarantine pass measured is for this step only.
+            self.disp_hint = None;
+            self.records_fresh = false;
             return Err(StepError::Cfl {
                 cfl,
                 cfl_max: self.params.cfl_max,
@@ -1199,47 +1206,67 @@ impl Solver {
     fn quarantine_state(&mut self) -> (usize, f64, f64) {
         let mid = (self.lo + self.hi) * 0.5;
         let f = &mut self.fluid;
-        let (pos, vel) = (&mut f.pos, &mut f.vel);
+        let (pos, vel, mass) = (&mut f.pos, &mut f.vel, &f.mass);
+        let n_all = pos.len();
         let refp = &self.nl.pos32;
-        let with_disp = refp.len() == pos.len();
+        let with_disp = refp.len() == n_all;
         // NaN → infinite: rebuild.
         let nan_inf = |d2: f64| if d2.is_nan() { f64::INFINITY } else { d2 };
-        // (fixed, max |v|², max displacement²): a count and maxima, so any
-        // reduction order gives the same result.
-        let (n, v2, d2) = self.pool.install(|| {
-            pos.par_chunks_mut(CHUNK)
-                .zip(vel.par_chunks_mut(CHUNK))
-                .enumerate()
-                .map(|(c, (p_c, v_c))| {
-                    let (mut n, mut v2m, mut d2m) = (0usize, 0.0f64, 0.0f64);
-                    for (k, (p, v)) in p_c.iter_mut().zip(v_c.iter_mut()).enumerate() {
-                        let mut bad = false;
-                        if !v.iter().all(|x| x.is_finite()) {
-                            *v = V3::zeros();
-                            bad = true;
-                        }
-                        for a in 0..3 {
-                            if !p[a].is_finite() {
-                                p[a] = mid[a];
-                                bad = true;
-                            }
-                        }
-                        n += bad as usize;
-                        v2m = v2m.max(v.norm_squared());
-                        if with_disp {
-                            let [x, y, z] = refp.get(c * CHUNK + k);
-                            let d = *p - V3::new(x as f64, y as f64, z as f64);
-                            d2m = d2m.max(nan_inf(d.norm_squared()));
-                        }
+        // One chunk: (fixed, max |v|², max displacement²), a count and
+        // maxima, so any reduction order gives the same result; and the
+        // kernels' position records (x, y, z, m) if `r_c` is given.
+        let body = |c: usize, p_c: &mut [V3], v_c: &mut [V3], r_c: Option<&mut [R4]>| {
+            let (mut n, mut v2m, mut d2m) = (0usize, 0.0f64, 0.0f64);
+            for (k, (p, v)) in p_c.iter_mut().zip(v_c.iter_mut()).enumerate() {
+                let mut bad = false;
+                if !v.iter().all(|x| x.is_finite()) {
+                    *v = V3::zeros();
+                    bad = true;
+                }
+                for a in 0..3 {
+                    if !p[a].is_finite() {
+                        p[a] = mid[a];
+                        bad = true;
                     }
-                    (n, v2m, d2m)
-                })
-                .reduce(
-                    || (0, 0.0, 0.0),
-                    |x, y| (x.0 + y.0, x.1.max(y.1), x.2.max(y.2)),
-                )
+                }
+                n += bad as usize;
+                v2m = v2m.max(v.norm_squared());
+                if with_disp {
+                    let [x, y, z] = refp.get(c * CHUNK + k);
+                    let d = *p - V3::new(x as f64, y as f64, z as f64);
+                    d2m = d2m.max(nan_inf(d.norm_squared()));
+                }
+            }
+            if let Some(r_c) = r_c {
+                let m_c = &mass[c * CHUNK..c * CHUNK + p_c.len()];
+                for ((r, p), m) in r_c.iter_mut().zip(p_c.iter()).zip(m_c) {
+                    *r = R4([p.x, p.y, p.z, *m]);
+                }
+            }
+            (n, v2m, d2m)
+        };
+        let max3 =
+            |x: (usize, f64, f64), y: (usize, f64, f64)| (x.0 + y.0, x.1.max(y.1), x.2.max(y.2));
+        // The records are written here when they are sized for these
+        // particles; the density pass then skips its own pass over them.
+        let with_recs = n_all > 0 && self.fsoa.a.len() == n_all + 1;
+        let recs = &mut self.fsoa.a;
+        let (n, v2, d2) = self.pool.install(|| {
+            let pv = pos
+                .par_chunks_mut(CHUNK)
+                .zip(vel.par_chunks_mut(CHUNK))
+                .enumerate();
+            if with_recs {
+                pv.zip(recs[..n_all].par_chunks_mut(CHUNK))
+                    .map(|((c, (p_c, v_c)), r_c)| body(c, p_c, v_c, Some(r_c)))
+                    .reduce(|| (0, 0.0, 0.0), max3)
+            } else {
+                pv.map(|(c, (p_c, v_c))| body(c, p_c, v_c, None))
+                    .reduce(|| (0, 0.0, 0.0), max3)
+            }
         });
         self.disp_hint = with_disp.then_some(d2);
+        self.records_fresh = with_recs;
         (n, v2.sqrt(), self.amax)
     }
 
@@ -1411,12 +1438,14 @@ impl Solver {
         let nchunks = n.div_ceil(CHUNK);
         self.nbrs.resize_with(nchunks, NbrChunk::default);
         self.nbrs.truncate(nchunks);
-        // Positions in the kernels' layout (the density pass refreshes them).
+        // Positions and masses in the kernels' layout, in the new order.
         self.fsoa.resize(n + 1);
-        for (r, p) in self.fsoa.a.iter_mut().zip(&self.fluid.pos) {
-            *r = R4([p.x, p.y, p.z, 0.0]);
+        let f = &self.fluid;
+        for ((r, p), m) in self.fsoa.a.iter_mut().zip(&f.pos).zip(&f.mass) {
+            *r = R4([p.x, p.y, p.z, *m]);
         }
         self.fsoa.set_phantom(n);
+        self.records_fresh = true;
         self.refresh_boundary_soa();
         let pos = &self.fluid.pos;
         let (p32, w32) = (&self.nl.pos32, &self.nl.wall32);
@@ -1530,7 +1559,7 @@ impl Solver {
         let n = self.fluid.len();
         debug_assert_eq!(self.nl.n, n);
         self.refresh_boundary_soa();
-        {
+        if !std::mem::take(&mut self.records_fresh) || self.fsoa.a.len() != n + 1 {
             let s = &mut self.fsoa;
             s.resize(n + 1);
             let f = &self.fluid;
@@ -1847,6 +1876,10 @@ impl Solver {
     /// adds or removes particles. The accelerations feed the next step's
     /// force criterion, which must see the state it will integrate.
     pub fn compute_density_only(&mut self) {
+        // Called between steps, after the particles may have changed: no
+        // measurement of the last quarantine pass applies.
+        self.disp_hint = None;
+        self.records_fresh = false;
         if self.terms.boundaries && self.bnd.volumes_h != self.h {
             self.refresh_boundary_volumes();
         }
@@ -1896,5 +1929,52 @@ pub mod testing {
         }
         s.nl.valid = false;
         s.compute_density_only();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn solver(extra: &str) -> Solver {
+        let text = format!(
+            "name: t\ncontainer: {{min: [0,0,0], max: [0.6,0.4,0.6]}}\nfluid:\n  spacing: 0.04\n  blocks:\n    - {{min: [0,0,0], max: [0.32,0.4,0.32]}}\n{extra}"
+        );
+        Solver::new(&Scene::from_yaml(&text, "t").unwrap()).unwrap()
+    }
+
+    /// A step refused by the CFL check has already run the quarantine
+    /// pass, which wrote the kernel records and measured displacements for
+    /// that step only. Regression: nothing of it may be used later, after
+    /// the particles changed (here a mass, as the adaptation changes them
+    /// between steps).
+    #[test]
+    fn refused_step_leaves_no_stale_records_or_displacement() {
+        let mut s = solver("solver: {dt: 0.05, max_substeps: 2}\n");
+        assert!(s.step().is_err());
+        assert!(s.disp_hint.is_none() && !s.records_fresh);
+        s.fluid.mass[0] *= 2.0;
+        s.density_pass();
+        assert_eq!(s.fsoa.a[0].0[3], s.fluid.mass[0]);
+    }
+
+    /// The quarantine pass writes the kernel records the density pass would
+    /// have written (the same bits), and its displacement equals the list
+    /// test's own measurement.
+    #[test]
+    fn quarantine_pass_records_match_the_density_pass() {
+        let mut s = solver("");
+        for _ in 0..5 {
+            s.step().unwrap();
+        }
+        s.quarantine_state();
+        assert!(s.records_fresh);
+        let from_quarantine = s.fsoa.a.clone();
+        let hint = s.disp_hint.expect("lists built");
+        s.records_fresh = false;
+        s.density_pass();
+        assert_eq!(s.fsoa.a, from_quarantine);
+        // lists_valid with and without the hint agree.
+        assert_eq!(s.lists_valid(Some(hint)), s.lists_valid(None));
     }
 }
