@@ -4,8 +4,11 @@
 //! Euler at a fixed dt with a CFL check and sub-steps. Pure: no ROS, no I/O.
 //!
 //! Every parallel loop is a per-particle gather over neighbours visited in a
-//! fixed order, and every reduction runs serially, so a run gives the same
-//! bits whatever the number of threads.
+//! fixed order, and every reduction is a count, a maximum or a sum in a
+//! fixed order, so a run gives the same bits whatever the number of
+//! threads. A step has four parallel sections: the quarantine pass (which
+//! also writes the kernels' position records and measures the lists'
+//! displacement), the density pass, forces with integration, the report.
 
 use crate::boundary;
 use crate::compensation::{TransitionTerms, VelocityTerm, PAPER_MASS_FLOOR};
@@ -297,9 +300,9 @@ pub struct Tool {
 /// Largest rotation rate of a tool approaching its commanded orientation [rad/s].
 pub const MAX_TOOL_ANGULAR_SPEED: f64 = 20.0;
 
-/// Lanes of the neighbour loops: every particle's lists are padded to a
-/// multiple of this with a phantom neighbour (index n for fluid, n_b for
-/// boundary) that sits far away with zero mass, so its terms are exactly 0.
+/// Lanes of the neighbour loops: lists are read LANES entries at a time,
+/// and in a row's last, partial block the extra lanes get zero mass, so
+/// their terms are exactly 0 (`pair_list`).
 use lanes::LANES;
 
 /// Verlet skin as a fraction of h: lists hold pairs closer than h·(1 + SKIN)
@@ -424,8 +427,8 @@ struct R4([f64; 4]);
 /// entry at the end: `a` = (x, y, z, m), `b` = (vx, vy, vz, P/ρ²/K) for
 /// fluid, (vx, vy, vz, 0) for boundary, where m is the mass or Ψ. (The
 /// kernels read the fluid's ρ from `FluidParticles::density`. No list
-/// entry points at the phantom any more: the lanes past a row's end take
-/// its values from `lanes::FILL_*`.)
+/// entry points at the phantom any more: the lanes past a row's end read
+/// real records with their mass set to 0, `Lanes::load8`.)
 #[derive(Debug, Clone, Default)]
 struct Soa {
     a: Vec<R4>,
@@ -1392,7 +1395,7 @@ impl Solver {
     }
 
     /// Sorts particles by cell (radius R = h·(1 + skin)) and builds the
-    /// padded neighbour lists of all pairs closer than R.
+    /// neighbour lists of all pairs closer than R (`pair_list`).
     fn rebuild_lists(&mut self) {
         let h = self.h;
         let rad = h * (1.0 + SKIN);

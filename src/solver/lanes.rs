@@ -1,4 +1,4 @@
-//! The pair loops over padded neighbour lists (density, forces, the
+//! The pair loops over the neighbour lists (density, forces, the
 //! compensation term of transitions), LANES = 8 pairs at a time with one
 //! partial sum per lane, added in a fixed order at the end; and the list
 //! build's candidate scan, in f32 (`scan32`).
@@ -17,7 +17,7 @@ use super::pair_list::Row;
 use super::{ForceConsts, KernelConsts, NbrChunk, Soa, BOUNDARY_PRESSURE_FACTOR, R4, V3};
 use crate::kernel::R_EPS;
 
-/// Pairs per block; lists are padded to a multiple of it.
+/// Pairs per block (a row's last block may be partial: `Lanes::load8`).
 pub(super) const LANES: usize = 8;
 
 /// Which build of the loops runs.
@@ -174,7 +174,7 @@ macro_rules! for_blocks {
     };
 }
 
-/// Σ_j m_j w(r_ij) over one padded list.
+/// Σ_j m_j w(r_ij) over one list row.
 #[inline(always)]
 unsafe fn kernel_sum<T: Lanes>(list: Row, recs: &[R4], k: &KernelConsts, xi: [T; 3]) -> f64 {
     let (one, inv_h, wc) = (T::splat(1.0), T::splat(k.inv_h), T::splat(k.wc));
