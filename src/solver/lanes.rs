@@ -138,40 +138,28 @@ impl Idx for u32 {
 macro_rules! for_blocks {
     ($row:expr, |$j:ident, $live:ident, $base:ident| $body:block) => {
         match $row {
-            Row::Wide { e, len } => {
-                let $base = 0usize;
-                let full = len / LANES * LANES;
-                let mut k = 0;
-                while k < full {
-                    let $j = e.as_ptr().add(k);
-                    let $live = LANES;
-                    $body
-                    k += LANES;
-                }
-                if k < len {
-                    let $j = e.as_ptr().add(k);
-                    let $live = len - k;
-                    $body
-                }
-            }
+            Row::Wide { e, len } => for_blocks!(@run e, 0usize, len, $j, $live, $base, $body),
             Row::Narrow { e, base, len } => {
-                let $base = base as usize;
-                let full = len / LANES * LANES;
-                let mut k = 0;
-                while k < full {
-                    let $j = e.as_ptr().add(k);
-                    let $live = LANES;
-                    $body
-                    k += LANES;
-                }
-                if k < len {
-                    let $j = e.as_ptr().add(k);
-                    let $live = len - k;
-                    $body
-                }
+                for_blocks!(@run e, base as usize, len, $j, $live, $base, $body)
             }
         }
     };
+    (@run $e:ident, $b:expr, $len:ident, $j:ident, $live:ident, $base:ident, $body:block) => {{
+        let $base = $b;
+        let full = $len / LANES * LANES;
+        let mut k = 0;
+        while k < full {
+            let $j = $e.as_ptr().add(k);
+            let $live = LANES;
+            $body
+            k += LANES;
+        }
+        if k < $len {
+            let $j = $e.as_ptr().add(k);
+            let $live = $len - k;
+            $body
+        }
+    }};
 }
 
 /// Σ_j m_j w(r_ij) over one list row.
