@@ -1133,8 +1133,10 @@ impl Solver {
         // calling thread and back (a futex wake and wait per section, which
         // at a few thousand particles cost a third of a one-thread step).
         // Called from a worker already (the node's loop), this is direct.
+        // The pool's other workers poll for the step's jobs meanwhile
+        // (`pollers`: no futex wake per section).
         let pool = self.pool.clone();
-        pool.install(|| self.step_on_pool())
+        pool.install(|| with_pollers(|| self.step_on_pool()))
     }
 
     fn step_on_pool(&mut self) -> Result<StepReport, StepError> {
@@ -1894,8 +1896,10 @@ impl Solver {
 
 mod lanes;
 mod pair_list;
+mod pollers;
 pub use lanes::Isa;
 use pair_list::PairList;
+use pollers::with_pollers;
 
 /// Hooks for tests that must put the solver in states no valid input
 /// produces (a non-finite velocity, to exercise the quarantine).
