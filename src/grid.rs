@@ -88,8 +88,11 @@ impl CellGrid {
 
     #[inline]
     fn coord(&self, v: f64, axis: usize) -> usize {
-        let c = ((v - self.lo[axis]) * self.inv_cell).floor();
-        // NaN and negatives go to 0, large values to the last cell.
+        let c = (v - self.lo[axis]) * self.inv_cell;
+        // NaN and negatives go to 0, large values (∞ included: `as`
+        // saturates) to the last cell. For c ≥ 0 the cast truncates, which
+        // is the floor: no call to libm's `floor` (without SSE4.1's
+        // `roundsd`, `f64::floor` is one), 6 per particle in a grid build.
         if c >= 0.0 {
             (c as usize).min(self.dims[axis] - 1)
         } else {
@@ -130,8 +133,12 @@ impl CellGrid {
                 self.cell_start[k + 2] += 1;
             }
         }
-        for c in 1..ncell {
-            self.cell_start[c + 1] += self.cell_start[c];
+        // The running sum stays in a register (summing in place made each
+        // cell wait for the store of the one before).
+        let mut run = 0;
+        for c in self.cell_start.iter_mut().take(ncell + 1).skip(2) {
+            run += *c;
+            *c = run;
         }
         self.sorted.clear();
         self.sorted.resize(points.len(), 0);
