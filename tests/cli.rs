@@ -52,7 +52,8 @@ fn run_json_has_the_summary_keys() {
 /// A bad scene file: a clear error naming the field, non-zero exit.
 #[test]
 fn bad_scene_file_is_reported() {
-    let dir = std::env::temp_dir().join(format!("sph-cli-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("sph-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("bad.yaml");
     std::fs::write(
@@ -84,7 +85,8 @@ fn bad_scene_file_is_reported() {
 /// `--snapshot` writes an SVG.
 #[test]
 fn snapshot_writes_svg() {
-    let path = std::env::temp_dir().join(format!("sph-snap-{}.svg", std::process::id()));
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("sph-snap-{}.svg", std::process::id()));
     let out = sph()
         .args([
             "run",
@@ -111,7 +113,8 @@ fn snapshot_writes_svg() {
 /// shipped hydrostatic point is the validation's hydrostatic run).
 #[test]
 fn tradeoff_writes_table_and_plot() {
-    let dir = std::env::temp_dir().join(format!("sph-tradeoff-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("sph-tradeoff-{}", std::process::id()));
     let out = sph()
         .args(["tradeoff", "--out", dir.to_str().unwrap(), "--repeats", "1"])
         .output()

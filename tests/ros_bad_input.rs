@@ -41,7 +41,7 @@ tools:\n  - name: stylus\n    shape: {type: sphere, radius: 0.05}\n    position:
 
 /// A 500-particle tank with a sphere tool above the fluid (as tests/ros_node.rs).
 fn scene_file(tag: &str) -> String {
-    let path = std::env::temp_dir().join(format!(
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!(
         "adaptive_sph_bad_input_{tag}_{}.yaml",
         std::process::id()
     ));
@@ -840,7 +840,8 @@ fn run_node(args: &[&str]) -> (i32, String) {
 #[test]
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn malformed_params_file_and_scene_refuse_to_start() {
-    let dir = std::env::temp_dir().join(format!("adaptive_sph_bad_files_{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("adaptive_sph_bad_files_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = |name: &str, text: &str| {
         let p = dir.join(name);

@@ -43,7 +43,7 @@ fn scene_file(tag: &str, max_tool_speed: f64) -> String {
          adaptation: {{enabled: false, min_particles: 100, transition_time: 2.0}}\nseed: 1\n"
     );
     Scene::from_yaml(&text, "faults").expect("test scene parses");
-    let path = std::env::temp_dir().join(format!(
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!(
         "adaptive_sph_faults_{tag}_{}.yaml",
         std::process::id()
     ));
@@ -104,7 +104,7 @@ enum Sched {
 /// setsid and taskset exec the node, so the pid is the node's.
 fn spawn_node(domain: u16, scene: &str, args: &[&str], sched: Sched) -> NodeProc {
     let bin = env!("CARGO_BIN_EXE_adaptive_sph_node");
-    let log = std::env::temp_dir().join(format!(
+    let log = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!(
         "adaptive_sph_faults_node_{domain}_{}.log",
         std::process::id()
     ));

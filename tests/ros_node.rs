@@ -50,8 +50,8 @@ fn scene_file() -> String {
     .into_iter()
     .find(|t| Scene::from_yaml(t, "ros_test").is_ok())
     .expect("test scene parses");
-    let path =
-        std::env::temp_dir().join(format!("adaptive_sph_ros_test_{}.yaml", std::process::id()));
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("adaptive_sph_ros_test_{}.yaml", std::process::id()));
     std::fs::write(&path, text).unwrap();
     path.to_string_lossy().into_owned()
 }

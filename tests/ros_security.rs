@@ -52,7 +52,8 @@ struct Keystores {
 fn keystores() -> &'static Keystores {
     static K: OnceLock<Keystores> = OnceLock::new();
     K.get_or_init(|| {
-        let root = std::env::temp_dir().join(format!("sph_sec_test_{}", std::process::id()));
+        let root = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("sph_sec_test_{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/make_keystore.sh");
         let make = |dir: &Path, args: &[&str]| {
@@ -92,7 +93,8 @@ fn scene_file() -> String {
         TOOL_START[0], TOOL_START[1], TOOL_START[2]
     );
     Scene::from_yaml(&text, "ros_test").expect("test scene parses");
-    let path = std::env::temp_dir().join(format!("sph_sec_scene_{}.yaml", std::process::id()));
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("sph_sec_scene_{}.yaml", std::process::id()));
     std::fs::write(&path, text).unwrap();
     path.to_string_lossy().into_owned()
 }
@@ -555,7 +557,8 @@ fn node_binary(keystore: &Path) -> (Option<i32>, String) {
 }
 
 fn copy_keystore(name: &str) -> PathBuf {
-    let dst = std::env::temp_dir().join(format!("sph_sec_{name}_{}", std::process::id()));
+    let dst = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("sph_sec_{name}_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dst);
     let ok = Command::new("cp")
         .arg("-a")
