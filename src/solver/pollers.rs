@@ -22,9 +22,9 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 /// workers poll for `op`'s jobs, and returns its result. Outside a pool,
 /// or in a pool of one thread, it just runs `op`.
 ///
-/// Idle polling yields the CPU to any other runnable thread
-/// (`sched_yield`), so an oversubscribed machine loses little to it; the
-/// workers go back to rayon's sleep once `op` returns.
+/// An idle poller yields the CPU (`sched_yield`) at every round, so other
+/// runnable threads can run; the workers go back to rayon's sleep once
+/// `op` returns. Each call allocates rayon's broadcast job (one `Arc`).
 pub(crate) fn with_pollers<R>(op: impl FnOnce() -> R) -> R {
     with_counted_pollers(|_| op())
 }
