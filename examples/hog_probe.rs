@@ -6,20 +6,16 @@
 //! busy thread starts at `hog_at` seconds. Pin the process to one core so
 //! the busy thread shares it:
 //! `taskset -c 1 cargo run --release --example hog_probe -- [hog_at=8] [T_b=2]`
+mod common;
 use adaptive_sph::ros::params::NodeParams;
 use adaptive_sph::ros::sim_thread::{build_engine, spawn, Command, Shared};
 use adaptive_sph::Scene;
+use common::arg;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |k: usize, d: f64| -> f64 {
-        args.get(k)
-            .map(|s| s.parse().expect("a number"))
-            .unwrap_or(d)
-    };
     let (hog_at, tb) = (arg(1, 8.0), arg(2, 2.0));
     let scene = Scene::load("default").expect("built-in scene");
     let mut p = NodeParams::from_scene(&scene, "default");

@@ -5,16 +5,12 @@
 //! The boundary heap before and during the transition shows what the walls'
 //! kept classes cost.
 //! `cargo run --release --example transition_cost -- [N=2000] [T_b=2]`
+mod common;
 use adaptive_sph::solver::PhaseTimes;
 use adaptive_sph::{Scene, Simulation};
+use common::arg;
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |k: usize, d: f64| -> f64 {
-        args.get(k)
-            .map(|s| s.parse().expect("a number"))
-            .unwrap_or(d)
-    };
     let (n, tb) = (arg(1, 2000.0) as usize, arg(2, 2.0));
     let mut sc = Scene::load("default").expect("built-in scene");
     sc.solver.threads = 1;
