@@ -1,7 +1,7 @@
 # adaptive_sph_node: every parameter at its default (embedded `default` scene).
 # Use with: adaptive_sph_node --ros-args --params-file config/adaptive_sph.yaml
 # Units and meaning: docs/node.md. Read-only at run time: scene, h_factor,
-# cloud_reliable, seed.
+# cloud_reliable, seed, calibrate.
 /**:
   ros__parameters:
     scene: default            # built-in scene name or YAML file
@@ -16,8 +16,11 @@
     budget: 0.8               # fraction of dt the compute time per step may use [-]
     decision_period: 1.0      # wall time between controller decisions [s]
     filter_time: 0.5          # time constant of the compute-time filter [s]
-    hysteresis: 0.1           # dead band on n_new/n - 1 [-]
-    max_change: 0.25          # largest relative count change per transition [-]
+    hysteresis: 0.1           # paper controller's dead band on n_new/n - 1 [-]
+    max_change: 0.5           # largest relative count change per transition [-]
+    controller: model         # model (cost model, default) | paper (eq 6)
+    dwell: 2.0                # wall time after a transition before the next decision [s]
+    calibrate: true           # time the scene at start-up, start at the count the budget holds
     dt: 0.001                 # time step [s]
     stiffness: 50000.0        # beta [Pa]
     exponent: 7.0             # gamma [-]

@@ -13,6 +13,7 @@ pub mod compensation;
 pub mod grid;
 pub mod kernel;
 pub mod params;
+pub mod realtime;
 pub mod reproduce;
 pub mod run;
 pub mod scene;

@@ -7,7 +7,10 @@
 //! running transition ends (earlier queued requests are replaced). The
 //! controller makes no decision while a transition runs.
 
-use crate::adapt::{morton3, AdaptParams, Controller, Ramp, Selection};
+use crate::adapt::calibrate::{calibrate, scene_at_count, Calibration};
+use crate::adapt::planner::{work, Coefficients, CostSample, Planner, ENVELOPE_WINDOWS};
+use crate::adapt::threads::{IdleMeter, ThreadChooser, ThreadEvent};
+use crate::adapt::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
 use crate::compensation::TransitionTerms;
 use crate::params::ParamError;
@@ -21,6 +24,12 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 type V3 = Vector3<f64>;
+
+/// In a transition, a mean step cost above this many dt on several threads
+/// drops to one thread at once (a busy process on a core makes every
+/// parallel section wait for a preempted worker; measured: steps of 3–10 ms
+/// instead of 0.5 with 2 threads and a busy loop on 2 cores).
+const FORCE_ONE_THREAD: f64 = 1.5;
 
 /// A clock in seconds, injectable so tests get deterministic timings.
 pub type Clock = Box<dyn FnMut() -> f64 + Send>;
@@ -87,6 +96,15 @@ pub struct SimReport {
     pub compute_time_s: f64,
     /// This step's measured compute time [s].
     pub step_compute_s: f64,
+    /// The model controller's predicted steady cost per step at the current
+    /// count in the motion seen [s] (0 before it has data or with `paper`).
+    pub predicted_cost_s: f64,
+    /// Sub-steps the model controller plans for [-].
+    pub planned_substeps: f64,
+    /// The model controller's dead band [-].
+    pub dead_band: f64,
+    /// Threads the solver's pool runs on now.
+    pub threads: usize,
 }
 
 /// Solver + controller + transitions.
@@ -102,6 +120,20 @@ pub struct Simulation {
     transitions_started: u64,
     clock: Clock,
     n_max: usize,
+    /// The authored scene's initial count (the bounds refer to it; the
+    /// calibrated start may hold fewer).
+    n_authored: usize,
+    planner: Planner,
+    /// The thread choice (model controller, `threads` 0, several cores).
+    chooser: Option<ThreadChooser>,
+    idle: IdleMeter,
+    /// Clock time of the last idle sample.
+    idle_at: f64,
+    /// Compute time per step, every step (transitions too), over about 50
+    /// steps [s]: what says real time is lost badly in a transition.
+    raw_cost: f64,
+    calibration: Option<Calibration>,
+    warnings: Vec<String>,
 }
 
 impl Simulation {
@@ -112,20 +144,117 @@ impl Simulation {
 
     /// A simulation whose compute time is measured with `clock`.
     pub fn with_clock(scene: &Scene, clock: Clock) -> Result<Simulation, ParamError> {
-        let solver = Solver::new(scene)?;
-        let n0 = scene.particle_count();
+        Simulation::starting_at(scene, scene.clone(), clock)
+    }
+
+    /// A simulation of `authored` whose fluid starts as in `start` (the same
+    /// scene at another count): the bounds keep referring to `authored`.
+    fn starting_at(authored: &Scene, start: Scene, clock: Clock) -> Result<Simulation, ParamError> {
+        let solver = Solver::new(&start)?;
+        let n0 = authored.particle_count();
+        authored.adaptation.validate(n0)?;
         Ok(Simulation {
             m_max: solver.total_mass(),
-            n_max: scene.adaptation.max_particles_for(n0),
+            n_max: authored.adaptation.max_particles_for(n0),
             solver,
-            scene: scene.clone(),
-            params: scene.adaptation.clone(),
+            params: authored.adaptation.clone(),
+            scene: start,
             controller: Controller::new(),
             transition: None,
             queued: None,
             transitions_started: 0,
             clock,
+            n_authored: n0,
+            planner: Planner::new(Coefficients::guess(), 1.0, 1, 0.0),
+            chooser: None,
+            idle: IdleMeter::default(),
+            idle_at: f64::NEG_INFINITY,
+            raw_cost: 0.0,
+            calibration: None,
+            warnings: Vec::new(),
         })
+    }
+
+    /// A simulation of the scene on `clock`, calibrated first when the scene
+    /// adapts and asks for it (`adaptation.enabled` and `.calibrate`): the
+    /// fluid starts at the count the calibration chose, and the model
+    /// controller starts from its coefficients and its preview of the
+    /// scene's motion.
+    pub fn calibrated(scene: &Scene, clock: Clock) -> Result<Simulation, ParamError> {
+        let p = &scene.adaptation;
+        if !(p.enabled && p.calibrate) {
+            return Simulation::with_clock(scene, clock);
+        }
+        let cal = calibrate(scene)?;
+        Simulation::from_calibration(scene, cal, clock)
+    }
+
+    /// A simulation of `scene` that starts at the count of a calibration
+    /// made earlier (a reset reuses it instead of calibrating again).
+    pub fn from_calibration(
+        scene: &Scene,
+        cal: Calibration,
+        clock: Clock,
+    ) -> Result<Simulation, ParamError> {
+        let start = scene_at_count(scene, cal.count);
+        let mut sim = Simulation::starting_at(scene, start, clock)?;
+        let now = (sim.clock)();
+        sim.planner = Planner::new(
+            cal.coefficients,
+            cal.motion_substeps,
+            cal.preview_count,
+            now + ENVELOPE_WINDOWS as f64,
+        );
+        sim.calibration = Some(cal);
+        Ok(sim)
+    }
+
+    /// What the start-up calibration measured and chose, if it ran.
+    pub fn calibration(&self) -> Option<&Calibration> {
+        self.calibration.as_ref()
+    }
+
+    /// The model controller's state (cost model, decisions).
+    pub fn planner(&self) -> &Planner {
+        &self.planner
+    }
+
+    /// The thread choice, when it runs.
+    pub fn thread_chooser(&self) -> Option<&ThreadChooser> {
+        self.chooser.as_ref()
+    }
+
+    /// Whether the thread choice should run: the model controller adapts,
+    /// `threads` is 0 (auto) and the machine has several cores.
+    fn wants_chooser(&self) -> bool {
+        self.params.enabled
+            && self.params.controller == ControllerKind::Model
+            && self.solver.params().threads == 0
+            && std::thread::available_parallelism().map_or(1, |n| n.get()) > 1
+    }
+
+    /// Starts, keeps or stops the thread choice as the parameters say.
+    fn sync_chooser(&mut self, now: f64) {
+        match (self.wants_chooser(), self.chooser.is_some()) {
+            (true, false) => {
+                let max = std::thread::available_parallelism().map_or(1, |n| n.get());
+                self.solver.use_threads(max);
+                self.chooser = Some(ThreadChooser::new(max, now));
+            }
+            (false, true) => {
+                self.chooser = None;
+                if self.solver.params().threads == 0 {
+                    let max = std::thread::available_parallelism().map_or(1, |n| n.get());
+                    self.solver.use_threads(max);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Warnings since the last call (each logged once by the caller).
+    pub fn take_warnings(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.warnings)
     }
 
     pub fn solver(&self) -> &Solver {
@@ -176,8 +305,8 @@ impl Simulation {
     /// the scene's initial count; on error nothing changes). A running
     /// transition keeps its T_b and ramp; the compensation mode applies at once.
     pub fn set_adapt_params(&mut self, p: AdaptParams) -> Result<(), ParamError> {
-        p.validate(self.scene.particle_count())?;
-        self.n_max = p.max_particles_for(self.scene.particle_count());
+        p.validate(self.n_authored)?;
+        self.n_max = p.max_particles_for(self.n_authored);
         self.params = p;
         Ok(())
     }
@@ -197,6 +326,7 @@ impl Simulation {
         self.queued = None;
         let now = (self.clock)();
         self.controller.reset(now);
+        self.planner.restart(now);
         Ok(())
     }
 
@@ -225,6 +355,7 @@ impl Simulation {
         self.queued = None;
         let now = (self.clock)();
         self.controller.reset(now);
+        self.planner.restart(now);
     }
 
     /// Asks for `n` particles: starts a transition now, or queues it when
@@ -251,13 +382,66 @@ impl Simulation {
     /// time it, let the controller decide.
     pub fn step(&mut self) -> Result<SimReport, StepError> {
         self.apply_transition_state();
+        let in_transition = self.transition.is_some();
+        let n_stepped = self.solver.fluid().len();
         let t0 = (self.clock)();
         let step = self.solver.step()?;
         let t1 = (self.clock)();
         let dtc = (t1 - t0).max(0.0);
+        let dt = self.solver.params().dt;
+        let plan = self.params.plan_params(self.n_authored);
+        let (pf, pb) = self.solver.neighbour_pairs();
+        self.sync_chooser(t1);
+        // A probe's steps ran on the other thread count: not the planner's.
+        let probing = self.chooser.as_ref().is_some_and(|c| c.probing());
+        if !probing {
+            self.planner.observe(
+                CostSample {
+                    cost: dtc,
+                    n: n_stepped,
+                    substeps: step.substeps,
+                    pairs: pf + pb,
+                    transition: in_transition,
+                    dt,
+                },
+                t1,
+                &plan,
+            );
+        }
+        let mut choosing = probing;
+        if let Some(c) = self.chooser.as_mut() {
+            if t1 - self.idle_at >= 1.0 {
+                self.idle_at = t1;
+                if let Some(idle) = self.idle.sample() {
+                    c.idle_hint(idle, t1);
+                }
+            }
+            self.raw_cost += (dtc - self.raw_cost) / 50.0;
+            let mut ev = None;
+            if in_transition && self.raw_cost > FORCE_ONE_THREAD * dt {
+                ev = c.force_one(t1);
+            } else if !in_transition {
+                let norm = dtc / (work(n_stepped, pf + pb) * step.substeps.max(1) as f64);
+                ev = c.observe(norm, t1);
+                if ev.is_none() && self.planner.filtered().is_some_and(|f| f > dt) {
+                    ev = c.far_behind(t1);
+                }
+            }
+            match ev {
+                Some(ThreadEvent::Use(n)) => {
+                    self.solver.use_threads(n);
+                    choosing = c.probing();
+                }
+                Some(ThreadEvent::Switched(n)) => {
+                    self.solver.use_threads(n);
+                    self.planner.new_regime(t1);
+                    choosing = true;
+                }
+                None => {}
+            }
+        }
         if self.transition.is_none() {
-            self.controller
-                .observe(dtc, self.solver.params().dt, t1, &self.params);
+            self.controller.observe(dtc, dt, t1, &self.params);
         }
         if self.transition.is_none() {
             if let Some(n) = self.queued.take() {
@@ -266,19 +450,36 @@ impl Simulation {
                 }
             } else if self.params.enabled {
                 let n = self.solver.fluid().len();
-                if let Some(nn) =
-                    self.controller
-                        .decide(n, self.solver.params().dt, t1, &self.params, self.n_max)
-                {
+                let next = match self.params.controller {
+                    ControllerKind::Paper => {
+                        self.controller
+                            .decide(n, dt, t1, &self.params, self.n_max)
+                    }
+                    ControllerKind::Model if choosing => None,
+                    ControllerKind::Model => self.planner.decide(n, dt, false, t1, &plan),
+                };
+                if let Some(w) = self.planner.warning.take() {
+                    self.warnings.push(w);
+                }
+                if let Some(nn) = next {
                     self.start_transition(nn);
                 }
             }
         }
+        let n = self.solver.fluid().len();
+        let filtered = match self.params.controller {
+            ControllerKind::Paper => self.controller.filtered(),
+            ControllerKind::Model => self.planner.filtered(),
+        };
         Ok(SimReport {
             target_particles: self.target_count(),
             transition_progress: self.transition_progress(),
-            compute_time_s: self.controller.filtered().unwrap_or(dtc),
+            compute_time_s: filtered.unwrap_or(dtc),
             step_compute_s: dtc,
+            predicted_cost_s: self.planner.predict(n, n as f64, t1).unwrap_or(0.0),
+            planned_substeps: self.planner.planned_substeps(n, t1),
+            dead_band: self.planner.dead_band(),
+            threads: self.solver.threads(),
             step,
         })
     }
@@ -332,6 +533,10 @@ impl Simulation {
         self.solver.compute_density_only();
         let now = (self.clock)();
         self.controller.reset(now);
+        self.planner.restart(now);
+        if let Some(c) = self.chooser.as_mut() {
+            c.restart();
+        }
     }
 
     /// Starts a transition from the current count to `n_to`.

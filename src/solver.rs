@@ -569,6 +569,8 @@ pub struct Solver {
     quarantined_total: u64,
     pub(crate) transition: TransitionTerms,
     pool: std::sync::Arc<rayon::ThreadPool>,
+    /// Pools of other sizes kept by `use_threads`.
+    spare_pools: Vec<std::sync::Arc<rayon::ThreadPool>>,
     next_id: u32,
 }
 
@@ -789,6 +791,7 @@ impl Solver {
             quarantined_total: 0,
             transition: TransitionTerms::default(),
             pool: build_pool(p.threads),
+            spare_pools: Vec::new(),
             next_id,
         };
         s.refresh_boundary_volumes();
@@ -855,14 +858,44 @@ impl Solver {
     pub fn pool(&self) -> std::sync::Arc<rayon::ThreadPool> {
         self.pool.clone()
     }
-    /// Neighbour-list builds since the start (the lists are reused between
-    /// steps while no particle can have entered another's support).
+
+    /// Runs the next steps on a pool of `n` threads (≥ 1) without changing
+    /// the `threads` parameter: the adaptation's thread choice. Pools are
+    /// kept, so switching back and forth builds each once. The results are
+    /// bitwise the same for any thread count.
+    pub fn use_threads(&mut self, n: usize) {
+        let n = n.max(1);
+        if self.pool.current_num_threads() == n {
+            return;
+        }
+        let pos = self
+            .spare_pools
+            .iter()
+            .position(|p| p.current_num_threads() == n);
+        let next = match pos {
+            Some(i) => self.spare_pools.swap_remove(i),
+            None => build_pool(n),
+        };
+        let prev = std::mem::replace(&mut self.pool, next);
+        self.spare_pools.push(prev);
+    }
+    /// Entries of the current neighbour lists: (fluid–fluid, fluid–boundary)
+    /// pairs as listed (within h·(1 + skin), each fluid–fluid pair once per
+    /// particle). What a step's pair loops walk through.
+    pub fn neighbour_pairs(&self) -> (usize, usize) {
+        self.nbrs
+            .iter()
+            .fold((0, 0), |(f, b), c| (f + c.f.entries(), b + c.b.entries()))
+    }
+
     /// Largest |a| of the last force pass (finite accelerations only; a
     /// particle with a non-finite one is quarantined) [m/s²].
     pub fn max_acceleration(&self) -> f64 {
         self.amax
     }
 
+    /// Neighbour-list builds since the start (the lists are reused between
+    /// steps while no particle can have entered another's support).
     pub fn neighbour_rebuilds(&self) -> u64 {
         self.nl.rebuilds
     }
@@ -924,6 +957,7 @@ impl Solver {
         }
         if p.threads != self.params.threads {
             self.pool = build_pool(p.threads);
+            self.spare_pools.clear();
         }
         if p.stiffness != self.params.stiffness {
             // Keep the current β/β_base ratio (the adaptation scales β with h²).

@@ -117,6 +117,35 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Runs the node's simulation loop against the wall clock (no DDS), the
+    /// scene's tool stirring, optionally beside a CPU-burning thread; reports
+    /// settling, deadline misses and real-time factor.
+    Realtime {
+        /// Built-in scene name or path to a scene YAML file.
+        #[arg(long, default_value = "default")]
+        scene: String,
+        /// Wall time to run [s].
+        #[arg(long, default_value_t = 60.0)]
+        duration: f64,
+        /// Solver threads (default: the node's default, all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// A busy thread runs from START to END [s of wall time], e.g. 30:60.
+        #[arg(long)]
+        hog: Option<String>,
+        /// Leave the tool still (default: it stirs on the soak's path).
+        #[arg(long)]
+        no_stir: bool,
+        /// A node parameter, NAME=VALUE (value read as YAML); repeatable.
+        #[arg(long = "set", value_name = "NAME=VALUE")]
+        set: Vec<String>,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write realtime.csv, realtime.json and realtime.svg here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 fn csv_list<T: std::str::FromStr>(s: &str, what: &str) -> anyhow::Result<Vec<T>> {
@@ -312,6 +341,61 @@ fn main() -> anyhow::Result<()> {
             let pts = adaptive_sph::tradeoff::run(&out, threads, repeats)?;
             print!("{}", adaptive_sph::tradeoff::table(&pts));
             println!("wrote {}", out.display());
+        }
+        Cmd::Realtime {
+            scene,
+            duration,
+            threads,
+            hog,
+            no_stir,
+            set,
+            json,
+            out,
+        } => {
+            anyhow::ensure!(
+                duration.is_finite() && duration > 0.0,
+                "--duration must be > 0"
+            );
+            let hog = match hog {
+                None => None,
+                Some(h) => {
+                    let v: Vec<f64> = h
+                        .split(':')
+                        .map(|x| x.trim().parse::<f64>())
+                        .collect::<Result<_, _>>()
+                        .map_err(|_| anyhow::anyhow!("--hog must be START:END in seconds, got `{h}`"))?;
+                    anyhow::ensure!(
+                        v.len() == 2 && v[0].is_finite() && v[1].is_finite() && v[0] >= 0.0 && v[1] > v[0],
+                        "--hog must be START:END with 0 <= START < END, got `{h}`"
+                    );
+                    Some((v[0], v[1]))
+                }
+            };
+            let overrides = set
+                .iter()
+                .map(|kv| {
+                    kv.split_once('=')
+                        .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
+                        .ok_or_else(|| anyhow::anyhow!("--set wants NAME=VALUE, got `{kv}`"))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let opt = adaptive_sph::realtime::RealtimeOptions {
+                scene,
+                duration,
+                threads,
+                hog,
+                stir: !no_stir,
+                overrides,
+            };
+            let (rep, samples) = adaptive_sph::realtime::run(&opt)?;
+            if let Some(dir) = &out {
+                adaptive_sph::realtime::write_outputs(dir, &rep, &samples)?;
+            }
+            if json {
+                println!("{}", serde_json::to_string(&rep)?);
+            } else {
+                print!("{}", rep.text());
+            }
         }
         Cmd::Capacity {
             scene,

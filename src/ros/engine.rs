@@ -24,6 +24,14 @@ pub struct EngineReport {
     pub step_compute_s: f64,
     /// Count waiting for the running transition to end.
     pub queued_particles: Option<usize>,
+    /// The model controller's predicted steady cost per step [s].
+    pub predicted_cost_s: f64,
+    /// Sub-steps the model controller plans for [-].
+    pub planned_substeps: f64,
+    /// The model controller's dead band [-].
+    pub dead_band: f64,
+    /// Threads the solver runs on now.
+    pub threads: usize,
 }
 
 /// The adaptive simulation and what the node asked of it.
@@ -39,11 +47,21 @@ pub struct Engine {
 
 impl Engine {
     pub fn new(scene: &Scene) -> Result<Engine, ParamError> {
-        Ok(Engine {
-            sim: Simulation::new(scene)?,
+        Ok(Engine::wrap(Simulation::new(scene)?))
+    }
+
+    /// The engine of a simulation built elsewhere (calibrated, say).
+    pub fn wrap(sim: Simulation) -> Engine {
+        Engine {
+            sim,
             applied: None,
             pending_stiffness: None,
-        })
+        }
+    }
+
+    /// Warnings from the simulation since the last call.
+    pub fn take_warnings(&mut self) -> Vec<String> {
+        self.sim.take_warnings()
     }
 
     pub fn sim(&self) -> &Simulation {
@@ -72,6 +90,10 @@ impl Engine {
             compute_time_s: 0.0,
             step_compute_s: 0.0,
             queued_particles: self.sim.queued(),
+            predicted_cost_s: 0.0,
+            planned_substeps: 0.0,
+            dead_band: self.sim.planner().dead_band(),
+            threads: self.sim.solver().threads(),
         }
     }
 
@@ -93,6 +115,10 @@ impl Engine {
             compute_time_s: r.compute_time_s,
             step_compute_s: r.step_compute_s,
             queued_particles: self.sim.queued(),
+            predicted_cost_s: r.predicted_cost_s,
+            planned_substeps: r.planned_substeps,
+            dead_band: r.dead_band,
+            threads: r.threads,
         })
     }
 

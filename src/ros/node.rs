@@ -340,6 +340,9 @@ pub fn run_with_security(
     }
     let engine = sim_thread::build_engine(&scene, &params0)
         .map_err(|e| anyhow!("cannot start the scene: {e}"))?;
+    if let Some(c) = engine.sim().calibration() {
+        log::info!("{}", c.summary());
+    }
 
     // ---- participant and context ----
     let mut builder = DomainParticipantBuilder::new(cfg.domain_id);
@@ -554,6 +557,7 @@ pub fn run_with_security(
     let mut pose_counts = PoseCounters::default();
     let mut diag_prev = (0u64, 0u64, 0u64); // dropped, misses, quarantined at last diagnostics
     let mut last_error_logged: Option<String> = None;
+    let mut warnings_logged = 0usize;
     while !stop.load(Ordering::SeqCst) {
         let p = current.lock().unwrap().clone();
         for line in log_rx.try_iter() {
@@ -634,6 +638,10 @@ pub fn run_with_security(
             }
         }
         let st: Status = shared.status.lock().unwrap().clone();
+        for w in st.warnings.iter().skip(warnings_logged) {
+            say!(node, Warn, "{w}");
+        }
+        warnings_logged = st.warnings.len();
         if st.last_error != last_error_logged {
             if let Some(e) = &st.last_error {
                 say!(node, Error, "{e}");

@@ -2,7 +2,7 @@
 //! validation by type and range with a reason, read-only refusals, and the
 //! mapping onto the solver and adaptation parameters. Pure: no DDS.
 
-use crate::adapt::{AdaptParams, Ramp, Selection};
+use crate::adapt::{AdaptParams, ControllerKind, Ramp, Selection};
 use crate::compensation::CompensationMode;
 use crate::params::SolverParams;
 use crate::Scene;
@@ -143,6 +143,25 @@ pub const PARAMS: &[ParamInfo] = &[
         "double",
         "-",
         "largest relative change of the count per transition",
+    ),
+    p(
+        "controller",
+        "string",
+        "-",
+        "which controller picks the count: model (cost model, default) or paper (eq 6)",
+    ),
+    p(
+        "dwell",
+        "double",
+        "s",
+        "wall time after a transition before the model controller decides again",
+    ),
+    ro(
+        "calibrate",
+        "bool",
+        "-",
+        "with adaptive: time the scene at start-up and build the fluid at the count the budget holds",
+        "the calibration runs once at start-up; restart the node with -p calibrate:=...",
     ),
     p("dt", "double", "s", "time step"),
     p(
@@ -397,6 +416,12 @@ impl NodeParams {
             ("filter_time", V::Double(self.adapt.filter_time)),
             ("hysteresis", V::Double(self.adapt.hysteresis)),
             ("max_change", V::Double(self.adapt.max_change)),
+            (
+                "controller",
+                V::String(self.adapt.controller.name().into()),
+            ),
+            ("dwell", V::Double(self.adapt.dwell)),
+            ("calibrate", V::Boolean(self.adapt.calibrate)),
             ("dt", V::Double(s.dt)),
             ("stiffness", V::Double(s.stiffness)),
             ("exponent", V::Double(s.exponent)),
@@ -479,6 +504,13 @@ impl NodeParams {
             "filter_time" => n.adapt.filter_time = f(v)?,
             "hysteresis" => n.adapt.hysteresis = f(v)?,
             "max_change" => n.adapt.max_change = f(v)?,
+            "controller" => {
+                let s = want_string(name, v)?;
+                let all: Vec<&str> = ControllerKind::ALL.iter().map(|c| c.name()).collect();
+                n.adapt.controller = one_of(name, &s, ControllerKind::parse(&s), &all)?;
+            }
+            "dwell" => n.adapt.dwell = f(v)?,
+            "calibrate" => n.adapt.calibrate = want_bool(name, v)?,
             "dt" => n.solver.dt = f(v)?,
             "stiffness" => n.solver.stiffness = f(v)?,
             "exponent" => n.solver.exponent = f(v)?,
@@ -573,6 +605,7 @@ impl NodeParams {
             "s",
         )?;
         in_range("filter_time", self.adapt.filter_time, 0.0, 3600.0, "s")?;
+        in_range("dwell", self.adapt.dwell, 0.0, 3600.0, "s")?;
         if self.frame_id.is_empty() {
             return Err("frame_id must not be empty".into());
         }

@@ -16,7 +16,9 @@ use nalgebra::{Isometry3, Vector3};
 
 use super::engine::{Engine, EngineReport};
 use super::params::NodeParams;
+use crate::adapt::calibrate::Calibration;
 use crate::adapt::AdaptParams;
+use crate::sim::{wall_clock, Simulation};
 use crate::solver::Wrench;
 use crate::Scene;
 
@@ -52,6 +54,9 @@ pub struct Status {
     /// Simulated time / wall time over the last full second.
     pub real_time_factor: f64,
     pub deadline_misses: u64,
+    /// Steps run after the end of the tick in which they fell due, plus
+    /// the steps dropped by `max_lag` (misses counted per step).
+    pub late_steps: u64,
     /// Simulated time dropped because the debt exceeded max_lag [s].
     pub dropped_time: f64,
     pub quarantined_total: u64,
@@ -61,6 +66,13 @@ pub struct Status {
     pub last_error: Option<String>,
     /// The adaptation parameters in effect in the simulation.
     pub adapt: AdaptParams,
+    /// Warnings from the simulation not yet logged (the ROS thread takes them).
+    pub warnings: Vec<String>,
+    /// The start-up calibration's one-line summary, if it ran.
+    pub calibration: Option<String>,
+    /// The model controller's decisions so far and the last one.
+    pub decisions: usize,
+    pub last_decision: Option<crate::adapt::planner::Decision>,
 }
 
 /// Particle data for one cloud.
@@ -121,11 +133,30 @@ fn scene_with(scene: &Scene, p: &NodeParams) -> Scene {
 }
 
 /// Builds the engine for `scene` with parameters `p` (with `adaptive` false
-/// and a `target_particles`, the transition to it starts at once).
-pub fn build_engine(scene: &Scene, p: &NodeParams) -> Result<Engine, String> {
-    let mut e = Engine::new(&scene_with(scene, p)).map_err(|e| e.to_string())?;
+/// and a `target_particles`, the transition to it starts at once). With
+/// `adaptive` and `calibrate` the fluid starts at the count a start-up
+/// calibration chose (`calibration` reuses an earlier one, as a reset does).
+pub fn build_engine_with(
+    scene: &Scene,
+    p: &NodeParams,
+    calibration: Option<Calibration>,
+) -> Result<Engine, String> {
+    let sc = scene_with(scene, p);
+    let sim = match calibration {
+        Some(c) if p.adapt.enabled && p.adapt.calibrate => {
+            Simulation::from_calibration(&sc, c, wall_clock())
+        }
+        _ => Simulation::calibrated(&sc, wall_clock()),
+    }
+    .map_err(|e| e.to_string())?;
+    let mut e = Engine::wrap(sim);
     e.apply(p).map_err(|e| e.to_string())?;
     Ok(e)
+}
+
+/// [`build_engine_with`], calibrating afresh.
+pub fn build_engine(scene: &Scene, p: &NodeParams) -> Result<Engine, String> {
+    build_engine_with(scene, p, None)
 }
 
 fn tool_states(e: &Engine) -> Vec<ToolState> {
@@ -162,6 +193,7 @@ fn sim_loop(
 ) {
     let now = Instant::now();
     let st = Status {
+        calibration: engine.sim().calibration().map(|c| c.summary()),
         real_time_factor: 1.0,
         tools: tool_states(&engine),
         report: engine.report(),
@@ -175,6 +207,7 @@ fn sim_loop(
         shared,
         commands,
         debt: Debt::default(),
+        late_pending: 0,
         last: now,
         next_tick: now,
         win_wall: 0.0,
@@ -210,6 +243,8 @@ struct Loop {
     shared: Arc<Shared>,
     commands: Receiver<Command>,
     debt: Debt,
+    /// Steps owed at the end of the last tick (each is late when it runs).
+    late_pending: u64,
     last: Instant,
     next_tick: Instant,
     win_wall: f64,
@@ -243,10 +278,15 @@ impl Loop {
                         }
                     }
                 }
-                Command::Reset => match build_engine(&self.scene, &self.params) {
+                Command::Reset => match build_engine_with(
+                    &self.scene,
+                    &self.params,
+                    engine.sim().calibration().cloned(),
+                ) {
                     Ok(e) => {
                         *engine = e;
                         self.debt = Debt::default();
+                        self.late_pending = 0;
                         st.resets += 1;
                         st.sim_time = 0.0;
                         st.step_error = None;
@@ -270,7 +310,14 @@ impl Loop {
         let elapsed = (now - self.last).as_secs_f64();
         self.last = now;
         let dt = engine.solver().params().dt;
-        debt.add(elapsed, self.params.max_lag, dt);
+        let dropped = debt.add(elapsed, self.params.max_lag, dt);
+        if dropped > 0.0 {
+            // Dropped steps never run: each is a miss. The ones owed since
+            // an earlier tick are among them first.
+            let n = (dropped / dt).round() as u64;
+            st.late_steps += n;
+            self.late_pending = self.late_pending.saturating_sub(n);
+        }
         let period = Duration::from_secs_f64(1.0 / self.params.tick_rate);
         let tick_end = now + period;
         let sim_before = st.sim_time;
@@ -278,6 +325,10 @@ impl Loop {
             match engine.step() {
                 Ok(r) => {
                     debt.pay(dt);
+                    if self.late_pending > 0 {
+                        self.late_pending -= 1;
+                        st.late_steps += 1;
+                    }
                     st.sim_time += dt;
                     st.steps += 1;
                     st.quarantined_total += r.step.quarantined as u64;
@@ -301,6 +352,11 @@ impl Loop {
         if debt.due(dt) {
             st.deadline_misses += 1;
         }
+        self.late_pending = (debt.debt / dt + 1e-9).floor().max(0.0) as u64;
+        st.warnings.extend(engine.take_warnings());
+        let d = engine.sim().planner().decisions();
+        st.decisions = engine.sim().planner().decision_count();
+        st.last_decision = d.last().cloned();
         st.dropped_time = debt.dropped;
         self.win_wall += elapsed;
         self.win_sim += st.sim_time - sim_before;

@@ -39,6 +39,13 @@ pub(super) enum Row<'a> {
     Narrow { e: &'a [u16], base: u32, len: usize },
 }
 
+impl PairList {
+    /// Entries (pairs) the list holds.
+    pub(super) fn entries(&self) -> usize {
+        self.off.last().copied().unwrap_or(0) as usize
+    }
+}
+
 impl Row<'_> {
     pub(super) fn len(&self) -> usize {
         match *self {

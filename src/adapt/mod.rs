@@ -6,6 +6,40 @@ use crate::compensation::CompensationMode;
 use crate::params::ParamError;
 use serde::{Deserialize, Serialize};
 
+pub mod calibrate;
+pub mod planner;
+pub mod threads;
+
+/// Which controller turns the measured compute time into a target count.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, Hash)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// The paper's eq (6), n_new = n·budget·dt/dt_c, on a filtered compute
+    /// time with a fixed dead band (`hysteresis`): for the reproduction.
+    Paper,
+    /// A cost model fitted online (count, sub-steps, a fixed part,
+    /// transitions) that plans the count for the motion seen, with a dwell
+    /// and a dead band from the measured noise ([`planner`]).
+    #[default]
+    Model,
+}
+
+impl ControllerKind {
+    pub const ALL: [ControllerKind; 2] = [ControllerKind::Paper, ControllerKind::Model];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControllerKind::Paper => "paper",
+            ControllerKind::Model => "model",
+        }
+    }
+
+    /// The controller of this name (`paper`, `model`).
+    pub fn parse(s: &str) -> Option<ControllerKind> {
+        ControllerKind::ALL.into_iter().find(|c| c.name() == s)
+    }
+}
+
 /// Shape of the ramp s ↦ r(s) that moves masses, h and β from their old
 /// (r = 0) to their new (r = 1) values over s = t/T_b ∈ [0, 1].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, Hash)]
@@ -59,12 +93,26 @@ pub struct AdaptParams {
     /// time]: the filter averages over the steps of about this much
     /// simulated time, each step weighing the same. Default 0.5.
     pub filter_time: f64,
-    /// Dead band: no change while |n_n/n − 1| is below this [-]. Default 0.1.
+    /// Dead band of the `paper` controller: no change while |n_n/n − 1| is
+    /// below this [-]. Default 0.1. (The `model` controller sizes its band
+    /// from the measured noise of the cost, at least 3 %.)
     pub hysteresis: f64,
-    /// Largest relative change of the count per transition [-]. Default 0.25.
+    /// Largest relative change of the count per transition [-]; the model
+    /// controller cuts further when real time is lost. Default 0.5.
     pub max_change: f64,
     /// Artificial-viscosity α added while a transition runs [-]. Default 0.
     pub transition_viscosity: f64,
+    /// Which controller decides: `model` (the cost model) or `paper` (eq 6).
+    /// Default `model`.
+    pub controller: ControllerKind,
+    /// Wall time after a transition ends before the model controller
+    /// decides again [s] (a cut when real time is lost does not wait).
+    /// Default 2.
+    pub dwell: f64,
+    /// Calibrate at start-up: time the scene on this machine and build the
+    /// fluid at the count the budget holds (used by the node and `sph
+    /// realtime` when `enabled`). Default true.
+    pub calibrate: bool,
 }
 
 impl Default for AdaptParams {
@@ -81,8 +129,11 @@ impl Default for AdaptParams {
             decision_period: 1.0,
             filter_time: 0.5,
             hysteresis: 0.1,
-            max_change: 0.25,
+            max_change: 0.5,
             transition_viscosity: 0.0,
+            controller: ControllerKind::Model,
+            dwell: 2.0,
+            calibrate: true,
         }
     }
 }
@@ -121,6 +172,7 @@ impl AdaptParams {
             ("decision_period", self.decision_period),
             ("filter_time", self.filter_time),
             ("transition_viscosity", self.transition_viscosity),
+            ("dwell", self.dwell),
         ] {
             if !v.is_finite() || v < 0.0 {
                 return Err(e(name, format!("must be a finite number >= 0, got {v}")));
@@ -142,6 +194,19 @@ impl AdaptParams {
             ));
         }
         Ok(())
+    }
+
+    /// The model controller's tunables for a scene that starts with `n0`.
+    pub fn plan_params(&self, n0: usize) -> planner::PlanParams {
+        planner::PlanParams {
+            budget: self.budget,
+            decision_period: self.decision_period,
+            filter_time: self.filter_time,
+            max_change: self.max_change,
+            dwell: self.dwell,
+            min_particles: self.min_particles,
+            max_particles: self.max_particles_for(n0),
+        }
     }
 
     /// n_max for a scene that starts with `n0` particles.

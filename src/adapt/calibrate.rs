@@ -1,0 +1,293 @@
+//! Start-up calibration: before the fluid is released, time steps of the
+//! scene at a few counts (at rest), preview the scene's own motion at a
+//! small count for the sub-steps it will need, and choose the count whose
+//! steps hold the budget in that motion. The node then builds the fluid at
+//! that count directly, so no transition runs while the fluid settles.
+
+use super::planner::{work, Coefficients};
+use crate::params::ParamError;
+use crate::scene::Scene;
+use crate::solver::Solver;
+use std::time::Instant;
+
+/// Steps before the timed ones at each count (caches, lists, the pool).
+const WARM_STEPS: usize = 5;
+/// Timed steps per count; their median is the count's cost.
+const TIMED_STEPS: usize = 40;
+/// Simulated time of the motion preview [s]: the default scene's collapse
+/// reaches the far wall (the fastest, most sub-stepped flow) by about 0.4 s.
+const PREVIEW_TIME: f64 = 0.5;
+/// The preview's sub-steps are averaged over windows of this many steps,
+/// and the largest window mean is the motion's need: a second at dt = 1 ms,
+/// as the model controller's windows (the whole preview at the default dt).
+const PREVIEW_WINDOW: usize = 1000;
+/// Timed steps run in bursts of this many with `BURST_PAUSE` between, as
+/// the node's loop runs them (ten 1-ms steps per 100 Hz tick, then a
+/// sleep): steps timed back to back measured 5–15 % cheaper than the same
+/// steps in the loop, where the workers sleep between ticks.
+const BURST: usize = 8;
+const BURST_PAUSE: std::time::Duration = std::time::Duration::from_millis(2);
+
+/// What the calibration measured and chose.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Calibration {
+    /// The count chosen.
+    pub count: usize,
+    /// The count the model says holds the budget (before the bounds and the
+    /// lattice) [-].
+    pub ideal: f64,
+    /// Spacing and stiffness of the scene at that count [m], [Pa].
+    pub spacing: f64,
+    pub stiffness: f64,
+    /// (count, median cost per step [s]) at rest.
+    pub timed: Vec<(usize, f64)>,
+    /// Listed pairs per particle at rest, at each timed count.
+    pub rest_pairs: Vec<f64>,
+    /// Sub-steps the scene's motion needs (the preview's largest window mean).
+    pub motion_substeps: f64,
+    /// Listed pairs per particle in that motion (the preview's largest
+    /// window mean).
+    pub motion_pairs: f64,
+    /// Count the motion preview ran at.
+    pub preview_count: usize,
+    /// Fitted coefficients (all the fixed cost per sub-step).
+    pub coefficients: Coefficients,
+    /// Predicted cost per step at `count` in that motion [s].
+    pub predicted_cost: f64,
+    /// budget · dt [s].
+    pub budget_cost: f64,
+    /// Wall time the calibration took [s].
+    pub wall_time: f64,
+}
+
+impl Calibration {
+    /// The one-line log message.
+    pub fn summary(&self) -> String {
+        let timed: Vec<String> = self
+            .timed
+            .iter()
+            .map(|(n, c)| format!("{n}: {:.3} ms", c * 1e3))
+            .collect();
+        format!(
+            "calibration: {} particles (model: {:.0}); at rest {}; motion (previewed at {}) needs {:.2} sub-steps and {:.1} pairs per particle; predicted {:.3} ms per step against a budget of {:.3} ms; took {:.2} s",
+            self.count,
+            self.ideal,
+            timed.join(", "),
+            self.preview_count,
+            self.motion_substeps,
+            self.motion_pairs,
+            self.predicted_cost * 1e3,
+            self.budget_cost * 1e3,
+            self.wall_time
+        )
+    }
+}
+
+/// The scene with its fluid at (at most, as near as the lattice allows)
+/// `n` particles: the spacing scaled by (n0/n)^(1/3) and β by the square of
+/// that (β ∝ h², as a transition would leave it, method.md eq 12).
+pub fn scene_at_count(scene: &Scene, n: usize) -> Scene {
+    let n0 = scene.particle_count();
+    if n == 0 || n >= n0 {
+        return scene.clone();
+    }
+    let dx0 = scene.fluid.spacing;
+    let at = |dx: f64| {
+        let mut s = scene.clone();
+        s.fluid.spacing = dx;
+        let ratio = dx / dx0;
+        s.solver.stiffness = scene.solver.stiffness * ratio * ratio;
+        s
+    };
+    // The lattice count falls in steps as the spacing grows: from the
+    // estimate, grow the spacing until the count is at most n, then take
+    // the smallest such spacing in fine steps.
+    let mut dx = dx0 * (n0 as f64 / n as f64).cbrt();
+    for _ in 0..200 {
+        if at(dx).particle_count() <= n {
+            break;
+        }
+        dx *= 1.002;
+    }
+    for _ in 0..200 {
+        let smaller = dx / 1.002;
+        if smaller <= dx0 || at(smaller).particle_count() > n {
+            break;
+        }
+        dx = smaller;
+    }
+    at(dx)
+}
+
+/// The scene's own motion at `n` particles over `PREVIEW_TIME`: the largest
+/// window means of the sub-steps and of the listed pairs per particle
+/// (at least `q_floor`), and the count it ran at.
+fn preview(scene: &Scene, n: usize, q_floor: f64) -> Result<(f64, f64, usize), ParamError> {
+    let sc = scene_at_count(scene, n);
+    let mut s = Solver::new(&sc)?;
+    let steps = (PREVIEW_TIME / sc.solver.dt).round().max(1.0) as usize;
+    let mut subs = Vec::with_capacity(steps);
+    let mut qs = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        let r = s.step().map_err(|e| {
+            ParamError::new("calibration", format!("the motion preview failed: {e}"))
+        })?;
+        subs.push(r.substeps.max(1) as f64);
+        let (pf, pb) = s.neighbour_pairs();
+        qs.push((pf + pb) as f64 / s.fluid().len().max(1) as f64);
+    }
+    let win = PREVIEW_WINDOW.min(subs.len()).max(1);
+    let largest_mean = |v: &[f64], floor: f64| {
+        v.windows(win)
+            .step_by((win / 5).max(1))
+            .map(|w| w.iter().sum::<f64>() / w.len() as f64)
+            .fold(floor, f64::max)
+    };
+    Ok((largest_mean(&subs, 1.0), largest_mean(&qs, q_floor), s.fluid().len()))
+}
+
+/// Median compute time per step [s] of `steps` steps after a warm-up.
+fn timed_steps(solver: &mut Solver, steps: usize) -> Result<f64, ParamError> {
+    let step = |s: &mut Solver| {
+        s.step()
+            .map_err(|e| ParamError::new("calibration", format!("a calibration step failed: {e}")))
+    };
+    for _ in 0..WARM_STEPS {
+        step(solver)?;
+    }
+    let mut t = Vec::with_capacity(steps);
+    for k in 0..steps {
+        if k % BURST == 0 && k > 0 {
+            std::thread::sleep(BURST_PAUSE);
+        }
+        let t0 = Instant::now();
+        step(solver)?;
+        t.push(t0.elapsed().as_secs_f64());
+    }
+    t.sort_by(f64::total_cmp);
+    Ok(t[t.len() / 2])
+}
+
+/// Calibrates `scene` (its adaptation parameters give the budget and the
+/// bounds) on this machine and returns what it chose.
+pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
+    let t0 = Instant::now();
+    let p = &scene.adaptation;
+    let n0 = scene.particle_count();
+    let nmax = p.max_particles_for(n0).min(n0);
+    let nmin = p.min_particles.min(nmax);
+    let dt = scene.solver.dt;
+    // Three counts from the largest allowed down to a quarter of it.
+    let mut counts: Vec<usize> = [1.0, 0.5, 0.25]
+        .iter()
+        .map(|f| ((nmax as f64 * f) as usize).max(nmin).max(1))
+        .collect();
+    counts.dedup();
+    let mut timed = Vec::new();
+    let mut rest_pairs = Vec::new();
+    let mut works = Vec::new();
+    for &n in &counts {
+        let sc = scene_at_count(scene, n);
+        let mut s = Solver::new(&sc)?;
+        let cost = timed_steps(&mut s, TIMED_STEPS)?;
+        let (pf, pb) = s.neighbour_pairs();
+        let m = s.fluid().len();
+        timed.push((m, cost));
+        rest_pairs.push((pf + pb) as f64 / m.max(1) as f64);
+        works.push((work(m, pf + pb), cost));
+    }
+    // cost = k + b·w at rest (one sub-step): least squares over the counts.
+    let m = works.len() as f64;
+    let (sx, sy) = works.iter().fold((0.0, 0.0), |a, &(w, c)| (a.0 + w, a.1 + c));
+    let (mx, my) = (sx / m, sy / m);
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for &(w, c) in &works {
+        sxx += (w - mx).powi(2);
+        sxy += (w - mx) * (c - my);
+    }
+    let mut b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    if b <= 0.0 {
+        // Timings too noisy to show the slope: all the cost per unit.
+        b = my / mx.max(1.0);
+    }
+    let k = (my - b * mx).max(0.0);
+    // The fixed part is charged per sub-step: an upper bound when the
+    // motion sub-steps (part of it is per step).
+    let coefficients = Coefficients { a: 0.0, c: k, b };
+    let budget_cost = p.budget * dt;
+    let q_rest = rest_pairs.iter().sum::<f64>() / rest_pairs.len() as f64;
+    let count_for = |s_m: f64, q_m: f64| {
+        ((budget_cost - coefficients.a) / s_m - coefficients.c) / (b * (1.0 + q_m))
+    };
+    // The scene's own motion, previewed at the count rest timing suggests,
+    // then again at the count that preview gives while it is well below
+    // (the sub-steps depend on h: a preview at another count miscounts them).
+    let first = (count_for(1.0, q_rest).max(1.0) as usize).clamp(nmin, nmax);
+    // (count, sub-steps, pairs, count that preview says holds)
+    let run = |n: usize| -> Result<(usize, f64, f64, f64), ParamError> {
+        let (s_m, q_m, n_p) = preview(scene, n, q_rest)?;
+        Ok((n_p, s_m, q_m, count_for(s_m, q_m)))
+    };
+    let holds = |p: &(usize, f64, f64, f64)| p.3 >= 0.97 * p.0 as f64 || p.0 <= nmin;
+    let mut best = run(first)?;
+    if !holds(&best) {
+        // The motion needs more than rest: preview at what it says, then
+        // halfway back up if that held (3 previews at most).
+        let hi = best.0;
+        let lo = run(((best.3.max(1.0)) as usize).clamp(nmin, nmax))?;
+        best = lo;
+        if holds(&lo) {
+            let mid = run((lo.0 + hi) / 2)?;
+            if holds(&mid) && mid.0 > lo.0 {
+                best = mid;
+            }
+        }
+    }
+    let (preview_count, motion_substeps, motion_pairs, said) = best;
+    // A preview vouches for its own count at most: the sub-steps at a
+    // larger count are not known.
+    let ideal = said.min(preview_count as f64);
+    let want = (ideal.floor().max(0.0) as usize).clamp(nmin, nmax);
+    let sc = scene_at_count(scene, want);
+    let count = sc.particle_count();
+    Ok(Calibration {
+        count,
+        ideal,
+        spacing: sc.fluid.spacing,
+        stiffness: sc.solver.stiffness,
+        timed,
+        rest_pairs,
+        motion_substeps,
+        motion_pairs,
+        preview_count,
+        coefficients,
+        predicted_cost: coefficients.cost(count as f64 * (1.0 + motion_pairs), motion_substeps),
+        budget_cost,
+        wall_time: t0.elapsed().as_secs_f64(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The scaled scene holds at most the count asked for, within a few
+    /// percent of it (the lattice's steps), with β scaled as h².
+    #[test]
+    fn scene_at_count_scales_spacing_and_stiffness() {
+        let s = Scene::default_scene();
+        let n0 = s.particle_count();
+        for want in [n0 / 2, n0 / 3, 1500, 777] {
+            let t = scene_at_count(&s, want);
+            let got = t.particle_count();
+            assert!(got <= want, "{got} > {want}");
+            // a block of 20x20x10 lattice points: one less layer along an
+            // axis is 5-10 %; the search takes the smallest spacing with
+            // count <= want, so the gap is below one layer's share.
+            assert!(got as f64 >= 0.88 * want as f64, "{got} for {want}");
+            let r = t.fluid.spacing / s.fluid.spacing;
+            assert!((t.solver.stiffness / s.solver.stiffness - r * r).abs() < 1e-12);
+        }
+        assert_eq!(scene_at_count(&s, n0).particle_count(), n0);
+    }
+}

@@ -1,0 +1,347 @@
+//! The thread choice: with `threads` at 0 (auto), the simulation runs on
+//! all cores or on one, whichever measures faster now. Another process on
+//! a core makes a many-thread step wait for its preempted worker at every
+//! parallel section (a time slice, milliseconds), and then one thread is
+//! faster; on a quiet machine all cores are. Pure: fed each steady step's
+//! cost per unit of work, it asks for short probes of the other count and
+//! keeps the faster one. Tests drive it with synthetic costs.
+
+/// Steps a probe measures (after `PROBE_WARMUP`): a quarter second at
+/// dt = 1 ms, short enough that a probe of the slow choice costs a few
+/// late steps at most.
+pub const PROBE_STEPS: u64 = 250;
+/// Steps of a probe not measured (the new pool's first sections).
+pub const PROBE_WARMUP: u64 = 10;
+/// A probe ends early when its steps cost this many times the base: the
+/// choice is clearly worse and every step of it is late.
+pub const PROBE_ABORT: f64 = 2.0;
+/// The other count must be this much cheaper to be kept [-]: probes of
+/// equal choices then do not flip the count back and forth on noise.
+pub const SWITCH_MARGIN: f64 = 0.1;
+/// Wall time between probes on a steady run [s]; doubled after each probe
+/// that kept the count, up to `MAX_PROBE_PERIOD`.
+pub const PROBE_PERIOD: f64 = 30.0;
+pub const MAX_PROBE_PERIOD: f64 = 240.0;
+/// Steps that the base (the current choice's cost per unit of work)
+/// averages over.
+const BASE_STEPS: f64 = 250.0;
+/// On fewer threads than cores: this much idle CPU on the machine [cores
+/// beyond the ones in use, fraction of each] in two one-second samples in a
+/// row means the contention went away, and the next probe comes at once.
+pub const IDLE_FOR_PROBE: f64 = 0.6;
+/// Idle-triggered probes come at most this often [s].
+pub const IDLE_PROBE_MIN: f64 = 5.0;
+
+/// The machine's idle CPU between two samples [cores], from /proc/stat
+/// (Linux; None elsewhere or before the second sample).
+#[derive(Debug, Default)]
+pub struct IdleMeter {
+    last: Option<(u64, u64)>,
+}
+
+impl IdleMeter {
+    pub fn sample(&mut self) -> Option<f64> {
+        let text = std::fs::read_to_string("/proc/stat").ok()?;
+        let line = text.lines().next()?;
+        let v: Vec<u64> = line
+            .split_whitespace()
+            .skip(1)
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        if v.len() < 4 {
+            return None;
+        }
+        // user nice system idle iowait irq softirq steal (guest is in user)
+        let idle = v[3] + v.get(4).copied().unwrap_or(0);
+        let total: u64 = v.iter().take(8).sum();
+        let prev = self.last.replace((idle, total));
+        let (pi, pt) = prev?;
+        let dt = total.checked_sub(pt)?;
+        if dt == 0 {
+            return None;
+        }
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        Some(idle.saturating_sub(pi) as f64 / dt as f64 * cores)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Probe {
+    from: usize,
+    to: usize,
+    base: f64,
+    sum: f64,
+    steps: u64,
+}
+
+/// What a step did to the thread choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ThreadEvent {
+    /// Run the next steps on this many threads (a probe starts or ends).
+    Use(usize),
+    /// A probe ended and its count was kept: the cost level changed.
+    Switched(usize),
+}
+
+/// The chooser.
+#[derive(Debug, Clone)]
+pub struct ThreadChooser {
+    max: usize,
+    current: usize,
+    base: Option<f64>,
+    base_steps: f64,
+    probe: Option<Probe>,
+    next_probe: f64,
+    period: f64,
+    /// Probes run and switches made since the start.
+    pub probes: u64,
+    pub switches: u64,
+    idle_seen: u32,
+    last_idle_probe: f64,
+}
+
+impl ThreadChooser {
+    /// Chooses between 1 and `max` threads, starting on `max`; the first
+    /// probe comes `PROBE_PERIOD` after `now`.
+    pub fn new(max: usize, now: f64) -> ThreadChooser {
+        let max = max.max(1);
+        ThreadChooser {
+            max,
+            current: max,
+            base: None,
+            base_steps: 0.0,
+            probe: None,
+            next_probe: now + PROBE_PERIOD,
+            period: PROBE_PERIOD,
+            probes: 0,
+            switches: 0,
+            idle_seen: 0,
+            last_idle_probe: f64::NEG_INFINITY,
+        }
+    }
+
+    /// The machine's idle CPU over the last second [cores]: on fewer threads
+    /// than cores, two such samples with the unused cores mostly idle bring
+    /// the next probe forward (the contention is gone).
+    pub fn idle_hint(&mut self, idle_cores: f64, now: f64) {
+        if self.probe.is_some() || self.current >= self.max {
+            self.idle_seen = 0;
+            return;
+        }
+        let unused = (self.max - self.current) as f64;
+        if idle_cores >= IDLE_FOR_PROBE * unused {
+            self.idle_seen += 1;
+        } else {
+            self.idle_seen = 0;
+        }
+        if self.idle_seen >= 2 && now - self.last_idle_probe >= IDLE_PROBE_MIN {
+            self.last_idle_probe = now;
+            self.idle_seen = 0;
+            self.next_probe = self.next_probe.min(now);
+        }
+    }
+
+    /// The thread count in use.
+    pub fn current(&self) -> usize {
+        self.current
+    }
+
+    /// Whether a probe runs (its steps are not the current choice's).
+    pub fn probing(&self) -> bool {
+        self.probe.is_some()
+    }
+
+    fn other(&self) -> usize {
+        if self.current == self.max {
+            1
+        } else {
+            self.max
+        }
+    }
+
+    fn start_probe(&mut self, now: f64) -> Option<ThreadEvent> {
+        let base = self.base?;
+        if self.max == 1 {
+            return None;
+        }
+        let to = self.other();
+        self.probe = Some(Probe {
+            from: self.current,
+            to,
+            base,
+            sum: 0.0,
+            steps: 0,
+        });
+        self.probes += 1;
+        self.current = to;
+        self.next_probe = now + self.period;
+        Some(ThreadEvent::Use(to))
+    }
+
+    /// Real time is lost on more than one thread: probe one thread now
+    /// (contention makes a many-thread step wait for preempted workers).
+    pub fn far_behind(&mut self, now: f64) -> Option<ThreadEvent> {
+        if self.probe.is_some() || self.current == 1 {
+            return None;
+        }
+        self.start_probe(now)
+    }
+
+    /// Real time is lost badly while no probe can run (in a transition):
+    /// one thread from now on, until a probe says otherwise.
+    pub fn force_one(&mut self, now: f64) -> Option<ThreadEvent> {
+        if self.current == 1 {
+            return None;
+        }
+        self.probe = None;
+        self.current = 1;
+        self.base = None;
+        self.base_steps = 0.0;
+        self.switches += 1;
+        self.period = PROBE_PERIOD;
+        self.next_probe = now + self.period;
+        Some(ThreadEvent::Switched(1))
+    }
+
+    /// Forgets the base (the count changed: the cost per unit of work is
+    /// another).
+    pub fn restart(&mut self) {
+        if self.probe.is_none() {
+            self.base = None;
+            self.base_steps = 0.0;
+        }
+    }
+
+    /// Feeds a steady step's cost per unit of work (cost over work units ×
+    /// sub-steps) at clock time `now`.
+    pub fn observe(&mut self, norm: f64, now: f64) -> Option<ThreadEvent> {
+        if !norm.is_finite() || norm <= 0.0 {
+            return None;
+        }
+        if let Some(mut p) = self.probe {
+            p.steps += 1;
+            if p.steps > PROBE_WARMUP {
+                p.sum += norm;
+            }
+            let k = p.steps.saturating_sub(PROBE_WARMUP);
+            let mean = if k > 0 { p.sum / k as f64 } else { 0.0 };
+            let abort = k >= 20 && mean > PROBE_ABORT * p.base;
+            if k >= PROBE_STEPS || abort {
+                self.probe = None;
+                if !abort && mean < p.base * (1.0 - SWITCH_MARGIN) {
+                    self.current = p.to;
+                    self.base = Some(mean);
+                    self.base_steps = k as f64;
+                    self.switches += 1;
+                    self.period = PROBE_PERIOD;
+                    self.next_probe = now + self.period;
+                    return Some(ThreadEvent::Switched(p.to));
+                }
+                self.current = p.from;
+                self.period = (self.period * 2.0).min(MAX_PROBE_PERIOD);
+                self.next_probe = now + self.period;
+                return Some(ThreadEvent::Use(p.from));
+            }
+            self.probe = Some(p);
+            return None;
+        }
+        self.base_steps += 1.0;
+        let w = 1.0 / self.base_steps.min(BASE_STEPS);
+        self.base = Some(match self.base {
+            None => norm,
+            Some(b) => b + w * (norm - b),
+        });
+        if now >= self.next_probe && self.base_steps >= BASE_STEPS {
+            return self.start_probe(now);
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Feeds `steps` steps whose cost per unit depends on the thread count.
+    fn run(c: &mut ThreadChooser, t: &mut f64, steps: usize, cost: impl Fn(usize) -> f64) -> Vec<ThreadEvent> {
+        let mut ev = Vec::new();
+        for _ in 0..steps {
+            *t += 0.001;
+            if let Some(e) = c.observe(cost(c.current()), *t) {
+                ev.push(e);
+            }
+        }
+        ev
+    }
+
+    /// Quiet machine: two threads are 1.8x faster; every probe of one
+    /// thread goes back, the probes back off, two threads stay. Probes at
+    /// 30 s, then 60 s and 120 s after each failed one ended: 2 in 200 s.
+    #[test]
+    fn quiet_keeps_all_threads_and_backs_off() {
+        let mut c = ThreadChooser::new(2, 0.0);
+        let mut t = 0.0;
+        let ev = run(&mut c, &mut t, 200_000, |n| if n == 2 { 1.0 } else { 1.8 });
+        assert_eq!(c.current(), 2);
+        assert_eq!(c.switches, 0);
+        assert_eq!(c.probes, 2, "{ev:?}");
+    }
+
+    /// Contention: two threads become 3x slower than one; the far-behind
+    /// probe switches to one at once; when the load goes, a later probe
+    /// switches back.
+    #[test]
+    fn contention_moves_to_one_thread_and_back() {
+        let mut c = ThreadChooser::new(2, 0.0);
+        let mut t = 0.0;
+        run(&mut c, &mut t, 1000, |n| if n == 2 { 1.0 } else { 1.8 });
+        // load: two threads now cost 5.4, one 1.8
+        run(&mut c, &mut t, 300, |n| if n == 2 { 5.4 } else { 1.8 });
+        assert_eq!(c.far_behind(t), Some(ThreadEvent::Use(1)));
+        let ev = run(&mut c, &mut t, 400, |n| if n == 2 { 5.4 } else { 1.8 });
+        assert_eq!(ev, vec![ThreadEvent::Switched(1)]);
+        assert_eq!(c.current(), 1);
+        // the load goes: within a probe period, two threads are back
+        let ev = run(&mut c, &mut t, 31_000, |n| if n == 2 { 1.0 } else { 1.8 });
+        assert_eq!(ev.last(), Some(&ThreadEvent::Switched(2)), "{ev:?}");
+        assert_eq!(c.current(), 2);
+    }
+
+    /// On one thread with the other core idle for two seconds, the next
+    /// probe comes at once instead of after the backed-off period.
+    #[test]
+    fn idle_cores_bring_the_probe_forward() {
+        let mut c = ThreadChooser::new(2, 0.0);
+        let mut t = 0.0;
+        run(&mut c, &mut t, 1000, |n| if n == 2 { 5.0 } else { 1.8 });
+        c.far_behind(t);
+        run(&mut c, &mut t, 400, |n| if n == 2 { 5.0 } else { 1.8 });
+        assert_eq!(c.current(), 1);
+        c.idle_hint(0.1, t); // the hog still runs
+        c.idle_hint(0.9, t + 1.0);
+        run(&mut c, &mut t, 1000, |n| if n == 2 { 1.0 } else { 1.8 });
+        assert_eq!(c.current(), 1, "one idle sample is not enough");
+        c.idle_hint(0.9, t);
+        c.idle_hint(0.9, t + 1.0);
+        let ev = run(&mut c, &mut t, 400, |n| if n == 2 { 1.0 } else { 1.8 });
+        assert_eq!(ev.last(), Some(&ThreadEvent::Switched(2)), "{ev:?}");
+    }
+
+    /// A probe of a much worse choice ends early (after 20 measured steps),
+    /// not after PROBE_STEPS.
+    #[test]
+    fn a_bad_probe_aborts_early() {
+        let mut c = ThreadChooser::new(2, 0.0);
+        let mut t = 0.0;
+        run(&mut c, &mut t, 1000, |_| 1.0);
+        assert!(c.start_probe(t).is_some());
+        let mut n = 0;
+        while c.probing() {
+            t += 0.001;
+            c.observe(if c.current() == 1 { 3.0 } else { 1.0 }, t);
+            n += 1;
+        }
+        assert_eq!(n, PROBE_WARMUP + 20);
+        assert_eq!(c.current(), 2);
+    }
+}
