@@ -275,10 +275,7 @@ fn report(
     let after = first_settle.map(|a| changes.iter().filter(|c| c.0 > a).count());
     // 1-s windows after settling (outside the hog and 2·T_b + 1 s after it)
     let reaction = 2.0 * p.adapt.transition_time + 1.0;
-    let disturbed = |t: f64| {
-        o.hog
-            .is_some_and(|(a, b)| t >= a && t < b + reaction)
-    };
+    let disturbed = |t: f64| o.hog.is_some_and(|(a, b)| t >= a && t < b + reaction);
     let mut rtfs = Vec::new();
     if let Some(a) = first_settle {
         let mut w = a + 1.0;
@@ -297,11 +294,11 @@ fn report(
     let mut q = rtfs.clone();
     let rtf_p5 = quantile(&mut q, 0.05);
     let rtf_p50 = quantile(&mut q, 0.5);
-    let tr_time: f64 = 0.0 + s
-        .windows(2)
-        .filter(|w| w[0].transition)
-        .map(|w| w[1].t - w[0].t)
-        .sum();
+    let tr_time: f64 = 0.0
+        + s.windows(2)
+            .filter(|w| w[0].transition)
+            .map(|w| w[1].t - w[0].t)
+            .sum::<f64>();
     // hog figures
     let (mut regained, mut recovered, mut before, mut under) = (None, None, None, None);
     if let Some((a, b)) = o.hog {
@@ -355,7 +352,11 @@ fn report(
         ticks: st.ticks,
         rtf_p5,
         rtf_p50,
-        rtf_min: if rtf_min.is_finite() { rtf_min } else { f64::NAN },
+        rtf_min: if rtf_min.is_finite() {
+            rtf_min
+        } else {
+            f64::NAN
+        },
         rtf_ok_fraction: if windows > 0 {
             ok as f64 / windows as f64
         } else {
@@ -467,7 +468,10 @@ pub fn write_outputs(dir: &Path, rep: &RealtimeReport, s: &[Sample]) -> anyhow::
         );
     }
     std::fs::write(dir.join("realtime.csv"), csv)?;
-    std::fs::write(dir.join("realtime.json"), serde_json::to_string_pretty(rep)?)?;
+    std::fs::write(
+        dir.join("realtime.json"),
+        serde_json::to_string_pretty(rep)?,
+    )?;
     let path = dir.join("realtime.svg");
     let root = SVGBackend::new(&path, (1000, 720)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -484,12 +488,18 @@ pub fn write_outputs(dir: &Path, rep: &RealtimeReport, s: &[Sample]) -> anyhow::
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..t_end, 0.0..nmax)?;
     c.configure_mesh().x_desc("wall time [s]").draw()?;
-    c.draw_series(LineSeries::new(s.iter().map(|x| (x.t, x.count as f64)), &BLUE))?
-        .label("count")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE));
-    c.draw_series(LineSeries::new(s.iter().map(|x| (x.t, x.target as f64)), &RED))?
-        .label("target")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED));
+    c.draw_series(LineSeries::new(
+        s.iter().map(|x| (x.t, x.count as f64)),
+        &BLUE,
+    ))?
+    .label("count")
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE));
+    c.draw_series(LineSeries::new(
+        s.iter().map(|x| (x.t, x.target as f64)),
+        &RED,
+    ))?
+    .label("target")
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED));
     c.configure_series_labels().border_style(BLACK).draw()?;
     let rmax = s.iter().map(|x| x.rtf).fold(1.1, f64::max);
     let mut c = ChartBuilder::on(&parts[1])
@@ -500,7 +510,10 @@ pub fn write_outputs(dir: &Path, rep: &RealtimeReport, s: &[Sample]) -> anyhow::
         .build_cartesian_2d(0.0..t_end, 0.0..rmax)?;
     c.configure_mesh().x_desc("wall time [s]").draw()?;
     c.draw_series(LineSeries::new(s.iter().map(|x| (x.t, x.rtf)), &BLUE))?;
-    c.draw_series(LineSeries::new([(0.0, 0.98), (t_end, 0.98)], &BLACK.mix(0.4)))?;
+    c.draw_series(LineSeries::new(
+        [(0.0, 0.98), (t_end, 0.98)],
+        &BLACK.mix(0.4),
+    ))?;
     let cmax = s
         .iter()
         .map(|x| x.step_cost.max(x.predicted))
@@ -522,7 +535,9 @@ pub fn write_outputs(dir: &Path, rep: &RealtimeReport, s: &[Sample]) -> anyhow::
         &BLUE,
     ))?;
     c.draw_series(LineSeries::new(
-        s.iter().filter(|x| x.predicted > 0.0).map(|x| (x.t, x.predicted * 1e3)),
+        s.iter()
+            .filter(|x| x.predicted > 0.0)
+            .map(|x| (x.t, x.predicted * 1e3)),
         &RED,
     ))?;
     c.draw_series(LineSeries::new(

@@ -8,7 +8,9 @@
 //! controller makes no decision while a transition runs.
 
 use crate::adapt::calibrate::{calibrate, scene_at_count, Calibration};
-use crate::adapt::planner::{work, Coefficients, CostSample, Planner, ENVELOPE_WINDOWS};
+use crate::adapt::planner::{
+    transition_time, work, Coefficients, CostSample, Planner, ENVELOPE_WINDOWS,
+};
 use crate::adapt::threads::{IdleMeter, ThreadChooser, ThreadEvent};
 use crate::adapt::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
@@ -132,6 +134,8 @@ pub struct Simulation {
     /// Compute time per step, every step (transitions too), over about 50
     /// steps [s]: what says real time is lost badly in a transition.
     raw_cost: f64,
+    /// The clock at the end of the last step (or at a reset) [s].
+    last_time: f64,
     calibration: Option<Calibration>,
     warnings: Vec<String>,
 }
@@ -170,6 +174,7 @@ impl Simulation {
             idle: IdleMeter::default(),
             idle_at: f64::NEG_INFINITY,
             raw_cost: 0.0,
+            last_time: 0.0,
             calibration: None,
             warnings: Vec::new(),
         })
@@ -199,6 +204,7 @@ impl Simulation {
         let start = scene_at_count(scene, cal.count);
         let mut sim = Simulation::starting_at(scene, start, clock)?;
         let now = (sim.clock)();
+        sim.last_time = now;
         sim.planner = Planner::new(
             cal.coefficients,
             cal.motion_substeps,
@@ -325,6 +331,7 @@ impl Simulation {
         self.transition = None;
         self.queued = None;
         let now = (self.clock)();
+        self.last_time = now;
         self.controller.reset(now);
         self.planner.restart(now);
         Ok(())
@@ -354,6 +361,7 @@ impl Simulation {
         self.transition = None;
         self.queued = None;
         let now = (self.clock)();
+        self.last_time = now;
         self.controller.reset(now);
         self.planner.restart(now);
     }
@@ -387,6 +395,7 @@ impl Simulation {
         let t0 = (self.clock)();
         let step = self.solver.step()?;
         let t1 = (self.clock)();
+        self.last_time = t1;
         let dtc = (t1 - t0).max(0.0);
         let dt = self.solver.params().dt;
         let plan = self.params.plan_params(self.n_authored);
@@ -424,7 +433,9 @@ impl Simulation {
                 let norm = dtc / (work(n_stepped, pf + pb) * step.substeps.max(1) as f64);
                 ev = c.observe(norm, t1);
                 if ev.is_none() && self.planner.filtered().is_some_and(|f| f > dt) {
-                    ev = c.far_behind(t1);
+                    let recent =
+                        self.raw_cost / (work(n_stepped, pf + pb) * step.substeps.max(1) as f64);
+                    ev = c.far_behind(t1, recent);
                 }
             }
             match ev {
@@ -452,8 +463,7 @@ impl Simulation {
                 let n = self.solver.fluid().len();
                 let next = match self.params.controller {
                     ControllerKind::Paper => {
-                        self.controller
-                            .decide(n, dt, t1, &self.params, self.n_max)
+                        self.controller.decide(n, dt, t1, &self.params, self.n_max)
                     }
                     ControllerKind::Model if choosing => None,
                     ControllerKind::Model => self.planner.decide(n, dt, false, t1, &plan),
@@ -462,7 +472,13 @@ impl Simulation {
                     self.warnings.push(w);
                 }
                 if let Some(nn) = next {
-                    self.start_transition(nn);
+                    let tb = match (self.params.controller, self.planner.decisions().last()) {
+                        (ControllerKind::Model, Some(d)) if d.to == nn => {
+                            transition_time(self.params.transition_time, d, dt)
+                        }
+                        _ => self.params.transition_time,
+                    };
+                    self.start_transition_over(nn, tb);
                 }
             }
         }
@@ -531,7 +547,9 @@ impl Simulation {
         self.solver.transition = self.terms(false, 0.0);
         self.transition = None;
         self.solver.compute_density_only();
-        let now = (self.clock)();
+        // The last clock reading (the step before this one ended then): a
+        // step reads the clock exactly twice, so injected clocks stay simple.
+        let now = self.last_time;
         self.controller.reset(now);
         self.planner.restart(now);
         if let Some(c) = self.chooser.as_mut() {
@@ -539,8 +557,14 @@ impl Simulation {
         }
     }
 
-    /// Starts a transition from the current count to `n_to`.
+    /// Starts a transition from the current count to `n_to` over T_b.
     fn start_transition(&mut self, n_to: usize) {
+        self.start_transition_over(n_to, self.params.transition_time);
+    }
+
+    /// Starts a transition from the current count to `n_to` over `duration`
+    /// of simulated time.
+    fn start_transition_over(&mut self, n_to: usize, duration: f64) {
         let n = self.solver.fluid().len();
         if n_to == n || n == 0 {
             return;
@@ -571,7 +595,7 @@ impl Simulation {
         let beta_to = beta_from * (h_to / h_from).powi(2);
         let tr = Transition {
             t0: self.solver.time(),
-            duration: self.params.transition_time,
+            duration,
             ramp: self.params.ramp,
             n_from: n,
             n_to,

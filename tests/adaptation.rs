@@ -154,6 +154,8 @@ fn all_modes_keep_invariants() {
 fn controller_follows_synthetic_cost() {
     let mut sc = paper_box(0.05);
     sc.adaptation.enabled = true;
+    sc.adaptation.controller = adaptive_sph::adapt::ControllerKind::Paper;
+    sc.adaptation.max_change = 0.25;
     sc.adaptation.min_particles = 100;
     sc.adaptation.decision_period = 0.05;
     sc.adaptation.filter_time = 0.01;
@@ -195,4 +197,51 @@ fn controller_follows_synthetic_cost() {
         assert!(n as f64 >= 0.75 * prev as f64 - 1.0);
         prev = n;
     }
+}
+
+/// The model controller (the default) on the same synthetic clock: a step
+/// costs 2.5 µs per particle, so budget 0.8 of dt = 1 ms holds 320. It
+/// cuts from 800 (past max_change: 2 ms per 1 ms step is real time lost)
+/// and settles at or below 320 (within 4 %: the dead band's 3 % floor and
+/// rounding) and above 0.6 of it (its growth limit, a transition's dearer
+/// steps, leaves part of the budget unused), and then stays.
+#[test]
+fn model_controller_follows_synthetic_cost() {
+    let mut sc = paper_box(0.05);
+    sc.adaptation.enabled = true;
+    sc.adaptation.min_particles = 100;
+    sc.adaptation.transition_time = 0.2;
+    sc.adaptation.dwell = 0.5;
+    sc.adaptation.decision_period = 0.2;
+    let cost = Arc::new(AtomicU64::new(0));
+    let now = Arc::new(AtomicU64::new(0));
+    let (c2, n2) = (cost.clone(), now.clone());
+    let mut phase = false;
+    let clock = Box::new(move || {
+        let add = if phase {
+            c2.load(Ordering::SeqCst)
+        } else {
+            1_000
+        };
+        phase = !phase;
+        (n2.fetch_add(add, Ordering::SeqCst) + add) as f64 * 1e-9
+    });
+    let mut sim = Simulation::with_clock(&sc, clock).unwrap();
+    let mut counts = Vec::new();
+    for _ in 0..20000 {
+        cost.store(
+            (2.5e3 * sim.solver().fluid().len() as f64) as u64,
+            Ordering::SeqCst,
+        );
+        let r = sim.step().unwrap();
+        counts.push(r.target_particles);
+    }
+    let last = *counts.last().unwrap();
+    assert!((192..=333).contains(&last), "settled at {last}");
+    // the last 8000 steps (8 s of simulated time) without a change
+    assert!(
+        counts[12000..].iter().all(|&n| n == last),
+        "{:?}",
+        &counts[12000..12010]
+    );
 }

@@ -143,7 +143,11 @@ fn preview(scene: &Scene, n: usize, q_floor: f64) -> Result<(f64, f64, usize), P
             .map(|w| w.iter().sum::<f64>() / w.len() as f64)
             .fold(floor, f64::max)
     };
-    Ok((largest_mean(&subs, 1.0), largest_mean(&qs, q_floor), s.fluid().len()))
+    Ok((
+        largest_mean(&subs, 1.0),
+        largest_mean(&qs, q_floor),
+        s.fluid().len(),
+    ))
 }
 
 /// Median compute time per step [s] of `steps` steps after a warm-up.
@@ -198,7 +202,9 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
     }
     // cost = k + b·w at rest (one sub-step): least squares over the counts.
     let m = works.len() as f64;
-    let (sx, sy) = works.iter().fold((0.0, 0.0), |a, &(w, c)| (a.0 + w, a.1 + c));
+    let (sx, sy) = works
+        .iter()
+        .fold((0.0, 0.0), |a, &(w, c)| (a.0 + w, a.1 + c));
     let (mx, my) = (sx / m, sy / m);
     let (mut sxx, mut sxy) = (0.0, 0.0);
     for &(w, c) in &works {

@@ -29,6 +29,10 @@ const BASE_STEPS: f64 = 250.0;
 /// beyond the ones in use, fraction of each] in two one-second samples in a
 /// row means the contention went away, and the next probe comes at once.
 pub const IDLE_FOR_PROBE: f64 = 0.6;
+/// Probes because real time is lost come at most this often [s]: when
+/// one thread is no faster, the count has to be cut, and the planner needs
+/// the steps in between.
+pub const FAR_PROBE_MIN: f64 = 10.0;
 /// Idle-triggered probes come at most this often [s].
 pub const IDLE_PROBE_MIN: f64 = 5.0;
 
@@ -98,6 +102,7 @@ pub struct ThreadChooser {
     pub switches: u64,
     idle_seen: u32,
     last_idle_probe: f64,
+    last_far: f64,
 }
 
 impl ThreadChooser {
@@ -117,6 +122,7 @@ impl ThreadChooser {
             switches: 0,
             idle_seen: 0,
             last_idle_probe: f64::NEG_INFINITY,
+            last_far: f64::NEG_INFINITY,
         }
     }
 
@@ -180,9 +186,16 @@ impl ThreadChooser {
 
     /// Real time is lost on more than one thread: probe one thread now
     /// (contention makes a many-thread step wait for preempted workers).
-    pub fn far_behind(&mut self, now: f64) -> Option<ThreadEvent> {
-        if self.probe.is_some() || self.current == 1 {
+    /// `recent` is the cost per unit of work of the last steps: the probe
+    /// is held against it, not against the base from before the slowdown
+    /// (which slow steps move only a little per step).
+    pub fn far_behind(&mut self, now: f64, recent: f64) -> Option<ThreadEvent> {
+        if self.probe.is_some() || self.current == 1 || now - self.last_far < FAR_PROBE_MIN {
             return None;
+        }
+        self.last_far = now;
+        if recent.is_finite() && recent > 0.0 {
+            self.base = Some(self.base.map_or(recent, |b| b.max(recent)));
         }
         self.start_probe(now)
     }
@@ -263,7 +276,12 @@ mod tests {
     use super::*;
 
     /// Feeds `steps` steps whose cost per unit depends on the thread count.
-    fn run(c: &mut ThreadChooser, t: &mut f64, steps: usize, cost: impl Fn(usize) -> f64) -> Vec<ThreadEvent> {
+    fn run(
+        c: &mut ThreadChooser,
+        t: &mut f64,
+        steps: usize,
+        cost: impl Fn(usize) -> f64,
+    ) -> Vec<ThreadEvent> {
         let mut ev = Vec::new();
         for _ in 0..steps {
             *t += 0.001;
@@ -297,7 +315,9 @@ mod tests {
         run(&mut c, &mut t, 1000, |n| if n == 2 { 1.0 } else { 1.8 });
         // load: two threads now cost 5.4, one 1.8
         run(&mut c, &mut t, 300, |n| if n == 2 { 5.4 } else { 1.8 });
-        assert_eq!(c.far_behind(t), Some(ThreadEvent::Use(1)));
+        // the base moved a little towards 5.4; the probe is held against
+        // what the last steps cost
+        assert_eq!(c.far_behind(t, 5.4), Some(ThreadEvent::Use(1)));
         let ev = run(&mut c, &mut t, 400, |n| if n == 2 { 5.4 } else { 1.8 });
         assert_eq!(ev, vec![ThreadEvent::Switched(1)]);
         assert_eq!(c.current(), 1);
@@ -314,7 +334,7 @@ mod tests {
         let mut c = ThreadChooser::new(2, 0.0);
         let mut t = 0.0;
         run(&mut c, &mut t, 1000, |n| if n == 2 { 5.0 } else { 1.8 });
-        c.far_behind(t);
+        c.far_behind(t, 5.0);
         run(&mut c, &mut t, 400, |n| if n == 2 { 5.0 } else { 1.8 });
         assert_eq!(c.current(), 1);
         c.idle_hint(0.1, t); // the hog still runs

@@ -363,9 +363,15 @@ fn main() -> anyhow::Result<()> {
                         .split(':')
                         .map(|x| x.trim().parse::<f64>())
                         .collect::<Result<_, _>>()
-                        .map_err(|_| anyhow::anyhow!("--hog must be START:END in seconds, got `{h}`"))?;
+                        .map_err(|_| {
+                            anyhow::anyhow!("--hog must be START:END in seconds, got `{h}`")
+                        })?;
                     anyhow::ensure!(
-                        v.len() == 2 && v[0].is_finite() && v[1].is_finite() && v[0] >= 0.0 && v[1] > v[0],
+                        v.len() == 2
+                            && v[0].is_finite()
+                            && v[1].is_finite()
+                            && v[0] >= 0.0
+                            && v[1] > v[0],
                         "--hog must be START:END with 0 <= START < END, got `{h}`"
                     );
                     Some((v[0], v[1]))

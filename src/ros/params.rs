@@ -416,10 +416,7 @@ impl NodeParams {
             ("filter_time", V::Double(self.adapt.filter_time)),
             ("hysteresis", V::Double(self.adapt.hysteresis)),
             ("max_change", V::Double(self.adapt.max_change)),
-            (
-                "controller",
-                V::String(self.adapt.controller.name().into()),
-            ),
+            ("controller", V::String(self.adapt.controller.name().into())),
             ("dwell", V::Double(self.adapt.dwell)),
             ("calibrate", V::Boolean(self.adapt.calibrate)),
             ("dt", V::Double(s.dt)),

@@ -1,0 +1,266 @@
+//! The model controller (`adapt::planner`) on a synthetic plant with a fake
+//! clock: a step's cost has a fixed part, a part per particle and
+//! neighbour, sub-steps, noise, a load factor that tests switch, and dearer
+//! transition steps whose neighbours grow as the method's do (eq 9). The
+//! clock advances by dt per step, or by the step's cost when that is
+//! longer (behind real time). Deterministic: the noise is a seeded LCG.
+
+use adaptive_sph::adapt::planner::{
+    transition_time, Coefficients, CostSample, PlanParams, Planner, INITIAL_TRANSITION_RATIO,
+};
+
+const DT: f64 = 1e-3;
+const TB: f64 = 2.0;
+/// Pairs per particle at rest (the default scene lists about 51).
+const Q: f64 = 50.0;
+
+struct Plant {
+    n: usize,
+    /// Target and simulated time left of a running transition.
+    transition: Option<(usize, usize, f64)>,
+    load: f64,
+    /// ±noise, uniform, per step [-].
+    noise: f64,
+    rng: u64,
+    truth: Coefficients,
+    t: f64,
+    planner: Planner,
+    p: PlanParams,
+    /// (clock time, new target) of each decision.
+    changes: Vec<(f64, usize)>,
+    /// Steps whose cost exceeded dt, and all steps.
+    over: u64,
+    steps: u64,
+}
+
+impl Plant {
+    fn new(n: usize, noise: f64) -> Plant {
+        let truth = Coefficients {
+            a: 20e-6,
+            c: 30e-6,
+            b: 6e-9,
+        };
+        // the planner's prior is the truth at rest, as a calibration gives
+        Plant {
+            n,
+            transition: None,
+            load: 1.0,
+            noise,
+            rng: 0x2545_f491_4f6c_dd1d,
+            truth,
+            t: 0.0,
+            planner: Planner::new(truth, 1.0, n, 0.0),
+            p: PlanParams {
+                budget: 0.8,
+                decision_period: 1.0,
+                filter_time: 0.5,
+                max_change: 0.5,
+                dwell: 2.0,
+                min_particles: 100,
+                max_particles: 8000,
+            },
+            changes: Vec::new(),
+            over: 0,
+            steps: 0,
+        }
+    }
+
+    fn uniform(&mut self) -> f64 {
+        self.rng = self
+            .rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.rng >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// One step; returns its cost.
+    fn step(&mut self) -> f64 {
+        let (stepped, q, ratio) = match self.transition {
+            Some((from, to, _)) => {
+                let r = (to as f64 / from as f64).max(from as f64 / to as f64);
+                (from.max(to), Q * r, INITIAL_TRANSITION_RATIO)
+            }
+            None => (self.n, Q, 1.0),
+        };
+        let w = stepped as f64 * (1.0 + q);
+        let jitter = 1.0 + self.noise * (2.0 * self.uniform() - 1.0);
+        let cost = self.load * ratio * self.truth.cost(w, 1.0) * jitter;
+        self.t += cost.max(DT);
+        self.steps += 1;
+        if cost > DT {
+            self.over += 1;
+        }
+        let in_tr = self.transition.is_some();
+        self.planner.observe(
+            CostSample {
+                cost,
+                n: stepped,
+                substeps: 1,
+                pairs: (stepped as f64 * q) as usize,
+                transition: in_tr,
+                dt: DT,
+            },
+            self.t,
+            &self.p,
+        );
+        if let Some((_, to, left)) = self.transition.as_mut() {
+            *left -= DT;
+            if *left <= 0.0 {
+                self.n = *to;
+                self.transition = None;
+                self.planner.restart(self.t);
+            }
+        } else if let Some(m) = self.planner.decide(self.n, DT, false, self.t, &self.p) {
+            self.changes.push((self.t, m));
+            let d = self.planner.decisions().last().unwrap();
+            let tb = transition_time(TB, d, DT);
+            self.transition = Some((self.n, m, tb));
+        }
+        cost
+    }
+
+    fn run_until(&mut self, t_end: f64) {
+        while self.t < t_end {
+            self.step();
+        }
+    }
+
+    fn changes_between(&self, a: f64, b: f64) -> usize {
+        self.changes.iter().filter(|c| c.0 >= a && c.0 < b).count()
+    }
+
+    /// The steady cost per step at the current count with no noise [s].
+    fn steady_cost(&self) -> f64 {
+        self.load * self.truth.cost(self.n as f64 * (1.0 + Q), 1.0)
+    }
+}
+
+/// The count whose steady cost is budget·dt at `load` (truth, no noise).
+fn sustainable(load: f64) -> f64 {
+    let c = Coefficients {
+        a: 20e-6,
+        c: 30e-6,
+        b: 6e-9,
+    };
+    ((0.8 * DT / load - c.a) - c.c) / (c.b * (1.0 + Q))
+}
+
+/// Started far above what holds, the count is cut past max_change (real
+/// time is lost), settles, and then stays for 60 s despite ±15 % noise per
+/// step. The settled cost holds the budget (within the dead band's 3 %
+/// floor plus the noise's effect on the filtered mean, 1 %) and is not far
+/// below it (the growth limit a transition sets leaves up to about a fifth
+/// of the budget unused; 0.6 of the budget is the floor asserted).
+#[test]
+fn converges_settles_and_stays_under_noise() {
+    let mut p = Plant::new(8000, 0.15);
+    p.run_until(20.0);
+    let first = p.changes.first().copied().expect("a cut");
+    assert!(first.1 < 4000, "one cut past max_change: {:?}", p.changes);
+    let settled_at = p.changes.last().unwrap().0;
+    assert!(settled_at < 15.0, "{:?}", p.changes);
+    p.run_until(settled_at + 70.0);
+    assert_eq!(
+        p.changes_between(settled_at + 1e-9, settled_at + 70.0),
+        0,
+        "{:?}",
+        p.changes
+    );
+    let c = p.steady_cost();
+    assert!(c <= 0.8 * DT * 1.04, "steady cost {c}");
+    assert!(c >= 0.6 * 0.8 * DT, "steady cost {c}, count {}", p.n);
+    assert!((p.n as f64) <= sustainable(1.0) * 1.04);
+}
+
+/// A load step (the step becomes 2x slower) cuts the count once it is
+/// seen, real time comes back within T_b + 2 s, and the count settles
+/// again; when the load goes, the count grows back without one step over
+/// dt and without a cut.
+#[test]
+fn load_step_cuts_and_recovers_without_overshoot() {
+    let mut p = Plant::new(2000, 0.05);
+    p.run_until(60.0);
+    let quiet = p.n;
+    let before = p.changes.len();
+    p.load = 2.0;
+    let t_load = p.t;
+    p.over = 0;
+    // real time regained: the steady cost under the load is below dt again
+    let mut regained = None;
+    while p.t < t_load + 30.0 {
+        p.step();
+        if regained.is_none()
+            && p.transition.is_none()
+            && p.steady_cost() < DT
+            && p.changes.len() > before
+        {
+            regained = Some(p.t - t_load);
+        }
+    }
+    let regained = regained.expect("real time regained");
+    assert!(regained <= TB + 2.0, "regained after {regained} s");
+    let under = p.n;
+    assert!(under < quiet, "{quiet} -> {under}");
+    assert!(p.steady_cost() <= 0.8 * DT * 1.04);
+    let t_settle = p.changes.last().unwrap().0;
+    assert!(t_settle - t_load < 10.0, "{:?}", p.changes);
+    // the load goes
+    p.load = 1.0;
+    let t_free = p.t;
+    let cuts_before = p.changes.iter().filter(|c| c.0 >= t_free).count();
+    assert_eq!(cuts_before, 0);
+    p.over = 0;
+    p.run_until(t_free + 60.0);
+    let after: Vec<_> = p.changes.iter().filter(|c| c.0 >= t_free).collect();
+    let mut prev = under;
+    for &&(_, m) in &after {
+        assert!(m > prev, "only growth after the load went: {after:?}");
+        prev = m;
+    }
+    assert_eq!(p.over, 0, "no step over dt while growing back: {after:?}");
+    assert!(
+        (p.n as f64) >= 0.9 * quiet as f64,
+        "back to {} of {quiet}: {after:?}",
+        p.n
+    );
+}
+
+/// A budget that even min_particles cannot hold: one warning naming the
+/// count it would need, the count at min_particles, never below.
+#[test]
+fn unholdable_budget_warns_once_and_stays_at_min() {
+    let mut p = Plant::new(1000, 0.0);
+    p.load = 10.0;
+    p.p.min_particles = 500;
+    let mut warnings = Vec::new();
+    while p.t < 120.0 {
+        p.step();
+        if let Some(w) = p.planner.warning.take() {
+            warnings.push(w);
+        }
+    }
+    assert_eq!(p.n, 500);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("min_particles = 500"),
+        "{}",
+        warnings[0]
+    );
+    assert!(p.changes.iter().all(|c| c.1 >= 500));
+}
+
+/// The dwell: no decision within `dwell` of a transition's end, even with
+/// a count far from what holds (short of losing real time).
+#[test]
+fn no_decision_within_the_dwell() {
+    let mut p = Plant::new(1000, 0.0);
+    p.p.dwell = 5.0;
+    p.run_until(40.0);
+    // every decision after the first comes at least dwell + T_b after the
+    // one before (the transition, then the dwell); decision times are in
+    // clock time, T_b in simulated time, equal here (real time held)
+    for w in p.changes.windows(2) {
+        assert!(w[1].0 - w[0].0 >= 5.0 + TB - 0.01, "{:?}", p.changes);
+    }
+    assert!(p.changes.len() >= 2, "it grew in steps: {:?}", p.changes);
+}
