@@ -417,6 +417,7 @@ impl Simulation {
                 &plan,
             );
         }
+        let far_now = self.planner.filtered().is_some_and(|f| f > dt);
         let mut choosing = probing;
         if let Some(c) = self.chooser.as_mut() {
             if t1 - self.idle_at >= 1.0 {
@@ -449,6 +450,11 @@ impl Simulation {
                     choosing = true;
                 }
                 None => {}
+            }
+            // Lost real time on several threads: the probe of one thread
+            // comes before any cut.
+            if far_now && c.should_probe_first(t1) {
+                choosing = true;
             }
         }
         if self.transition.is_none() {

@@ -228,7 +228,7 @@ fn model_controller_follows_synthetic_cost() {
     });
     let mut sim = Simulation::with_clock(&sc, clock).unwrap();
     let mut counts = Vec::new();
-    for _ in 0..20000 {
+    for _ in 0..40000 {
         cost.store(
             (2.5e3 * sim.solver().fluid().len() as f64) as u64,
             Ordering::SeqCst,
@@ -238,10 +238,12 @@ fn model_controller_follows_synthetic_cost() {
     }
     let last = *counts.last().unwrap();
     assert!((192..=333).contains(&last), "settled at {last}");
-    // the last 8000 steps (8 s of simulated time) without a change
-    assert!(
-        counts[12000..].iter().all(|&n| n == last),
-        "{:?}",
-        &counts[12000..12010]
-    );
+    // settled: no change in the last 15000 steps (15 s of simulated time)
+    let changes: Vec<(usize, usize)> = counts
+        .windows(2)
+        .enumerate()
+        .filter(|(_, w)| w[0] != w[1])
+        .map(|(k, w)| (k + 1, w[1]))
+        .collect();
+    assert!(changes.iter().all(|c| c.0 < 25000), "{changes:?}");
 }

@@ -387,6 +387,16 @@ pub const DANGER: f64 = 0.9;
 /// A cut that real time forces may go this far below the budget's count
 /// (the level just measured is the worst one yet).
 const FAR_MARGIN: f64 = 0.9;
+/// Growth waits for this many one-second windows of the current regime
+/// (after a thread switch or a load change the envelope starts empty, and
+/// a level seen for a second or two under-states how it wanders: measured,
+/// a growth of 25 % two seconds after a switch back to two threads raised
+/// the cost by 45–70 % and had to be cut again).
+pub const GROWTH_WINDOWS: usize = 5;
+/// A growth is at most this share of `max_change` (a cut may use all of
+/// it): the cost per particle grows faster than the count on this machine
+/// in places (caches), which a model fitted below the new count cannot see.
+pub const GROWTH_SHARE: f64 = 0.5;
 /// The largest dead band [-]: a level wandering by more than this is load,
 /// not noise; growth is held back by the level's envelope anyway.
 pub const MAX_DEAD_BAND: f64 = 0.25;
@@ -800,7 +810,7 @@ impl Planner {
                 ideal_now.max(nf * (1.0 - p.max_change))
             };
             (ideal_now, t)
-        } else if ideal_env > nf * (1.0 + band) {
+        } else if ideal_env > nf * (1.0 + band) && self.windows.len() >= GROWTH_WINDOWS {
             // Grow: at most max_change, so that the transition (the new
             // particles present from its start, its steps dearer) holds
             // real time too, and not back over a recent cut unless the level

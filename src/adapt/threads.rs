@@ -216,6 +216,13 @@ impl ThreadChooser {
         Some(ThreadEvent::Switched(1))
     }
 
+    /// Whether a cut for lost real time should wait: more than one thread
+    /// runs and no far-behind probe ran lately (one thread may be the cure).
+    pub fn should_probe_first(&self, now: f64) -> bool {
+        self.max > 1
+            && (self.probe.is_some() || (self.current > 1 && now - self.last_far >= FAR_PROBE_MIN))
+    }
+
     /// Forgets the base (the count changed: the cost per unit of work is
     /// another).
     pub fn restart(&mut self) {
