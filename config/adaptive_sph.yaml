@@ -13,7 +13,7 @@
     min_particles: 500        # [particles]
     max_particles: 0          # [particles], 0 = the scene's initial count
     target_particles: 0       # [particles] when adaptive is false, 0 = keep
-    budget: 0.8               # fraction of dt the compute time per step may use [-]
+    budget: 0.7               # fraction of dt the compute time per step may use [-]
     decision_period: 1.0      # wall time between controller decisions [s]
     filter_time: 0.5          # time constant of the compute-time filter [s]
     hysteresis: 0.1           # paper controller's dead band on n_new/n - 1 [-]

@@ -429,11 +429,12 @@ impl RealtimeReport {
         out += &format!("target changes: {}\n", ch.join(" "));
         for (t, d) in &self.decisions {
             out += &format!(
-                "  {t:.1}s: {} -> {} (model {:.0}, cost {:.3} ms, sub-steps {:.2}, band {:.3}{})\n",
+                "  {t:.1}s: {} -> {} (model {:.0}, cost {:.3} ms, predicted there {:.3} ms, sub-steps {:.2}, band {:.3}{})\n",
                 d.from,
                 d.to,
                 d.ideal,
                 d.cost * 1e3,
+                d.predicted * 1e3,
                 d.substeps,
                 d.dead_band,
                 if d.far_behind { ", far behind" } else { "" }

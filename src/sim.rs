@@ -431,8 +431,8 @@ impl Simulation {
             if in_transition && self.raw_cost > FORCE_ONE_THREAD * dt {
                 ev = c.force_one(t1);
             } else if !in_transition {
-                let norm = dtc / (work(n_stepped, pf + pb) * step.substeps.max(1) as f64);
-                ev = c.observe(norm, t1);
+                let units = work(n_stepped, pf + pb) * step.substeps.max(1) as f64;
+                ev = c.observe(dtc / units, t1, dt / units);
                 if ev.is_none() && self.planner.filtered().is_some_and(|f| f > dt) {
                     let recent =
                         self.raw_cost / (work(n_stepped, pf + pb) * step.substeps.max(1) as f64);

@@ -155,6 +155,7 @@ fn controller_follows_synthetic_cost() {
     let mut sc = paper_box(0.05);
     sc.adaptation.enabled = true;
     sc.adaptation.controller = adaptive_sph::adapt::ControllerKind::Paper;
+    sc.adaptation.budget = 0.8;
     sc.adaptation.max_change = 0.25;
     sc.adaptation.min_particles = 100;
     sc.adaptation.decision_period = 0.05;
@@ -210,6 +211,7 @@ fn model_controller_follows_synthetic_cost() {
     let mut sc = paper_box(0.05);
     sc.adaptation.enabled = true;
     sc.adaptation.min_particles = 100;
+    sc.adaptation.budget = 0.8;
     sc.adaptation.transition_time = 0.2;
     sc.adaptation.dwell = 0.5;
     sc.adaptation.decision_period = 0.2;

@@ -85,7 +85,9 @@ pub struct AdaptParams {
     pub ramp: Ramp,
     /// Which particles vanish. Default `even`.
     pub selection: Selection,
-    /// Fraction of dt the compute time per step may use [-]. Default 0.8.
+    /// Fraction of dt the compute time per step may use [-]. Default 0.7:
+    /// on a shared 2-core machine the step cost wanders by ±25 %, and at 0.8
+    /// about 1–2 % of the steps of a 100 Hz tick ran late (docs/realtime.md).
     pub budget: f64,
     /// Time between controller decisions [s of wall-clock compute]. Default 1.
     pub decision_period: f64,
@@ -125,7 +127,7 @@ impl Default for AdaptParams {
             compensation: CompensationMode::PaperViscous,
             ramp: Ramp::Smoothstep,
             selection: Selection::Even,
-            budget: 0.8,
+            budget: 0.7,
             decision_period: 1.0,
             filter_time: 0.5,
             hysteresis: 0.1,

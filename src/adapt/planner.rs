@@ -262,6 +262,27 @@ impl CostModel {
             c: x[1].max(0.0),
             b: (x[2] / W_REF).max(0.0),
         };
+        // The fixed parts stay within twice the prior's: bins at nearby
+        // counts whose costs differ by noise alone otherwise fit a large
+        // fixed part and a flat slope, and a cut then looks useless (seen:
+        // a cut to half the count where a fifth would do). Refit b with them.
+        let cap = 2.0 * (p.a + p.c) + 1e-6;
+        if c.a + c.c > cap {
+            let f = cap / (c.a + c.c);
+            c.a *= f;
+            c.c *= f;
+            let (mut num, mut den) = (0.0, 0.0);
+            for b in &self.bins {
+                let w = b.w * (-(now - b.t).max(0.0) / BIN_AGE_TAU).exp() / (b.mean * b.mean);
+                let s = b.s as f64;
+                let x3 = s * b.work;
+                num += w * x3 * (b.mean - c.a - s * c.c);
+                den += w * x3 * x3;
+            }
+            if den > 0.0 {
+                c.b = (num / den).max(0.0);
+            }
+        }
         if c.b == 0.0 {
             c.b = p.b.max(1e-12);
         }
@@ -315,6 +336,11 @@ pub struct Decision {
     pub transition_ratio: f64,
     /// Predicted cost of the transition's dearest step [s].
     pub transition_cost: f64,
+    /// Predicted steady cost per step at the new count [s] (at the level
+    /// the decision used: now for a cut, the envelope for a growth).
+    pub predicted: f64,
+    /// The cost model's weighted RMS relative error over its bins then [-].
+    pub fit_error: f64,
 }
 
 /// The simulated duration of the transition a decision starts [s]: T_b,
@@ -393,6 +419,11 @@ const FAR_MARGIN: f64 = 0.9;
 /// a growth of 25 % two seconds after a switch back to two threads raised
 /// the cost by 45–70 % and had to be cut again).
 pub const GROWTH_WINDOWS: usize = 5;
+/// A growth smaller than this is not worth a transition [-]: it disturbs
+/// the fluid for T_b, and creeping growths of a few percent, each allowed
+/// as the transition's estimate moved, showed as count changes long after
+/// the count had settled.
+pub const MIN_GROWTH: f64 = 0.1;
 /// A growth is at most this share of `max_change` (a cut may use all of
 /// it): the cost per particle grows faster than the count on this machine
 /// in places (caches), which a model fitted below the new count cannot see.
@@ -774,9 +805,10 @@ impl Planner {
         }
         self.last_decision = Some(now);
         if far {
-            // A load arrived: the bins hold the cost without it, and the
-            // filter lags. Plan with the last steps.
+            // A load arrived: the bins and windows hold the cost without
+            // it, and the filter lags. Plan with the last steps.
             self.model.clear();
+            self.windows.clear();
             self.filt_cost = Some(f.max(self.fast_cost));
         }
         self.model.fit(now);
@@ -801,6 +833,7 @@ impl Planner {
                 ideal_now.max(1.0).round()
             ));
         }
+        let mut used_level = level;
         let (ideal, to) = if ideal_now < nf * (1.0 - band) || (danger && ideal_now < nf) {
             // Cut: at most max_change, unless real time is lost; then at once
             // to what holds the budget with a margin.
@@ -841,9 +874,10 @@ impl Planner {
                     g = g.min(n_cut as f64 * (1.0 - band));
                 }
             }
+            used_level = envelope;
             (
                 ideal_env,
-                if g < nf * (1.0 + MIN_DEAD_BAND) {
+                if g < nf * (1.0 + band.max(MIN_GROWTH)) {
                     nf
                 } else {
                     g
@@ -874,6 +908,8 @@ impl Planner {
             far_behind: far && to < n,
             transition_ratio: self.transition_ratio,
             transition_cost: self.predict_transition(level, n, to as f64, now),
+            predicted: self.predict_at(used_level, n, to as f64, now, to > n),
+            fit_error: self.model.fit_error(),
         });
         Some(to)
     }

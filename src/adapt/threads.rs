@@ -233,8 +233,9 @@ impl ThreadChooser {
     }
 
     /// Feeds a steady step's cost per unit of work (cost over work units ×
-    /// sub-steps) at clock time `now`.
-    pub fn observe(&mut self, norm: f64, now: f64) -> Option<ThreadEvent> {
+    /// sub-steps) at clock time `now`; `limit` is that measure at a cost of
+    /// dt: a probe whose steps cannot hold real time ends early.
+    pub fn observe(&mut self, norm: f64, now: f64, limit: f64) -> Option<ThreadEvent> {
         if !norm.is_finite() || norm <= 0.0 {
             return None;
         }
@@ -245,7 +246,7 @@ impl ThreadChooser {
             }
             let k = p.steps.saturating_sub(PROBE_WARMUP);
             let mean = if k > 0 { p.sum / k as f64 } else { 0.0 };
-            let abort = k >= 20 && mean > PROBE_ABORT * p.base;
+            let abort = k >= 20 && (mean > PROBE_ABORT * p.base || (mean > limit && mean > p.base));
             if k >= PROBE_STEPS || abort {
                 self.probe = None;
                 if !abort && mean < p.base * (1.0 - SWITCH_MARGIN) {
@@ -292,7 +293,7 @@ mod tests {
         let mut ev = Vec::new();
         for _ in 0..steps {
             *t += 0.001;
-            if let Some(e) = c.observe(cost(c.current()), *t) {
+            if let Some(e) = c.observe(cost(c.current()), *t, f64::INFINITY) {
                 ev.push(e);
             }
         }
@@ -354,6 +355,25 @@ mod tests {
         assert_eq!(ev.last(), Some(&ThreadEvent::Switched(2)), "{ev:?}");
     }
 
+    /// A probe whose steps cannot hold real time ends early even when it is
+    /// less than twice as dear (the late steps it makes cost more than what
+    /// it could find).
+    #[test]
+    fn a_probe_over_dt_aborts_early() {
+        let mut c = ThreadChooser::new(2, 0.0);
+        let mut t = 0.0;
+        run(&mut c, &mut t, 1000, |_| 1.0);
+        assert!(c.start_probe(t).is_some());
+        let mut n = 0;
+        while c.probing() {
+            t += 0.001;
+            c.observe(if c.current() == 1 { 1.7 } else { 1.0 }, t, 1.4);
+            n += 1;
+        }
+        assert_eq!(n, PROBE_WARMUP + 20);
+        assert_eq!(c.current(), 2);
+    }
+
     /// A probe of a much worse choice ends early (after 20 measured steps),
     /// not after PROBE_STEPS.
     #[test]
@@ -365,7 +385,7 @@ mod tests {
         let mut n = 0;
         while c.probing() {
             t += 0.001;
-            c.observe(if c.current() == 1 { 3.0 } else { 1.0 }, t);
+            c.observe(if c.current() == 1 { 3.0 } else { 1.0 }, t, f64::INFINITY);
             n += 1;
         }
         assert_eq!(n, PROBE_WARMUP + 20);
