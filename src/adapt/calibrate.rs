@@ -21,7 +21,7 @@ const PREVIEW_TIME: f64 = 0.5;
 /// and the largest window mean is the motion's need: a second at dt = 1 ms,
 /// as the model controller's windows (the whole preview at the default dt).
 const PREVIEW_WINDOW: usize = 1000;
-/// Timed steps run in bursts of this many with `BURST_PAUSE` between, as
+/// Timed steps run in bursts of this many with `BURST_PAUSE` after each, as
 /// the node's loop runs them (ten 1-ms steps per 100 Hz tick, then a
 /// sleep): steps timed back to back measured 5–15 % cheaper than the same
 /// steps in the loop, where the workers sleep between ticks.
@@ -150,26 +150,36 @@ fn preview(scene: &Scene, n: usize, q_floor: f64) -> Result<(f64, f64, usize), P
     ))
 }
 
-/// Median compute time per step [s] of `steps` steps after a warm-up.
-fn timed_steps(solver: &mut Solver, steps: usize) -> Result<f64, ParamError> {
+/// Times `TIMED_STEPS` steps of each solver after a warm-up, one burst of
+/// each in turn (so that a burst of other load on a shared machine falls on
+/// every count alike, not on one), and returns each one's median [s].
+fn timed_steps(solvers: &mut [Solver]) -> Result<Vec<f64>, ParamError> {
     let step = |s: &mut Solver| {
         s.step()
             .map_err(|e| ParamError::new("calibration", format!("a calibration step failed: {e}")))
     };
-    for _ in 0..WARM_STEPS {
-        step(solver)?;
+    for s in solvers.iter_mut() {
+        for _ in 0..WARM_STEPS {
+            step(s)?;
+        }
     }
-    let mut t = Vec::with_capacity(steps);
-    for k in 0..steps {
-        if k % BURST == 0 && k > 0 {
+    let mut t: Vec<Vec<f64>> = vec![Vec::with_capacity(TIMED_STEPS); solvers.len()];
+    for _ in 0..TIMED_STEPS.div_ceil(BURST) {
+        for (i, s) in solvers.iter_mut().enumerate() {
+            for _ in 0..BURST {
+                let t0 = Instant::now();
+                step(s)?;
+                t[i].push(t0.elapsed().as_secs_f64());
+            }
             std::thread::sleep(BURST_PAUSE);
         }
-        let t0 = Instant::now();
-        step(solver)?;
-        t.push(t0.elapsed().as_secs_f64());
     }
-    t.sort_by(f64::total_cmp);
-    Ok(t[t.len() / 2])
+    Ok(t.into_iter()
+        .map(|mut v| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        })
+        .collect())
 }
 
 /// Calibrates `scene` (its adaptation parameters give the budget and the
@@ -190,16 +200,19 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
     let mut timed = Vec::new();
     let mut rest_pairs = Vec::new();
     let mut works = Vec::new();
-    for &n in &counts {
-        let sc = scene_at_count(scene, n);
-        let mut s = Solver::new(&sc)?;
-        let cost = timed_steps(&mut s, TIMED_STEPS)?;
+    let mut solvers = counts
+        .iter()
+        .map(|&n| Solver::new(&scene_at_count(scene, n)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let costs = timed_steps(&mut solvers)?;
+    for (s, &cost) in solvers.iter().zip(&costs) {
         let (pf, pb) = s.neighbour_pairs();
         let m = s.fluid().len();
         timed.push((m, cost));
         rest_pairs.push((pf + pb) as f64 / m.max(1) as f64);
         works.push((work(m, pf + pb), cost));
     }
+    drop(solvers);
     // cost = k + b·w at rest (one sub-step): least squares over the counts.
     let m = works.len() as f64;
     let (sx, sy) = works
@@ -222,8 +235,45 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
     let coefficients = Coefficients { a: 0.0, c: k, b };
     let budget_cost = p.budget * dt;
     let q_rest = rest_pairs.iter().sum::<f64>() / rest_pairs.len() as f64;
+    // The count a motion of s_m sub-steps and q_m pairs per particle holds:
+    // the cost at rest interpolated between the timed counts (piecewise
+    // linear, proportional below the smallest), scaled by the motion's work.
+    // Not the straight line through all three: the cost per particle rises
+    // with the count in places (measured 0.376 ms at 1800 and 1.262 ms at
+    // 4000 in one run), and a line through both under-counts in between.
+    let mut table = timed.clone();
+    table.sort_by_key(|t| t.0);
+    let rest_cost = |n: f64| -> f64 {
+        let (n0, c0) = (table[0].0 as f64, table[0].1);
+        if n <= n0 {
+            return c0 * n / n0.max(1.0);
+        }
+        for w in table.windows(2) {
+            let (a, ca, b2, cb) = (w[0].0 as f64, w[0].1, w[1].0 as f64, w[1].1);
+            if n <= b2 {
+                return ca + (cb - ca) * (n - a) / (b2 - a).max(1.0);
+            }
+        }
+        let (a, ca) = (table[table.len() - 1].0 as f64, table[table.len() - 1].1);
+        ca * n / a.max(1.0)
+    };
     let count_for = |s_m: f64, q_m: f64| {
-        ((budget_cost - coefficients.a) / s_m - coefficients.c) / (b * (1.0 + q_m))
+        let scale = s_m * (1.0 + q_m) / (1.0 + q_rest);
+        let pred = |n: f64| rest_cost(n) * scale;
+        let hi = nmax as f64;
+        if pred(hi) <= budget_cost {
+            return hi;
+        }
+        let (mut lo, mut up) = (0.0, hi);
+        for _ in 0..60 {
+            let m = 0.5 * (lo + up);
+            if pred(m) <= budget_cost {
+                lo = m;
+            } else {
+                up = m;
+            }
+        }
+        lo
     };
     // The scene's own motion, previewed at the count rest timing suggests,
     // then again at the count that preview gives while it is well below
@@ -267,7 +317,8 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
         motion_pairs,
         preview_count,
         coefficients,
-        predicted_cost: coefficients.cost(count as f64 * (1.0 + motion_pairs), motion_substeps),
+        predicted_cost: rest_cost(count as f64) * motion_substeps * (1.0 + motion_pairs)
+            / (1.0 + q_rest),
         budget_cost,
         wall_time: t0.elapsed().as_secs_f64(),
     })
