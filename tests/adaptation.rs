@@ -7,6 +7,23 @@ use adaptive_sph::{Scene, Simulation};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
+/// A clock for `Simulation::with_clock` that a step reads twice: before it
+/// (the clock advances by 1 µs) and after it (by `cost` ns, set by the
+/// test). A step's measured compute time is then exactly `cost`.
+fn synthetic_clock(cost: &Arc<AtomicU64>) -> adaptive_sph::sim::Clock {
+    let (c, now) = (cost.clone(), Arc::new(AtomicU64::new(0)));
+    let mut phase = false;
+    Box::new(move || {
+        let add = if phase {
+            c.load(Ordering::SeqCst)
+        } else {
+            1_000
+        };
+        phase = !phase;
+        (now.fetch_add(add, Ordering::SeqCst) + add) as f64 * 1e-9
+    })
+}
+
 fn paper_box(tb: f64) -> Scene {
     let mut s = Scene::builtin("paper_box").unwrap();
     s.adaptation.transition_time = tb;
@@ -161,20 +178,7 @@ fn controller_follows_synthetic_cost() {
     sc.adaptation.decision_period = 0.05;
     sc.adaptation.filter_time = 0.01;
     let cost = Arc::new(AtomicU64::new(0));
-    let now = Arc::new(AtomicU64::new(0));
-    let (c2, n2) = (cost.clone(), now.clone());
-    let mut phase = false;
-    let clock = Box::new(move || {
-        // Alternate calls: before a step (advance by 1 µs), after a step
-        // (advance by the cost).
-        let add = if phase {
-            c2.load(Ordering::SeqCst)
-        } else {
-            1_000
-        };
-        phase = !phase;
-        (n2.fetch_add(add, Ordering::SeqCst) + add) as f64 * 1e-9
-    });
+    let clock = synthetic_clock(&cost);
     let run = |cost: &Arc<AtomicU64>, clock| {
         let mut sim = Simulation::with_clock(&sc, clock).unwrap();
         let mut counts = Vec::new();
@@ -216,18 +220,7 @@ fn model_controller_follows_synthetic_cost() {
     sc.adaptation.dwell = 0.5;
     sc.adaptation.decision_period = 0.2;
     let cost = Arc::new(AtomicU64::new(0));
-    let now = Arc::new(AtomicU64::new(0));
-    let (c2, n2) = (cost.clone(), now.clone());
-    let mut phase = false;
-    let clock = Box::new(move || {
-        let add = if phase {
-            c2.load(Ordering::SeqCst)
-        } else {
-            1_000
-        };
-        phase = !phase;
-        (n2.fetch_add(add, Ordering::SeqCst) + add) as f64 * 1e-9
-    });
+    let clock = synthetic_clock(&cost);
     let mut sim = Simulation::with_clock(&sc, clock).unwrap();
     let mut counts = Vec::new();
     for _ in 0..40000 {

@@ -355,11 +355,9 @@ mod tests {
         assert_eq!(ev.last(), Some(&ThreadEvent::Switched(2)), "{ev:?}");
     }
 
-    /// A probe whose steps cannot hold real time ends early even when it is
-    /// less than twice as dear (the late steps it makes cost more than what
-    /// it could find).
-    #[test]
-    fn a_probe_over_dt_aborts_early() {
+    /// Runs a probe of one thread whose steps cost `one` (two threads cost
+    /// 1) against `limit`; returns the probe's steps and the count kept.
+    fn probe_of_one(one: f64, limit: f64) -> (u64, usize) {
         let mut c = ThreadChooser::new(2, 0.0);
         let mut t = 0.0;
         run(&mut c, &mut t, 1000, |_| 1.0);
@@ -367,28 +365,25 @@ mod tests {
         let mut n = 0;
         while c.probing() {
             t += 0.001;
-            c.observe(if c.current() == 1 { 1.7 } else { 1.0 }, t, 1.4);
+            c.observe(if c.current() == 1 { one } else { 1.0 }, t, limit);
             n += 1;
         }
-        assert_eq!(n, PROBE_WARMUP + 20);
-        assert_eq!(c.current(), 2);
+        (n, c.current())
     }
 
     /// A probe of a much worse choice ends early (after 20 measured steps),
     /// not after PROBE_STEPS.
     #[test]
     fn a_bad_probe_aborts_early() {
-        let mut c = ThreadChooser::new(2, 0.0);
-        let mut t = 0.0;
-        run(&mut c, &mut t, 1000, |_| 1.0);
-        assert!(c.start_probe(t).is_some());
-        let mut n = 0;
-        while c.probing() {
-            t += 0.001;
-            c.observe(if c.current() == 1 { 3.0 } else { 1.0 }, t, f64::INFINITY);
-            n += 1;
-        }
-        assert_eq!(n, PROBE_WARMUP + 20);
-        assert_eq!(c.current(), 2);
+        assert_eq!(probe_of_one(3.0, f64::INFINITY), (PROBE_WARMUP + 20, 2));
+    }
+
+    /// A probe whose steps cannot hold real time ends early even when it is
+    /// less than twice as dear (the late steps it makes cost more than what
+    /// it could find); one that can runs its full length.
+    #[test]
+    fn a_probe_over_dt_aborts_early() {
+        assert_eq!(probe_of_one(1.7, 1.4), (PROBE_WARMUP + 20, 2));
+        assert_eq!(probe_of_one(1.7, 2.0), (PROBE_WARMUP + PROBE_STEPS, 2));
     }
 }
