@@ -136,6 +136,9 @@ pub struct Simulation {
     raw_cost: f64,
     /// The clock at the end of the last step (or at a reset) [s].
     last_time: f64,
+    /// Cores available to the process (read once: the query is a system
+    /// call, and the step consults it).
+    cores: usize,
     calibration: Option<Calibration>,
     warnings: Vec<String>,
 }
@@ -175,6 +178,7 @@ impl Simulation {
             idle_at: f64::NEG_INFINITY,
             raw_cost: 0.0,
             last_time: 0.0,
+            cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
             calibration: None,
             warnings: Vec::new(),
         })
@@ -236,22 +240,20 @@ impl Simulation {
         self.params.enabled
             && self.params.controller == ControllerKind::Model
             && self.solver.params().threads == 0
-            && std::thread::available_parallelism().map_or(1, |n| n.get()) > 1
+            && self.cores > 1
     }
 
     /// Starts, keeps or stops the thread choice as the parameters say.
     fn sync_chooser(&mut self, now: f64) {
         match (self.wants_chooser(), self.chooser.is_some()) {
             (true, false) => {
-                let max = std::thread::available_parallelism().map_or(1, |n| n.get());
-                self.solver.use_threads(max);
-                self.chooser = Some(ThreadChooser::new(max, now));
+                self.solver.use_threads(self.cores);
+                self.chooser = Some(ThreadChooser::new(self.cores, now));
             }
             (false, true) => {
                 self.chooser = None;
                 if self.solver.params().threads == 0 {
-                    let max = std::thread::available_parallelism().map_or(1, |n| n.get());
-                    self.solver.use_threads(max);
+                    self.solver.use_threads(self.cores);
                 }
             }
             _ => {}
@@ -433,10 +435,8 @@ impl Simulation {
             } else if !in_transition {
                 let units = work(n_stepped, pf + pb) * step.substeps.max(1) as f64;
                 ev = c.observe(dtc / units, t1, dt / units);
-                if ev.is_none() && self.planner.filtered().is_some_and(|f| f > dt) {
-                    let recent =
-                        self.raw_cost / (work(n_stepped, pf + pb) * step.substeps.max(1) as f64);
-                    ev = c.far_behind(t1, recent);
+                if ev.is_none() && far_now {
+                    ev = c.far_behind(t1, self.raw_cost / units);
                 }
             }
             match ev {
