@@ -23,8 +23,9 @@ const PREVIEW_TIME: f64 = 0.5;
 const PREVIEW_WINDOW: usize = 1000;
 /// Timed steps run in bursts of this many with `BURST_PAUSE` after each, as
 /// the node's loop runs them (ten 1-ms steps per 100 Hz tick, then a
-/// sleep): steps timed back to back measured 5–15 % cheaper than the same
-/// steps in the loop, where the workers sleep between ticks.
+/// sleep): at 2621 particles, steps timed back to back took 0.59 ms and the
+/// same steps in the loop, where the workers sleep between ticks, 0.62–0.75
+/// ms (one run each).
 const BURST: usize = 8;
 const BURST_PAUSE: std::time::Duration = std::time::Duration::from_millis(2);
 

@@ -426,7 +426,8 @@ pub const GROWTH_WINDOWS: usize = 5;
 pub const MIN_GROWTH: f64 = 0.1;
 /// A growth is at most this share of `max_change` (a cut may use all of
 /// it): the cost per particle grows faster than the count on this machine
-/// in places (caches), which a model fitted below the new count cannot see.
+/// in places (measured, cause not profiled), which a model fitted below the
+/// new count cannot see.
 pub const GROWTH_SHARE: f64 = 0.5;
 /// The largest dead band [-]: a level wandering by more than this is load,
 /// not noise; growth is held back by the level's envelope anyway.
@@ -693,8 +694,8 @@ impl Planner {
     /// model's ratio between the two counts is used where it predicts more
     /// than proportional scaling of the work does, and proportional scaling
     /// where that predicts more: the measured cost per work unit rises with
-    /// the count on a 2-core machine (caches: 0.31, 0.38, 0.78 ms at 864,
-    /// 1800, 4000 particles), which a straight line through a fixed part
+    /// the count on a 2-core machine (one calibration: 0.31, 0.38, 0.78 ms at
+    /// 864, 1800, 4000 particles), which a straight line through a fixed part
     /// under-predicts when growing.
     fn predict_at(&self, level: f64, n: usize, m: f64, now: f64, seeded: bool) -> f64 {
         let s = self.substeps_for(n, m, now, seeded);
