@@ -7,7 +7,8 @@
 //! `cargo run --release --example capacity_point -- [n=6859] [beta=40000] [threads=2]`
 mod common;
 use adaptive_sph::grid::CellGrid;
-use adaptive_sph::{capacity, Scene, Solver};
+use adaptive_sph::experiments::capacity;
+use adaptive_sph::{Scene, Solver};
 use common::arg;
 use std::time::Instant;
 

@@ -6,22 +6,15 @@
 #![allow(clippy::needless_range_loop)] // xyz-axis index loops read best as they are
 
 pub mod adapt;
-pub mod bench;
 pub mod boundary;
-pub mod capacity;
 pub mod compensation;
+pub mod experiments;
 pub mod grid;
 pub mod kernel;
 pub mod params;
-pub mod realtime;
-pub mod reproduce;
-pub mod run;
 pub mod scene;
 pub mod sim;
-pub mod snapshot;
 pub mod solver;
-pub mod tradeoff;
-pub mod validate;
 
 pub use scene::Scene;
 pub use sim::{SimReport, Simulation};

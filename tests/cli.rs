@@ -149,7 +149,7 @@ fn tradeoff_writes_table_and_plot() {
         .iter()
         .find(|p| p["scene"] == "hydrostatic" && p["variant"] == "shipped")
         .unwrap();
-    let hydro = adaptive_sph::validate::hydrostatic_run();
+    let hydro = adaptive_sph::experiments::validate::hydrostatic_run();
     let e = shipped["hydrostatic_error_pct"].as_f64().unwrap();
     assert!((e - 100.0 * hydro.worst_rel).abs() < 0.01, "{e}");
 }

@@ -1,7 +1,7 @@
 //! The validation cases of `sph validate`, asserted. References and
 //! tolerances are in src/validate.rs beside each case.
 
-use adaptive_sph::validate;
+use adaptive_sph::experiments::validate;
 
 fn assert_pass(c: &validate::Check) {
     assert!(

@@ -1,8 +1,9 @@
 //! `sph`: offline work with the solver — run, validate, reproduce, bench.
 
 use adaptive_sph::compensation::CompensationMode;
-use adaptive_sph::run::{run_solver, RunSummary};
-use adaptive_sph::{reproduce, snapshot, validate, Scene, Solver};
+use adaptive_sph::experiments::run::{run_solver, RunSummary};
+use adaptive_sph::experiments::{reproduce, snapshot, validate};
+use adaptive_sph::{Scene, Solver};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -338,8 +339,8 @@ fn main() -> anyhow::Result<()> {
             threads,
             repeats,
         } => {
-            let pts = adaptive_sph::tradeoff::run(&out, threads, repeats)?;
-            print!("{}", adaptive_sph::tradeoff::table(&pts));
+            let pts = adaptive_sph::experiments::tradeoff::run(&out, threads, repeats)?;
+            print!("{}", adaptive_sph::experiments::tradeoff::table(&pts));
             println!("wrote {}", out.display());
         }
         Cmd::Realtime {
@@ -385,7 +386,7 @@ fn main() -> anyhow::Result<()> {
                         .ok_or_else(|| anyhow::anyhow!("--set wants NAME=VALUE, got `{kv}`"))
                 })
                 .collect::<anyhow::Result<Vec<_>>>()?;
-            let opt = adaptive_sph::realtime::RealtimeOptions {
+            let opt = adaptive_sph::experiments::realtime::RealtimeOptions {
                 scene,
                 duration,
                 threads,
@@ -393,9 +394,9 @@ fn main() -> anyhow::Result<()> {
                 stir: !no_stir,
                 overrides,
             };
-            let (rep, samples) = adaptive_sph::realtime::run(&opt)?;
+            let (rep, samples) = adaptive_sph::experiments::realtime::run(&opt)?;
             if let Some(dir) = &out {
-                adaptive_sph::realtime::write_outputs(dir, &rep, &samples)?;
+                adaptive_sph::experiments::realtime::write_outputs(dir, &rep, &samples)?;
             }
             if json {
                 println!("{}", serde_json::to_string(&rep)?);
@@ -413,7 +414,7 @@ fn main() -> anyhow::Result<()> {
             json,
         } => {
             let sc = Scene::load(&scene)?;
-            let opt = adaptive_sph::capacity::Options {
+            let opt = adaptive_sph::experiments::capacity::Options {
                 duration,
                 max_error_pct: max_error,
                 stiffness_factors: csv_list(&stiffness_factors, "stiffness-factors")?,
@@ -424,14 +425,14 @@ fn main() -> anyhow::Result<()> {
                 duration > 0.0 && max_error > 0.0,
                 "--duration and --max-error must be > 0"
             );
-            let (pts, caps) = adaptive_sph::capacity::run(&sc, &opt)?;
+            let (pts, caps) = adaptive_sph::experiments::capacity::run(&sc, &opt)?;
             if json {
                 println!(
                     "{}",
                     serde_json::json!({"scene": sc.name, "points": pts, "capacity": caps})
                 );
             } else {
-                print!("{}", adaptive_sph::capacity::table(&pts, &caps));
+                print!("{}", adaptive_sph::experiments::capacity::table(&pts, &caps));
             }
         }
         Cmd::Bench {
@@ -444,18 +445,18 @@ fn main() -> anyhow::Result<()> {
             json,
         } => {
             let sc = Scene::load(&scene)?;
-            let opt = adaptive_sph::bench::BenchOptions {
+            let opt = adaptive_sph::experiments::bench::BenchOptions {
                 steps,
                 warmup,
                 repeats,
                 threads,
                 particles,
             };
-            let r = adaptive_sph::bench::run(&sc, &opt)?;
+            let r = adaptive_sph::experiments::bench::run(&sc, &opt)?;
             if json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
-                adaptive_sph::bench::print(&r);
+                adaptive_sph::experiments::bench::print(&r);
             }
         }
         Cmd::Scenes => {

@@ -6,7 +6,7 @@
 //! change).
 
 use crate::scene::Scene;
-use crate::validate::{self, RunStats};
+use super::validate::{self, RunStats};
 use anyhow::Context;
 use plotters::prelude::*;
 use serde::Serialize;

@@ -2,7 +2,7 @@
 //! and a tolerance. `sph validate` prints them; the tests assert them.
 
 use crate::kernel;
-use crate::run;
+use super::run;
 use crate::scene::Scene;
 use crate::solver::Solver;
 use nalgebra::Vector3;
@@ -332,7 +332,7 @@ pub fn hydrostatic() -> Check {
 }
 
 /// The reference front positions (T, Z) from ../shared/data (embedded).
-pub const DAM_BREAK_DATA: &str = include_str!("../data/dam_break_front.csv");
+pub const DAM_BREAK_DATA: &str = include_str!("../../data/dam_break_front.csv");
 
 /// Reference points (source, T, Z).
 pub fn dam_break_reference() -> Vec<(String, f64, f64)> {

@@ -19,7 +19,7 @@
 
 use crate::scene::Scene;
 use crate::solver::Solver;
-use crate::validate::RunStats;
+use super::validate::RunStats;
 use serde::Serialize;
 use std::fmt::Write as _;
 

@@ -1,0 +1,14 @@
+//! The offline experiments behind `sph`: headless runs, benchmarks, the
+//! capacity and speed/accuracy measurements, the paper's reproduction, the
+//! validation cases, snapshots, and the real-time loop measured without DDS.
+//! They use the solver and the adaptation as a user would; nothing in the
+//! solver depends on them.
+
+pub mod bench;
+pub mod capacity;
+pub mod realtime;
+pub mod reproduce;
+pub mod run;
+pub mod snapshot;
+pub mod tradeoff;
+pub mod validate;
