@@ -19,4 +19,5 @@ pub mod solver;
 pub use scene::Scene;
 pub use sim::{SimReport, Simulation};
 pub use solver::{Solver, StepError, StepReport};
+#[cfg(feature = "ros")]
 pub mod ros;
