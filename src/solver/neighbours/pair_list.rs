@@ -11,7 +11,7 @@
 //! (`Lanes::load8` with `live` < LANES). That is what a row padded with
 //! the phantom gave, so the kernels compute the same bits.
 
-use super::lanes::LANES;
+use crate::solver::records::LANES;
 
 /// Makes room for `need` entries in a list cleared for a rebuild. A list
 /// that must grow gets a quarter more than it needs: lists grow as the
@@ -32,7 +32,7 @@ fn reserve_rebuilt<T>(v: &mut Vec<T>, need: usize) {
 /// `len` entries followed by at least LANES − 1 more that may be read but
 /// are not neighbours.
 #[derive(Debug, Clone, Copy)]
-pub(super) enum Row<'a> {
+pub(in crate::solver) enum Row<'a> {
     /// 32-bit indices.
     Wide { e: &'a [u32], len: usize },
     /// Offsets from `base`.
@@ -41,13 +41,13 @@ pub(super) enum Row<'a> {
 
 impl PairList {
     /// Entries (pairs) the list holds.
-    pub(super) fn entries(&self) -> usize {
+    pub(in crate::solver) fn entries(&self) -> usize {
         self.off.last().copied().unwrap_or(0) as usize
     }
 }
 
 impl Row<'_> {
-    pub(super) fn len(&self) -> usize {
+    pub(in crate::solver) fn len(&self) -> usize {
         match *self {
             Row::Wide { len, .. } | Row::Narrow { len, .. } => len,
         }
@@ -56,7 +56,7 @@ impl Row<'_> {
 
 /// A chunk's list of one kind.
 #[derive(Debug, Clone, Default)]
-pub(super) struct PairList {
+pub(in crate::solver) struct PairList {
     /// Entries of the chunk's particle li: `off[li]..off[li + 1]`.
     off: Vec<u32>,
     narrow: Vec<u16>,
@@ -71,7 +71,7 @@ impl PairList {
     /// Replaces the list by `idx` (indices) with the particles' ends
     /// `ends` (entry counts from the start of `idx`), narrow if the span
     /// allows and `narrow_ok`. Buffers are reused (`reserve_rebuilt`).
-    pub(super) fn set(&mut self, idx: &[u32], ends: &[u32], narrow_ok: bool) {
+    pub(in crate::solver) fn set(&mut self, idx: &[u32], ends: &[u32], narrow_ok: bool) {
         assert_eq!(ends.last().copied().unwrap_or(0) as usize, idx.len());
         self.off.clear();
         self.off.reserve_exact(ends.len() + 1);
@@ -106,25 +106,25 @@ impl PairList {
     }
 
     /// Number of particles.
-    pub(super) fn particles(&self) -> usize {
+    pub(in crate::solver) fn particles(&self) -> usize {
         self.off.len().saturating_sub(1)
     }
 
     /// 1 + the largest index an entry, slack included, decodes to: the
     /// kernels' records must be at least this many.
-    pub(super) fn bound(&self) -> u32 {
+    pub(in crate::solver) fn bound(&self) -> u32 {
         self.bound
     }
 
     /// True if stored as 16-bit offsets.
     #[cfg(test)]
-    pub(super) fn is_narrow(&self) -> bool {
+    pub(in crate::solver) fn is_narrow(&self) -> bool {
         self.wide.is_empty()
     }
 
     /// The entries of particle li.
     #[inline(always)]
-    pub(super) fn row(&self, li: usize) -> Row<'_> {
+    pub(in crate::solver) fn row(&self, li: usize) -> Row<'_> {
         let (a, b) = (self.off[li] as usize, self.off[li + 1] as usize);
         // The slack at the end guarantees b + LANES − 1 entries.
         if self.wide.is_empty() {
@@ -143,7 +143,7 @@ impl PairList {
 
     /// Calls `f` with each index of particle li (neighbours only).
     #[inline]
-    pub(super) fn for_each(&self, li: usize, mut f: impl FnMut(u32)) {
+    pub(in crate::solver) fn for_each(&self, li: usize, mut f: impl FnMut(u32)) {
         match self.row(li) {
             Row::Wide { e, len } => e[..len].iter().for_each(|&j| f(j)),
             Row::Narrow { e, base, len } => e[..len].iter().for_each(|&o| f(base + o as u32)),
@@ -151,7 +151,7 @@ impl PairList {
     }
 
     /// Heap held [bytes] (capacities).
-    pub(super) fn heap_bytes(&self) -> usize {
+    pub(in crate::solver) fn heap_bytes(&self) -> usize {
         4 * (self.off.capacity() + self.wide.capacity()) + 2 * self.narrow.capacity()
     }
 }

@@ -1,0 +1,281 @@
+//! The force pass (pressure, viscosity, boundary, gravity, compensation;
+//! XSPH) with the time integration of each chunk, and the fluid's wrench on
+//! the tools.
+
+use super::compensation::kernel_weighted_compensation;
+use super::lanes;
+use super::neighbours::NbrChunk;
+use super::records::{ForceConsts, KernelConsts, BOUNDARY_PRESSURE_FACTOR};
+use super::{Solver, CHUNK, V3};
+use crate::compensation::{VelocityTerm, PAPER_MASS_FLOOR};
+use crate::kernel;
+use crate::params::ViscosityModel;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// What one chunk of the force pass reports.
+#[derive(Debug, Clone, Copy, Default)]
+struct ForceChunk {
+    /// Largest finite |a|² [m²/s⁴].
+    a2max: f64,
+    quarantined: usize,
+    clamped: usize,
+}
+
+impl ForceChunk {
+    /// A count and a maximum: any reduction order gives the same result.
+    fn merge(a: ForceChunk, b: ForceChunk) -> ForceChunk {
+        ForceChunk {
+            a2max: a.a2max.max(b.a2max),
+            quarantined: a.quarantined + b.quarantined,
+            clamped: a.clamped + b.clamped,
+        }
+    }
+}
+
+thread_local! {
+    /// One worker's accelerations and XSPH corrections of the chunk it is
+    /// integrating (CHUNK entries each, allocated once per thread).
+    static FORCE_SCRATCH: std::cell::RefCell<(Vec<V3>, Vec<V3>)> = std::cell::RefCell::default();
+}
+
+impl Solver {
+    /// α of the artificial viscosity between fluid particles this step
+    /// (the model's, plus the running transition's extra).
+    pub(super) fn artificial_alpha(&self) -> f64 {
+        let mut alpha =
+            if self.terms.viscosity && self.params.viscosity_model == ViscosityModel::Artificial {
+                self.params.viscosity
+            } else {
+                0.0
+            };
+        if self.transition.active {
+            alpha += self.transition.extra_viscosity;
+        }
+        alpha
+    }
+
+    /// Accelerations: pressure (eq 4), boundary pressure (mirrored),
+    /// viscosity, gravity, compensation; XSPH velocity correction; and, if
+    /// `integrate`, the time integration of each chunk right after its
+    /// accelerations (the pair loops read the kernel records, not the
+    /// particles, so moving a chunk does not change what the others see).
+    /// One parallel section per sub-step for forces and integration, and no
+    /// acceleration array. Returns (quarantined, clamped, milliseconds of
+    /// integration, summed over the chunks and divided by the threads).
+    pub(super) fn force_pass(&mut self, dt: f64, integrate: bool) -> (usize, usize, f64) {
+        let h = self.h;
+        let c = self.sound_speed();
+        let g = if self.terms.gravity {
+            self.gravity
+        } else {
+            V3::zeros()
+        };
+        let visc_on = self.terms.viscosity;
+        let model = self.params.viscosity_model;
+        let tr = self.transition;
+        let alpha = self.artificial_alpha();
+        let eps_xsph = if visc_on && model == ViscosityModel::Xsph {
+            self.params.viscosity
+        } else {
+            0.0
+        };
+        let alpha_b = self.params.boundary_friction;
+        let vterm = if tr.active {
+            tr.mode.velocity_term()
+        } else {
+            VelocityTerm::None
+        };
+        let h2 = h * h;
+        let n = self.fluid.len();
+        debug_assert_eq!(self.nl.n, n);
+        // (The velocity records `fsoa.b` were written by the density pass.)
+        let fc = ForceConsts {
+            k: KernelConsts::new(h),
+            g,
+            alpha,
+            knu: 2.0 * alpha * h * c,
+            eps_xsph,
+            e2: eps_xsph * 2.0,
+            alpha_b,
+            knu_b: alpha_b * h * c,
+            eta2: 0.01 * h * h,
+        };
+        if let VelocityTerm::Unweighted { vanishing } = vterm {
+            // k_j = 2ṁ_j/m_j of eq 14 for every particle the reading counts:
+            // growing ones always, shrinking ones only in `paper_all` (see
+            // compensation.rs); 0 for the rest and for the phantom.
+            let f = &self.fluid;
+            self.comp_k.clear();
+            self.comp_k.extend((0..n).map(|j| {
+                let m = f.mass[j].max(PAPER_MASS_FLOOR * f.mass_start[j].max(f.mass_target[j]));
+                let mdot = tr.ramp_rate * (f.mass_target[j] - f.mass_start[j]);
+                if (mdot >= 0.0 || vanishing) && m > 0.0 {
+                    2.0 * mdot / m
+                } else {
+                    0.0
+                }
+            }));
+            self.comp_k.push(0.0);
+        }
+        let kj = &self.comp_k;
+        let cp = lanes::Comp { kj, h2, dt };
+        let unweighted = matches!(vterm, VelocityTerm::Unweighted { .. }).then_some(&cp);
+        let (lo, hi) = (self.lo, self.hi);
+        let walls = self.terms.boundaries;
+        let f = &mut self.fluid;
+        let rho = &f.density;
+        let (m_start, m_target, ramp) = (&f.mass_start, &f.mass_target, tr.ramp_rate);
+        let (fs, bs) = (&self.fsoa, &self.bsoa);
+        let nbrs = &self.nbrs;
+        let isa = self.isa;
+        let integrate_ns = std::sync::atomic::AtomicU64::new(0);
+        let chunk = |p_c: &mut [V3], v_c: &mut [V3], nc: &NbrChunk| -> ForceChunk {
+            FORCE_SCRATCH.with(|s| {
+                let (a_c, x_c) = &mut *s.borrow_mut();
+                a_c.clear();
+                a_c.resize(p_c.len(), V3::zeros());
+                x_c.clear();
+                if eps_xsph > 0.0 {
+                    x_c.resize(p_c.len(), V3::zeros());
+                }
+                lanes::force_chunk(isa, nc, fs, rho, bs, &fc, unweighted, a_c, x_c);
+                if matches!(vterm, VelocityTerm::KernelWeighted) {
+                    kernel_weighted_compensation(
+                        nc,
+                        fs,
+                        rho,
+                        (m_start, m_target, ramp),
+                        h,
+                        dt,
+                        a_c,
+                    );
+                }
+                // Largest |a| for the next step's force criterion (a
+                // non-finite one counts as 0: its particle is quarantined
+                // below, as the old separate pass zeroed it).
+                let a2max = a_c.iter().fold(0.0f64, |m, a| {
+                    let a2 = a.norm_squared();
+                    if a2.is_finite() {
+                        m.max(a2)
+                    } else {
+                        m
+                    }
+                });
+                let mut out = ForceChunk {
+                    a2max,
+                    ..ForceChunk::default()
+                };
+                if !integrate {
+                    return out;
+                }
+                let t0 = Instant::now();
+                // Symplectic Euler: v += dt·a (+ XSPH), x += dt·v; clamp
+                // into the container; a non-finite particle is restored to
+                // its last position, at rest.
+                for li in 0..p_c.len() {
+                    // (+0 without XSPH, as the zero correction added before.)
+                    let xs = if eps_xsph > 0.0 { x_c[li] } else { V3::zeros() };
+                    let v = v_c[li] + a_c[li] * dt + xs;
+                    let mut x = p_c[li] + v * dt;
+                    let mut v = v;
+                    if !(x.iter().all(|e| e.is_finite()) && v.iter().all(|e| e.is_finite())) {
+                        x = p_c[li];
+                        v = V3::zeros();
+                        out.quarantined += 1;
+                    }
+                    if walls {
+                        let mut clamped = false;
+                        for a in 0..3 {
+                            if x[a] < lo[a] {
+                                x[a] = lo[a];
+                                v[a] = v[a].max(0.0);
+                                clamped = true;
+                            } else if x[a] > hi[a] {
+                                x[a] = hi[a];
+                                v[a] = v[a].min(0.0);
+                                clamped = true;
+                            }
+                        }
+                        out.clamped += clamped as usize;
+                    }
+                    p_c[li] = x;
+                    v_c[li] = v;
+                }
+                integrate_ns.fetch_add(
+                    t0.elapsed().as_nanos() as u64,
+                    std::sync::atomic::Ordering::Relaxed,
+                );
+                out
+            })
+        };
+        let (pos, vel) = (&mut f.pos, &mut f.vel);
+        let r = self.pool.install(|| {
+            pos.par_chunks_mut(CHUNK)
+                .zip(vel.par_chunks_mut(CHUNK))
+                .zip(nbrs.par_iter())
+                .map(|((p_c, v_c), nc)| chunk(p_c, v_c, nc))
+                .reduce(ForceChunk::default, ForceChunk::merge)
+        });
+        self.amax = r.a2max.sqrt();
+        let threads = self.pool.current_num_threads().max(1);
+        let integrate_ms = integrate_ns.into_inner() as f64 * 1e-6 / threads as f64;
+        (r.quarantined, r.clamped, integrate_ms)
+    }
+
+    /// Fluid's wrench on each tool: minus the sum of the boundary forces the
+    /// tool's particles exert on fluid (same pair terms as `force_pass`).
+    /// Adds this sub-step's wrench, weighted by `weight` = sub-step / dt, so
+    /// a step's wrench is the mean over its sub-steps (impulse / dt).
+    pub(super) fn wrench_pass(&mut self, weight: f64) {
+        if self.tools.is_empty() {
+            return;
+        }
+        let h = self.h;
+        let h2 = h * h;
+        let c = self.sound_speed();
+        let alpha_b = self.params.boundary_friction;
+        let eta2 = 0.01 * h * h;
+        let nw = self.bnd.n_walls as u32;
+        let nb = self.bnd.pos.len() as u32;
+        let f = &self.fluid;
+        let (bnd, tools, grad_gain) = (&self.bnd, &mut self.tools, self.grad_gain);
+        for nc in &self.nbrs {
+            for li in 0..nc.b.particles() {
+                let i = nc.start + li;
+                nc.b.for_each(li, |b| {
+                    if b < nw || b >= nb {
+                        return;
+                    }
+                    let b = b as usize;
+                    let d = f.pos[i] - bnd.pos[b];
+                    let r2 = d.norm_squared();
+                    if r2 >= h2 {
+                        return;
+                    }
+                    let r = r2.sqrt();
+                    if r <= kernel::R_EPS {
+                        return;
+                    }
+                    let ri = f.density[i];
+                    let grad = d * (kernel::dw_dr(r, h) / r);
+                    let mut coef = BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / grad_gain;
+                    if alpha_b > 0.0 {
+                        let vr = (f.vel[i] - bnd.vel[b - nw as usize]).dot(&d);
+                        if vr < 0.0 {
+                            coef += -(alpha_b * h * c / ri) * vr / (r2 + eta2);
+                        }
+                    }
+                    // Force on fluid i from b: −m_i Ψ_b coef ∇w; on the tool: the opposite.
+                    let force_on_tool =
+                        grad * (f.mass[i] * bnd.psi[b - nw as usize] * coef * weight);
+                    let k = bnd.owner[b - nw as usize] as usize;
+                    let t = &mut tools[k];
+                    t.wrench.force += force_on_tool;
+                    t.wrench.torque +=
+                        (bnd.pos[b] - t.pose.translation.vector).cross(&force_on_tool);
+                });
+            }
+        }
+    }
+}
