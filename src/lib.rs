@@ -9,7 +9,6 @@ pub mod adapt;
 pub mod bench;
 pub mod boundary;
 pub mod capacity;
-pub mod compensation;
 pub mod grid;
 pub mod kernel;
 pub mod params;
@@ -23,6 +22,7 @@ pub mod solver;
 pub mod tradeoff;
 pub mod validate;
 
+pub use adapt::compensation;
 pub use scene::Scene;
 pub use sim::{SimReport, Simulation};
 pub use solver::{Solver, StepError, StepReport};

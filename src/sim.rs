@@ -346,7 +346,7 @@ impl Simulation {
         }
         let s = &self.solver;
         Some(Checkpoint {
-            fluid: s.fluid.clone(),
+            fluid: s.fluid().clone(),
             h: s.h(),
             stiffness: s.stiffness(),
             time: s.time(),
@@ -358,7 +358,6 @@ impl Simulation {
     pub fn restore(&mut self, c: &Checkpoint) {
         self.solver
             .restore_state(&c.fluid, c.h, c.stiffness, c.time);
-        self.solver.transition = TransitionTerms::default();
         self.m_max = c.m_max;
         self.transition = None;
         self.queued = None;
@@ -522,37 +521,22 @@ impl Simulation {
         let rate = tr.ramp.rate(s) / tr.duration;
         let h = tr.h_from + r * (tr.h_to - tr.h_from);
         let beta = tr.beta_from * (h / tr.h_from).powi(2);
-        let f = &mut self.solver.fluid;
-        for i in 0..f.len() {
-            let dm = f.mass_target[i] - f.mass_start[i];
-            f.mass[i] = f.mass_start[i] + r * dm;
-        }
-        self.solver.set_h_and_stiffness(h, beta);
-        self.solver.transition = self.terms(true, rate);
+        let terms = self.terms();
+        self.solver.ramp_transition(r, rate, h, beta, terms);
     }
 
-    fn terms(&self, active: bool, ramp_rate: f64) -> TransitionTerms {
-        TransitionTerms {
-            active,
-            ramp_rate,
-            mode: self.params.compensation,
-            extra_viscosity: self.params.transition_viscosity
-                + self.params.compensation.extra_viscosity(),
-        }
+    /// What the solver adds while a transition runs, as the compensation
+    /// mode and `transition_viscosity` say (read at every step, so a change
+    /// of mode applies at once).
+    fn terms(&self) -> TransitionTerms {
+        self.params
+            .compensation
+            .transition_terms(self.params.transition_viscosity)
     }
 
     fn finish_transition(&mut self, tr: &Transition) {
-        let f = &mut self.solver.fluid;
-        let keep: Vec<bool> = f.mass_target.iter().map(|&m| m > 0.0).collect();
-        for i in 0..f.len() {
-            f.mass[i] = f.mass_target[i];
-            f.mass_start[i] = f.mass_target[i];
-        }
-        f.retain_by(&keep);
-        self.solver.set_h_and_stiffness(tr.h_to, tr.beta_to);
-        self.solver.transition = self.terms(false, 0.0);
+        self.solver.finish_transition(tr.h_to, tr.beta_to);
         self.transition = None;
-        self.solver.compute_density_only();
         // The last clock reading (the step before this one ended then): a
         // step reads the clock exactly twice, so injected clocks stay simple.
         let now = self.last_time;
@@ -578,22 +562,17 @@ impl Simulation {
         self.transitions_started += 1;
         let seed = self.scene.seed ^ self.transitions_started.wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let n_to = if n_to < n {
-            self.mark_vanishing(n - n_to, &mut rng);
-            n_to
+        let (vanishing, new, n_to) = if n_to < n {
+            (self.choose(n - n_to, &mut rng), Vec::new(), n_to)
         } else {
-            n + self.insert_particles(n_to - n, &mut rng)
+            let new = self.place_particles(n_to - n, &mut rng);
+            let n_to = n + new.len();
+            (Vec::new(), new, n_to)
         };
+        // Survivors and new particles go to m_n (eq 8), the vanishing to 0.
         let m_n = self.m_max / n_to as f64;
-        let f = &mut self.solver.fluid;
-        for i in 0..f.len() {
-            f.mass_start[i] = f.mass[i];
-            if f.mass_target[i] != 0.0 || f.mass[i] == 0.0 {
-                // Survivors and new particles go to m_n (eq 8); a particle
-                // marked vanishing has mass_target = 0 and mass > 0.
-                f.mass_target[i] = m_n;
-            }
-        }
+        let rho0 = self.scene.solver.rest_density;
+        self.solver.begin_transition(&vanishing, &new, rho0, m_n);
         let h_from = self.solver.h();
         let beta_from = self.solver.stiffness();
         // eq (9) and eq (12)
@@ -615,19 +594,6 @@ impl Simulation {
             self.finish_transition(&tr);
         } else {
             self.apply_transition_state();
-        }
-    }
-
-    /// Marks `k` particles vanishing (mass_target = 0); the rest keep a
-    /// non-zero mass_target.
-    fn mark_vanishing(&mut self, k: usize, rng: &mut ChaCha8Rng) {
-        let chosen = self.choose(k, rng);
-        let f = &mut self.solver.fluid;
-        for i in 0..f.len() {
-            f.mass_target[i] = 1.0;
-        }
-        for i in chosen {
-            f.mass_target[i] = 0.0;
         }
     }
 
@@ -680,14 +646,15 @@ impl Simulation {
         }
     }
 
-    /// Inserts up to `k` particles of mass 0 next to existing fluid: inside
-    /// the container, outside every tool, away from every particle. A first
+    /// Places up to `k` new particles next to existing fluid, as (position,
+    /// velocity of the host): inside the container, outside every tool,
+    /// away from every particle. A first
     /// pass puts one candidate per host half a spacing out and keeps it at
     /// least 0.35 of the current spacing dx from every particle; if that
     /// leaves some unplaced (a large increase of a small fluid), a second
     /// pass tries random hosts at 0.3–0.7 dx and keeps 0.35 of the *target*
-    /// spacing dx·(n/(n+k))^(1/3). Returns how many were placed.
-    fn insert_particles(&mut self, k: usize, rng: &mut ChaCha8Rng) -> usize {
+    /// spacing dx·(n/(n+k))^(1/3).
+    fn place_particles(&self, k: usize, rng: &mut ChaCha8Rng) -> Vec<(V3, V3)> {
         let n = self.solver.fluid().len();
         // Current spacing: h / h_factor.
         let dx = self.solver.h() / self.solver.params().h_factor;
@@ -774,15 +741,6 @@ impl Simulation {
                 new.push((p, self.solver.fluid().vel[host]));
             }
         }
-        let placed = new.len();
-        for (p, v) in new {
-            let id = self.solver.new_id();
-            let f = &mut self.solver.fluid;
-            f.push(p, v, 0.0, id);
-            let last = f.len() - 1;
-            f.mass_target[last] = 1.0; // marks "not vanishing"; set to m_n by the caller
-            f.density[last] = self.scene.solver.rest_density;
-        }
-        placed
+        new
     }
 }

@@ -435,7 +435,7 @@ pub fn conservation() -> Vec<Check> {
     let scene = Scene::from_yaml(text, "conservation").expect("valid");
     let mut s = Solver::new(&scene).expect("valid");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-    for v in s.fluid.vel.iter_mut() {
+    for v in s.velocities_mut().iter_mut() {
         *v = Vector3::new(
             rng.gen_range(-1.0..1.0),
             rng.gen_range(-1.0..1.0),
@@ -445,10 +445,10 @@ pub fn conservation() -> Vec<Check> {
     let p0 = s.momentum();
     let m0 = s.total_mass();
     let scale: f64 = s
-        .fluid
+        .fluid()
         .mass
         .iter()
-        .zip(&s.fluid.vel)
+        .zip(&s.fluid().vel)
         .map(|(m, v)| m * v.norm())
         .sum();
     for _ in 0..200 {

@@ -2,11 +2,12 @@
 //! compute time into a target count (eq 6), and transitions that move mass,
 //! h and β over T_b (eqs 7–9, 12) while particles vanish or appear.
 
-use crate::compensation::CompensationMode;
 use crate::params::ParamError;
+use compensation::CompensationMode;
 use serde::{Deserialize, Serialize};
 
 pub mod calibrate;
+pub mod compensation;
 pub mod planner;
 pub mod threads;
 

@@ -193,13 +193,6 @@ impl Solver {
         self.grad_gain
     }
 
-    /// A fresh particle identifier.
-    pub(crate) fn new_id(&mut self) -> u32 {
-        let id = self.next_id;
-        self.next_id += 1;
-        id
-    }
-
     // ----- run-time changes ------------------------------------------------
 
     /// Replaces the parameters between steps. `h_factor` cannot change at run
@@ -246,26 +239,11 @@ impl Solver {
         self.terms = t;
     }
 
-    /// Restores a saved fluid state, h, β and time (checkpoints of the
-    /// reproduction: every arm starts from the same settled state).
-    pub(crate) fn restore_state(
-        &mut self,
-        fluid: &FluidParticles,
-        h: f64,
-        stiffness: f64,
-        time: f64,
-    ) {
-        self.fluid = fluid.clone();
-        self.h = h;
-        self.stiffness = stiffness;
-        self.time = time;
-        self.compute_density_only();
-    }
-
-    /// Sets the shared kernel radius h and stiffness β (the adaptation's
-    /// ramps). Boundary volumes follow h at the next step.
-    pub(crate) fn set_h_and_stiffness(&mut self, h: f64, stiffness: f64) {
-        self.h = h;
-        self.stiffness = stiffness;
+    /// The fluid's velocities, to set a velocity field between steps
+    /// [m/s]. Nothing caches them between steps (each density pass copies
+    /// them into the kernel records), and a non-finite one is quarantined
+    /// at the next step, so any values keep the solver consistent.
+    pub(crate) fn velocities_mut(&mut self) -> &mut [V3] {
+        &mut self.fluid.vel
     }
 }

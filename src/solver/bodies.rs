@@ -117,7 +117,7 @@ impl Solver {
         let h = self.h;
         let nw = self.bnd.n_walls;
         let (bnd, tools) = (&mut self.bnd, &mut self.tools);
-        let cached = self.transition.active;
+        let cached = self.transition.is_some();
         self.pool.install(|| {
             // While a transition runs, h changes at every step: the walls'
             // pairs are kept. Otherwise (the start, the end of a transition)

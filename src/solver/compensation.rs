@@ -1,11 +1,84 @@
 //! The mass-change compensation term of transitions (method.md §4, eq
-//! 14), beside the passes that add it: the kernel-weighted reading here,
-//! the unweighted one inside the force loop (`lanes`).
+//! 14), beside the passes that add it: its readings (`VelocityTerm`), the
+//! per-particle rates of the unweighted reading, which the force loop
+//! (`lanes`) sums, and the kernel-weighted reading. Which reading runs, and
+//! when, is the adaptation's choice (`crate::adapt::compensation`): it hands
+//! the solver `TransitionTerms` for each step of a transition.
 
 use super::neighbours::NbrChunk;
+use super::particles::FluidParticles;
 use super::records::{Soa, R4};
 use super::V3;
 use crate::kernel;
+
+/// The velocity term of eq (14) in one of its readings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VelocityTerm {
+    None,
+    /// Unweighted sum; `vanishing`: include neighbours with ṁ_j < 0.
+    Unweighted {
+        vanishing: bool,
+    },
+    KernelWeighted,
+}
+
+/// Floor of m_j in ṁ_j/m_j for the unweighted (paper) reading, as a fraction
+/// of the particle's mass at the start of the transition.
+pub const PAPER_MASS_FLOOR: f64 = 0.1;
+
+/// What the passes add while a transition runs, as the adaptation's
+/// compensation policy chose it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TransitionTerms {
+    /// The velocity term of eq (14), if any.
+    pub velocity: VelocityTerm,
+    /// Artificial-viscosity α added while a transition runs [-].
+    pub extra_viscosity: f64,
+}
+
+/// A running transition, as the passes see it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct RunningTransition {
+    pub(super) terms: TransitionTerms,
+    /// Rate of the mass ramp [1/s]: particle j's ṁ_j is this times
+    /// (m_target,j − m_start,j).
+    pub(super) ramp_rate: f64,
+}
+
+/// Inputs of the unweighted velocity term of the mass-change compensation
+/// (eq 14): a_i −= Σ_j k_j (v_i − v_j) over fluid neighbours closer than h,
+/// with k_j = 2ṁ_j/m_j precomputed per particle (0 where the reading
+/// ignores j; the phantom's entry is 0), then the explicit limit
+/// Σ|k_j|·dt ≤ 0.5.
+pub(super) struct Comp<'a> {
+    pub(super) kj: &'a [f64],
+    pub(super) h2: f64,
+    pub(super) dt: f64,
+}
+
+/// Fills `kj` with k_j = 2ṁ_j/m_j of eq 14 for every particle the
+/// unweighted reading counts: growing ones always, shrinking ones only with
+/// `vanishing` (`paper_all`: ṁ_j/m_j → −∞ as m_j → 0, so m_j is floored at
+/// `PAPER_MASS_FLOOR` of its larger end mass); 0 for the rest, and a last 0
+/// for the phantom.
+pub(super) fn unweighted_rates(
+    f: &FluidParticles,
+    ramp_rate: f64,
+    vanishing: bool,
+    kj: &mut Vec<f64>,
+) {
+    kj.clear();
+    kj.extend((0..f.len()).map(|j| {
+        let m = f.mass[j].max(PAPER_MASS_FLOOR * f.mass_start[j].max(f.mass_target[j]));
+        let mdot = ramp_rate * (f.mass_target[j] - f.mass_start[j]);
+        if (mdot >= 0.0 || vanishing) && m > 0.0 {
+            2.0 * mdot / m
+        } else {
+            0.0
+        }
+    }));
+    kj.push(0.0);
+}
 
 /// The kernel-weighted reading of the velocity compensation (eq 14 with
 /// w(r, h); the unweighted one runs in the force loop,

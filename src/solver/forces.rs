@@ -2,12 +2,11 @@
 //! XSPH) with the time integration of each chunk, and the fluid's wrench on
 //! the tools.
 
-use super::compensation::kernel_weighted_compensation;
+use super::compensation::{kernel_weighted_compensation, unweighted_rates, Comp, VelocityTerm};
 use super::lanes;
 use super::neighbours::NbrChunk;
 use super::records::{ForceConsts, KernelConsts, BOUNDARY_PRESSURE_FACTOR};
 use super::{Solver, CHUNK, V3};
-use crate::compensation::{VelocityTerm, PAPER_MASS_FLOOR};
 use crate::kernel;
 use crate::params::ViscosityModel;
 use rayon::prelude::*;
@@ -49,8 +48,8 @@ impl Solver {
             } else {
                 0.0
             };
-        if self.transition.active {
-            alpha += self.transition.extra_viscosity;
+        if let Some(tr) = &self.transition {
+            alpha += tr.terms.extra_viscosity;
         }
         alpha
     }
@@ -73,7 +72,11 @@ impl Solver {
         };
         let visc_on = self.terms.viscosity;
         let model = self.params.viscosity_model;
-        let tr = self.transition;
+        // The mass ramp's rate and the velocity term, while a transition runs.
+        let (ramp, vterm) = match self.transition {
+            Some(tr) => (tr.ramp_rate, tr.terms.velocity),
+            None => (0.0, VelocityTerm::None),
+        };
         let alpha = self.artificial_alpha();
         let eps_xsph = if visc_on && model == ViscosityModel::Xsph {
             self.params.viscosity
@@ -81,11 +84,6 @@ impl Solver {
             0.0
         };
         let alpha_b = self.params.boundary_friction;
-        let vterm = if tr.active {
-            tr.mode.velocity_term()
-        } else {
-            VelocityTerm::None
-        };
         let h2 = h * h;
         let n = self.fluid.len();
         debug_assert_eq!(self.nl.n, n);
@@ -102,30 +100,16 @@ impl Solver {
             eta2: 0.01 * h * h,
         };
         if let VelocityTerm::Unweighted { vanishing } = vterm {
-            // k_j = 2ṁ_j/m_j of eq 14 for every particle the reading counts:
-            // growing ones always, shrinking ones only in `paper_all` (see
-            // compensation.rs); 0 for the rest and for the phantom.
-            let f = &self.fluid;
-            self.comp_k.clear();
-            self.comp_k.extend((0..n).map(|j| {
-                let m = f.mass[j].max(PAPER_MASS_FLOOR * f.mass_start[j].max(f.mass_target[j]));
-                let mdot = tr.ramp_rate * (f.mass_target[j] - f.mass_start[j]);
-                if (mdot >= 0.0 || vanishing) && m > 0.0 {
-                    2.0 * mdot / m
-                } else {
-                    0.0
-                }
-            }));
-            self.comp_k.push(0.0);
+            unweighted_rates(&self.fluid, ramp, vanishing, &mut self.comp_k);
         }
         let kj = &self.comp_k;
-        let cp = lanes::Comp { kj, h2, dt };
+        let cp = Comp { kj, h2, dt };
         let unweighted = matches!(vterm, VelocityTerm::Unweighted { .. }).then_some(&cp);
         let (lo, hi) = (self.lo, self.hi);
         let walls = self.terms.boundaries;
         let f = &mut self.fluid;
         let rho = &f.density;
-        let (m_start, m_target, ramp) = (&f.mass_start, &f.mass_target, tr.ramp_rate);
+        let (m_start, m_target) = (&f.mass_start, &f.mass_target);
         let (fs, bs) = (&self.fsoa, &self.bsoa);
         let nbrs = &self.nbrs;
         let isa = self.isa;

@@ -13,6 +13,7 @@
 //! Newton iterations from an f32 or a bit-pattern guess measured 15–30 %
 //! slower: docs/performance.md.)
 
+use super::compensation::Comp;
 use super::neighbours::pair_list::Row;
 use super::neighbours::NbrChunk;
 use super::records::{ForceConsts, KernelConsts, Soa, BOUNDARY_PRESSURE_FACTOR, LANES, R4};
@@ -149,17 +150,6 @@ unsafe fn density<T: Lanes>(
         }
         *rho_out = rho;
     }
-}
-
-/// Inputs of the unweighted velocity term of the mass-change compensation
-/// (eq 14, src/compensation.rs): a_i −= Σ_j k_j (v_i − v_j) over fluid
-/// neighbours closer than h, with k_j = 2ṁ_j/m_j precomputed per particle
-/// (0 where the reading ignores j; the phantom's entry is 0), then the
-/// explicit limit Σ|k_j|·dt ≤ 0.5.
-pub(super) struct Comp<'a> {
-    pub kj: &'a [f64],
-    pub h2: f64,
-    pub dt: f64,
 }
 
 /// Accelerations and XSPH corrections of one chunk: fluid pressure (eq 4),

@@ -23,6 +23,8 @@
 //! - `density`, `forces`: the density pass, the force pass with the time
 //!   integration, the tools' wrench;
 //! - `compensation`: the mass-change compensation term of transitions;
+//! - `transition`: the only way the adaptation changes masses, the particle
+//!   set, h and β;
 //! - `quarantine`: non-finite state found at the start of a step;
 //! - `report`: what a step measured, and why a step is refused;
 //! - `api`: accessors, run-time parameter changes and worker pools.
@@ -42,21 +44,23 @@ mod records;
 mod report;
 #[doc(hidden)]
 pub mod testing;
+mod transition;
 
 pub use bodies::{Tool, Wrench, MAX_TOOL_ANGULAR_SPEED};
+pub use compensation::{TransitionTerms, VelocityTerm, PAPER_MASS_FLOOR};
 pub use isa::Isa;
 pub use particles::FluidParticles;
 pub use records::BOUNDARY_PRESSURE_FACTOR;
 pub use report::{PhaseTimes, StepError, StepReport};
 
 use crate::boundary;
-use crate::compensation::TransitionTerms;
 use crate::grid::CellGrid;
 use crate::kernel;
 use crate::params::{ParamError, SolverParams, Terms};
 use crate::scene::Scene;
 use api::build_pool;
 use bodies::Boundary;
+use compensation::RunningTransition;
 use nalgebra::Vector3;
 use neighbours::{ListState, NbrChunk};
 use pollers::with_pollers;
@@ -81,7 +85,7 @@ pub struct Solver {
     rest_mass: f64,
     /// K of `kernel::gradient_gain`: pressure forces are divided by it.
     grad_gain: f64,
-    pub(crate) fluid: FluidParticles,
+    fluid: FluidParticles,
     tools: Vec<Tool>,
     bnd: Boundary,
     grid: CellGrid,
@@ -109,7 +113,8 @@ pub struct Solver {
     time: f64,
     steps: u64,
     quarantined_total: u64,
-    pub(crate) transition: TransitionTerms,
+    /// The running transition's terms and mass-ramp rate (`transition`).
+    transition: Option<RunningTransition>,
     pool: std::sync::Arc<rayon::ThreadPool>,
     /// Pools of other sizes kept by `use_threads`.
     spare_pools: Vec<std::sync::Arc<rayon::ThreadPool>>,
@@ -200,7 +205,7 @@ impl Solver {
             time: 0.0,
             steps: 0,
             quarantined_total: 0,
-            transition: TransitionTerms::default(),
+            transition: None,
             pool: build_pool(p.threads),
             spare_pools: Vec::new(),
             next_id,

@@ -1,7 +1,10 @@
-//! Mass-change compensation (method.md §4, paper eq (14)) and the improved
-//! modes of this project. The solver calls into here from its density and
-//! force passes; the adaptation sets the per-particle mass rates ṁ.
+//! The mass-change compensation policy (method.md §4, paper eq (14)): the
+//! modes, the paper's and the improved ones of this project, and what each
+//! asks of the solver while a transition runs (`TransitionTerms`). The term
+//! itself is computed beside the solver's passes (`crate::solver`'s
+//! `compensation`); the adaptation sets the mass ramp and picks the mode.
 
+pub use crate::solver::{TransitionTerms, VelocityTerm, PAPER_MASS_FLOOR};
 use serde::{Deserialize, Serialize};
 
 /// How the solver compensates for particle masses (and h) changing in time.
@@ -73,17 +76,6 @@ impl CompensationMode {
     }
 }
 
-/// The velocity term of eq (14) in one of its readings.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum VelocityTerm {
-    None,
-    /// Unweighted sum; `vanishing`: include neighbours with ṁ_j < 0.
-    Unweighted {
-        vanishing: bool,
-    },
-    KernelWeighted,
-}
-
 /// Extra artificial-viscosity α of `paper_viscous` during a transition.
 pub const VISCOUS_ALPHA: f64 = 0.3;
 
@@ -96,33 +88,13 @@ impl CompensationMode {
             0.0
         }
     }
-}
 
-/// Floor of m_j in ṁ_j/m_j for the unweighted (paper) reading, as a fraction
-/// of the particle's mass at the start of the transition.
-pub const PAPER_MASS_FLOOR: f64 = 0.1;
-
-/// What the solver needs from a running transition, set before each step.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TransitionTerms {
-    /// A transition is running (mass rates may be non-zero).
-    pub active: bool,
-    /// Compensation mode.
-    pub mode: CompensationMode,
-    /// Artificial-viscosity α added while a transition runs [-].
-    pub extra_viscosity: f64,
-    /// Rate of the mass ramp [1/s]: particle j's ṁ_j is this times
-    /// (m_target,j − m_start,j), set by the adaptation before each step.
-    pub ramp_rate: f64,
-}
-
-impl Default for TransitionTerms {
-    fn default() -> Self {
+    /// What the solver adds while a transition runs in this mode, on top
+    /// of the adaptation's `transition_viscosity` (α).
+    pub fn transition_terms(&self, transition_viscosity: f64) -> TransitionTerms {
         TransitionTerms {
-            active: false,
-            mode: CompensationMode::Off,
-            extra_viscosity: 0.0,
-            ramp_rate: 0.0,
+            velocity: self.velocity_term(),
+            extra_viscosity: transition_viscosity + self.extra_viscosity(),
         }
     }
 }
