@@ -16,13 +16,13 @@ pub mod realtime;
 pub mod reproduce;
 pub mod run;
 pub mod scene;
-pub mod sim;
 pub mod snapshot;
 pub mod solver;
 pub mod tradeoff;
 pub mod validate;
 
 pub use adapt::compensation;
+pub use adapt::simulation as sim;
 pub use scene::Scene;
 pub use sim::{SimReport, Simulation};
 pub use solver::{Solver, StepError, StepReport};

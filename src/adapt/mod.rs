@@ -1,6 +1,13 @@
 //! Adaptive particle count (method.md §2): a controller that turns measured
 //! compute time into a target count (eq 6), and transitions that move mass,
 //! h and β over T_b (eqs 7–9, 12) while particles vanish or appear.
+//!
+//! The whole mass change lives here: `simulation` (the `Simulation` that
+//! starts, ramps and finishes transitions through the solver's transition
+//! API), `compensation` (which compensation mode runs, and what it asks of
+//! the solver), `planner` and the paper's controller (when counts change),
+//! `calibrate` and `threads`. The solver computes the compensation term
+//! and imports nothing from here.
 
 use crate::params::ParamError;
 use compensation::CompensationMode;
@@ -9,6 +16,7 @@ use serde::{Deserialize, Serialize};
 pub mod calibrate;
 pub mod compensation;
 pub mod planner;
+pub mod simulation;
 pub mod threads;
 
 /// Which controller turns the measured compute time into a target count.

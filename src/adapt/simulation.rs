@@ -1,20 +1,20 @@
 //! `Simulation`: the solver with the adaptive particle count (method.md §2)
 //! and the mass-change compensation (§4). Pure, no ROS: the node and the
-//! offline tools drive it the same way.
+//! offline tools drive it the same way. It decides when counts change,
+//! which particles vanish, where new ones go and how masses, h and β ramp;
+//! the solver's transition API applies each step of that.
 //!
 //! A change of count runs as a transition over T_b. Requests that arrive
 //! while one runs are queued: the newest request waits and starts when the
 //! running transition ends (earlier queued requests are replaced). The
 //! controller makes no decision while a transition runs.
 
-use crate::adapt::calibrate::{calibrate, scene_at_count, Calibration};
-use crate::adapt::planner::{
-    transition_time, work, Coefficients, CostSample, Planner, ENVELOPE_WINDOWS,
-};
-use crate::adapt::threads::{IdleMeter, ThreadChooser, ThreadEvent};
-use crate::adapt::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
+use super::calibrate::{calibrate, scene_at_count, Calibration};
+use super::compensation::TransitionTerms;
+use super::planner::{transition_time, work, Coefficients, CostSample, Planner, ENVELOPE_WINDOWS};
+use super::threads::{IdleMeter, ThreadChooser, ThreadEvent};
+use super::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
-use crate::compensation::TransitionTerms;
 use crate::params::ParamError;
 use crate::scene::Scene;
 use crate::solver::{Solver, StepError, StepReport};
