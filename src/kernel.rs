@@ -4,6 +4,20 @@
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 
+/// The normalisation 15/(π h³) of w: w(r, h) = this · (1 − r/h)³. The one
+/// home of the kernel's constants: the solver's pair loops take theirs
+/// from here and `dw_coefficient`.
+#[inline]
+pub fn w_coefficient(h: f64) -> f64 {
+    15.0 / (PI * h * h * h)
+}
+
+/// The coefficient −45/(π h⁴) of dw/dr = this · (1 − r/h)².
+#[inline]
+pub fn dw_coefficient(h: f64) -> f64 {
+    -45.0 / (PI * h * h * h * h)
+}
+
 /// Kernel value w(r, h) = 15/(π h³) · (1 − r/h)³ for 0 ≤ r < h, else 0.
 #[inline]
 pub fn w(r: f64, h: f64) -> f64 {
@@ -11,7 +25,7 @@ pub fn w(r: f64, h: f64) -> f64 {
         return 0.0;
     }
     let q = 1.0 - r / h;
-    15.0 / (PI * h * h * h) * q * q * q
+    w_coefficient(h) * q * q * q
 }
 
 /// Radial derivative dw/dr = −45/(π h⁴) · (1 − r/h)² for 0 ≤ r < h, else 0.
@@ -21,7 +35,7 @@ pub fn dw_dr(r: f64, h: f64) -> f64 {
         return 0.0;
     }
     let q = 1.0 - r / h;
-    -45.0 / (PI * h * h * h * h) * q * q
+    dw_coefficient(h) * q * q
 }
 
 /// Distance below which the gradient direction is undefined (coincident
@@ -184,7 +198,7 @@ mod tests {
             proptest::prop_assume!(r > 1e-3 * h && r < h * (1.0 - 1e-3));
             let g = grad_w(&d, h);
             let e = 1e-6 * h;
-            let scale = 45.0 / (PI * h.powi(4));
+            let scale = -dw_coefficient(h);
             for a in 0..3 {
                 let mut p = d;
                 let mut m = d;

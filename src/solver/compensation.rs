@@ -26,6 +26,11 @@ pub enum VelocityTerm {
 /// of the particle's mass at the start of the transition.
 pub const PAPER_MASS_FLOOR: f64 = 0.1;
 
+/// Explicit stability limit of the velocity compensation, in both
+/// readings: its rate Σ_j|k_j| times dt is kept at most this (the term is
+/// scaled down where it would exceed it).
+pub const COMPENSATION_RATE_LIMIT: f64 = 0.5;
+
 /// What the passes add while a transition runs, as the adaptation's
 /// compensation policy chose it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,7 +54,7 @@ pub(super) struct RunningTransition {
 /// (eq 14): a_i −= Σ_j k_j (v_i − v_j) over fluid neighbours closer than h,
 /// with k_j = 2ṁ_j/m_j precomputed per particle (0 where the reading
 /// ignores j; the phantom's entry is 0), then the explicit limit
-/// Σ|k_j|·dt ≤ 0.5.
+/// Σ|k_j|·dt ≤ `COMPENSATION_RATE_LIMIT`.
 pub(super) struct Comp<'a> {
     pub(super) kj: &'a [f64],
     pub(super) h2: f64,
@@ -121,10 +126,8 @@ pub(super) fn kernel_weighted_compensation(
             comp -= vij * k;
             comp_rate += k.abs();
         });
-        // Explicit stability limit of the velocity compensation: its rate
-        // Σ|k| times dt is kept ≤ 0.5.
-        if comp_rate * dt > 0.5 {
-            comp *= 0.5 / (comp_rate * dt);
+        if comp_rate * dt > COMPENSATION_RATE_LIMIT {
+            comp *= COMPENSATION_RATE_LIMIT / (comp_rate * dt);
         }
         *a += comp;
     }

@@ -5,7 +5,7 @@
 use super::compensation::{kernel_weighted_compensation, unweighted_rates, Comp, VelocityTerm};
 use super::lanes;
 use super::neighbours::NbrChunk;
-use super::records::{ForceConsts, KernelConsts, BOUNDARY_PRESSURE_FACTOR};
+use super::records::{viscosity_eta2, ForceConsts, KernelConsts, BOUNDARY_PRESSURE_FACTOR};
 use super::{Solver, CHUNK, V3};
 use crate::kernel;
 use crate::params::ViscosityModel;
@@ -97,7 +97,7 @@ impl Solver {
             e2: eps_xsph * 2.0,
             alpha_b,
             knu_b: alpha_b * h * c,
-            eta2: 0.01 * h * h,
+            eta2: viscosity_eta2(h),
         };
         if let VelocityTerm::Unweighted { vanishing } = vterm {
             unweighted_rates(&self.fluid, ramp, vanishing, &mut self.comp_k);
@@ -219,7 +219,7 @@ impl Solver {
         let h2 = h * h;
         let c = self.sound_speed();
         let alpha_b = self.params.boundary_friction;
-        let eta2 = 0.01 * h * h;
+        let eta2 = viscosity_eta2(h);
         let nw = self.bnd.n_walls as u32;
         let nb = self.bnd.pos.len() as u32;
         let f = &self.fluid;

@@ -13,7 +13,7 @@
 //! Newton iterations from an f32 or a bit-pattern guess measured 15–30 %
 //! slower: docs/performance.md.)
 
-use super::compensation::Comp;
+use super::compensation::{Comp, COMPENSATION_RATE_LIMIT};
 use super::neighbours::pair_list::Row;
 use super::neighbours::NbrChunk;
 use super::records::{ForceConsts, KernelConsts, Soa, BOUNDARY_PRESSURE_FACTOR, LANES, R4};
@@ -266,12 +266,12 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             a += V3::new(bx.hsum(), by.hsum(), bz.hsum());
         }
         if CP {
-            // Added last, after the rest is summed (as when it had a pass
-            // of its own: the same bits). Limited so that dt·Σ|k_j| ≤ 0.5.
+            // Added to the summed rest, not lane by lane, after its
+            // explicit limit on dt·Σ|k_j|.
             let mut comp = V3::new(cx.hsum(), cy.hsum(), cz.hsum());
             let rate = rate.hsum();
-            if rate * cp.dt > 0.5 {
-                comp *= 0.5 / (rate * cp.dt);
+            if rate * cp.dt > COMPENSATION_RATE_LIMIT {
+                comp *= COMPENSATION_RATE_LIMIT / (rate * cp.dt);
             }
             a += comp;
         }

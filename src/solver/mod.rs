@@ -47,10 +47,10 @@ pub mod testing;
 mod transition;
 
 pub use bodies::{Tool, Wrench, MAX_TOOL_ANGULAR_SPEED};
-pub use compensation::{TransitionTerms, VelocityTerm, PAPER_MASS_FLOOR};
+pub use compensation::{TransitionTerms, VelocityTerm, COMPENSATION_RATE_LIMIT, PAPER_MASS_FLOOR};
 pub use isa::Isa;
 pub use particles::FluidParticles;
-pub use records::BOUNDARY_PRESSURE_FACTOR;
+pub use records::{BOUNDARY_PRESSURE_FACTOR, VISCOSITY_ETA2_PER_H2};
 pub use report::{PhaseTimes, StepError, StepReport};
 
 use crate::boundary;

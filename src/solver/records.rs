@@ -4,6 +4,7 @@
 //! the solver, so the lists and the loops can both use them.
 
 use super::V3;
+use crate::kernel;
 
 /// Lanes of the neighbour loops: lists are read LANES entries at a time,
 /// and in a row's last, partial block the extra lanes get zero mass, so
@@ -12,6 +13,16 @@ pub(super) const LANES: usize = 8;
 
 /// Factor on P_i/ρ_i² in the boundary pressure force.
 pub const BOUNDARY_PRESSURE_FACTOR: f64 = 1.0;
+
+/// η²/h² of the viscous terms' regulariser: −v·r/(r² + η²) with
+/// η² = 0.01 h² stays finite for coincident particles (Monaghan 1992).
+pub const VISCOSITY_ETA2_PER_H2: f64 = 0.01;
+
+/// η² of the viscous terms for support radius h [m²].
+#[inline]
+pub(super) fn viscosity_eta2(h: f64) -> f64 {
+    VISCOSITY_ETA2_PER_H2 * h * h
+}
 
 /// Coordinate of the phantom neighbour [m].
 const PHANTOM_POS: f64 = 1e30;
@@ -77,8 +88,8 @@ impl KernelConsts {
     pub(super) fn new(h: f64) -> Self {
         KernelConsts {
             inv_h: 1.0 / h,
-            wc: 15.0 / (std::f64::consts::PI * h * h * h),
-            dwc: -45.0 / (std::f64::consts::PI * h * h * h * h),
+            wc: kernel::w_coefficient(h),
+            dwc: kernel::dw_coefficient(h),
         }
     }
 }
