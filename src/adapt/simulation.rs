@@ -11,7 +11,9 @@
 
 use super::calibrate::{calibrate, scene_at_count, Calibration};
 use super::compensation::TransitionTerms;
-use super::planner::{transition_time, work, Coefficients, CostSample, Planner, ENVELOPE_WINDOWS};
+use super::planner::{
+    transition_time, work, Coefficients, CostSample, PlanParams, Planner, ENVELOPE_WINDOWS,
+};
 use super::threads::{IdleMeter, ThreadChooser, ThreadEvent};
 use super::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
@@ -419,73 +421,11 @@ impl Simulation {
             );
         }
         let far_now = self.planner.filtered().is_some_and(|f| f > dt);
-        let mut choosing = probing;
-        if let Some(c) = self.chooser.as_mut() {
-            if t1 - self.idle_at >= 1.0 {
-                self.idle_at = t1;
-                if let Some(idle) = self.idle.sample() {
-                    c.idle_hint(idle, t1);
-                }
-            }
-            self.raw_cost += (dtc - self.raw_cost) / 50.0;
-            let mut ev = None;
-            if in_transition && self.raw_cost > FORCE_ONE_THREAD * dt {
-                ev = c.force_one(t1);
-            } else if !in_transition {
-                let units = work(n_stepped, pf + pb) * step.substeps.max(1) as f64;
-                ev = c.observe(dtc / units, t1, dt / units);
-                if ev.is_none() && far_now {
-                    ev = c.far_behind(t1, self.raw_cost / units);
-                }
-            }
-            match ev {
-                Some(ThreadEvent::Use(n)) => {
-                    self.solver.use_threads(n);
-                    choosing = c.probing();
-                }
-                Some(ThreadEvent::Switched(n)) => {
-                    self.solver.use_threads(n);
-                    self.planner.new_regime(t1);
-                    choosing = true;
-                }
-                None => {}
-            }
-            // Lost real time on several threads: the probe of one thread
-            // comes before any cut.
-            if far_now && c.should_probe_first(t1) {
-                choosing = true;
-            }
-        }
+        let units = work(n_stepped, pf + pb) * step.substeps.max(1) as f64;
+        let choosing = self.choose_threads(dtc, t1, units, in_transition, far_now, probing);
         if self.transition.is_none() {
             self.controller.observe(dtc, dt, t1, &self.params);
-        }
-        if self.transition.is_none() {
-            if let Some(n) = self.queued.take() {
-                if n != self.solver.fluid().len() {
-                    self.start_transition(n);
-                }
-            } else if self.params.enabled {
-                let n = self.solver.fluid().len();
-                let next = match self.params.controller {
-                    ControllerKind::Paper => {
-                        self.controller.decide(n, dt, t1, &self.params, self.n_max)
-                    }
-                    ControllerKind::Model if choosing => None,
-                    ControllerKind::Model => self.planner.decide(n, dt, false, t1, &plan),
-                };
-                if let Some(w) = self.planner.warning.take() {
-                    self.warnings.push(w);
-                }
-                if let Some(nn) = next {
-                    let tb = match (self.params.controller, self.planner.decisions().last()) {
-                        (ControllerKind::Model, Some(d)) if d.to == nn => {
-                            transition_time(self.params.transition_time, d, dt)
-                        }
-                        _ => self.params.transition_time,
-                    };
-                    self.start_transition_over(nn, tb);
-                }
-            }
+            self.decide_count(t1, &plan, choosing);
         }
         let n = self.solver.fluid().len();
         let filtered = match self.params.controller {
@@ -503,6 +443,94 @@ impl Simulation {
             threads: self.solver.threads(),
             step,
         })
+    }
+
+    /// Shows the thread choice, if it runs, the step just taken (compute
+    /// time `dtc` at clock `t1`, `units` of work) and switches the solver's
+    /// threads as it says. Returns whether a choice is under way, during
+    /// which the model controller does not cut: `probing` (the step ran in
+    /// a probe) unless the choice's event says otherwise.
+    fn choose_threads(
+        &mut self,
+        dtc: f64,
+        t1: f64,
+        units: f64,
+        in_transition: bool,
+        far_now: bool,
+        probing: bool,
+    ) -> bool {
+        let dt = self.solver.params().dt;
+        let Some(c) = self.chooser.as_mut() else {
+            return probing;
+        };
+        let mut choosing = probing;
+        if t1 - self.idle_at >= 1.0 {
+            self.idle_at = t1;
+            if let Some(idle) = self.idle.sample() {
+                c.idle_hint(idle, t1);
+            }
+        }
+        self.raw_cost += (dtc - self.raw_cost) / 50.0;
+        let mut ev = None;
+        if in_transition && self.raw_cost > FORCE_ONE_THREAD * dt {
+            ev = c.force_one(t1);
+        } else if !in_transition {
+            ev = c.observe(dtc / units, t1, dt / units);
+            if ev.is_none() && far_now {
+                ev = c.far_behind(t1, self.raw_cost / units);
+            }
+        }
+        match ev {
+            Some(ThreadEvent::Use(n)) => {
+                self.solver.use_threads(n);
+                choosing = c.probing();
+            }
+            Some(ThreadEvent::Switched(n)) => {
+                self.solver.use_threads(n);
+                self.planner.new_regime(t1);
+                choosing = true;
+            }
+            None => {}
+        }
+        // Lost real time on several threads: the probe of one thread
+        // comes before any cut.
+        if far_now && c.should_probe_first(t1) {
+            choosing = true;
+        }
+        choosing
+    }
+
+    /// Between transitions: starts the queued count, or the count the
+    /// controller decides on (none while the thread choice is `choosing`).
+    fn decide_count(&mut self, t1: f64, plan: &PlanParams, choosing: bool) {
+        let dt = self.solver.params().dt;
+        if let Some(n) = self.queued.take() {
+            if n != self.solver.fluid().len() {
+                self.start_transition(n);
+            }
+            return;
+        }
+        if !self.params.enabled {
+            return;
+        }
+        let n = self.solver.fluid().len();
+        let next = match self.params.controller {
+            ControllerKind::Paper => self.controller.decide(n, dt, t1, &self.params, self.n_max),
+            ControllerKind::Model if choosing => None,
+            ControllerKind::Model => self.planner.decide(n, dt, false, t1, plan),
+        };
+        if let Some(w) = self.planner.warning.take() {
+            self.warnings.push(w);
+        }
+        if let Some(nn) = next {
+            let tb = match (self.params.controller, self.planner.decisions().last()) {
+                (ControllerKind::Model, Some(d)) if d.to == nn => {
+                    transition_time(self.params.transition_time, d, dt)
+                }
+                _ => self.params.transition_time,
+            };
+            self.start_transition_over(nn, tb);
+        }
     }
 
     /// Sets masses, ṁ, h, β for the current simulated time; finishes the

@@ -54,6 +54,32 @@ impl Solver {
         alpha
     }
 
+    /// The force loop's constants for the current h, c and terms.
+    fn force_consts(&self) -> ForceConsts {
+        let h = self.h;
+        let c = self.sound_speed();
+        let g = if self.terms.gravity {
+            self.gravity
+        } else {
+            V3::zeros()
+        };
+        let alpha = self.artificial_alpha();
+        let xsph = self.terms.viscosity && self.params.viscosity_model == ViscosityModel::Xsph;
+        let eps_xsph = if xsph { self.params.viscosity } else { 0.0 };
+        let alpha_b = self.params.boundary_friction;
+        ForceConsts {
+            k: KernelConsts::new(h),
+            g,
+            alpha,
+            knu: 2.0 * alpha * h * c,
+            eps_xsph,
+            e2: eps_xsph * 2.0,
+            alpha_b,
+            knu_b: alpha_b * h * c,
+            eta2: viscosity_eta2(h),
+        }
+    }
+
     /// Accelerations: pressure (eq 4), boundary pressure (mirrored),
     /// viscosity, gravity, compensation; XSPH velocity correction; and, if
     /// `integrate`, the time integration of each chunk right after its
@@ -64,55 +90,32 @@ impl Solver {
     /// integration, summed over the chunks and divided by the threads).
     pub(super) fn force_pass(&mut self, dt: f64, integrate: bool) -> (usize, usize, f64) {
         let h = self.h;
-        let c = self.sound_speed();
-        let g = if self.terms.gravity {
-            self.gravity
-        } else {
-            V3::zeros()
-        };
-        let visc_on = self.terms.viscosity;
-        let model = self.params.viscosity_model;
+        let n = self.fluid.len();
+        debug_assert_eq!(self.nl.n, n);
+        // (The velocity records `fsoa.b` were written by the density pass.)
+        let fc = self.force_consts();
         // The mass ramp's rate and the velocity term, while a transition runs.
         let (ramp, vterm) = match self.transition {
             Some(tr) => (tr.ramp_rate, tr.terms.velocity),
             None => (0.0, VelocityTerm::None),
         };
-        let alpha = self.artificial_alpha();
-        let eps_xsph = if visc_on && model == ViscosityModel::Xsph {
-            self.params.viscosity
-        } else {
-            0.0
-        };
-        let alpha_b = self.params.boundary_friction;
-        let h2 = h * h;
-        let n = self.fluid.len();
-        debug_assert_eq!(self.nl.n, n);
-        // (The velocity records `fsoa.b` were written by the density pass.)
-        let fc = ForceConsts {
-            k: KernelConsts::new(h),
-            g,
-            alpha,
-            knu: 2.0 * alpha * h * c,
-            eps_xsph,
-            e2: eps_xsph * 2.0,
-            alpha_b,
-            knu_b: alpha_b * h * c,
-            eta2: viscosity_eta2(h),
-        };
         if let VelocityTerm::Unweighted { vanishing } = vterm {
             unweighted_rates(&self.fluid, ramp, vanishing, &mut self.comp_k);
         }
-        let kj = &self.comp_k;
-        let cp = Comp { kj, h2, dt };
+        let cp = Comp {
+            kj: &self.comp_k,
+            h2: h * h,
+            dt,
+        };
         let unweighted = matches!(vterm, VelocityTerm::Unweighted { .. }).then_some(&cp);
-        let (lo, hi) = (self.lo, self.hi);
-        let walls = self.terms.boundaries;
+        let walls = self.terms.boundaries.then_some((self.lo, self.hi));
         let f = &mut self.fluid;
         let rho = &f.density;
         let (m_start, m_target) = (&f.mass_start, &f.mass_target);
         let (fs, bs) = (&self.fsoa, &self.bsoa);
         let nbrs = &self.nbrs;
         let isa = self.isa;
+        let xsph = fc.eps_xsph > 0.0;
         let integrate_ns = std::sync::atomic::AtomicU64::new(0);
         let chunk = |p_c: &mut [V3], v_c: &mut [V3], nc: &NbrChunk| -> ForceChunk {
             FORCE_SCRATCH.with(|s| {
@@ -120,76 +123,27 @@ impl Solver {
                 a_c.clear();
                 a_c.resize(p_c.len(), V3::zeros());
                 x_c.clear();
-                if eps_xsph > 0.0 {
+                if xsph {
                     x_c.resize(p_c.len(), V3::zeros());
                 }
                 lanes::force_chunk(isa, nc, fs, rho, bs, &fc, unweighted, a_c, x_c);
                 if matches!(vterm, VelocityTerm::KernelWeighted) {
-                    kernel_weighted_compensation(
-                        nc,
-                        fs,
-                        rho,
-                        (m_start, m_target, ramp),
-                        h,
-                        dt,
-                        a_c,
-                    );
+                    let masses = (&m_start[..], &m_target[..], ramp);
+                    kernel_weighted_compensation(nc, fs, rho, masses, h, dt, a_c);
                 }
-                // Largest |a| for the next step's force criterion (a
-                // non-finite one counts as 0: its particle is quarantined
-                // below, as the old separate pass zeroed it).
-                let a2max = a_c.iter().fold(0.0f64, |m, a| {
-                    let a2 = a.norm_squared();
-                    if a2.is_finite() {
-                        m.max(a2)
-                    } else {
-                        m
-                    }
-                });
                 let mut out = ForceChunk {
-                    a2max,
+                    a2max: max_finite_norm2(a_c),
                     ..ForceChunk::default()
                 };
-                if !integrate {
-                    return out;
+                if integrate {
+                    let t0 = Instant::now();
+                    let xs = xsph.then_some(&x_c[..]);
+                    (out.quarantined, out.clamped) = integrate_chunk(p_c, v_c, a_c, xs, dt, walls);
+                    integrate_ns.fetch_add(
+                        t0.elapsed().as_nanos() as u64,
+                        std::sync::atomic::Ordering::Relaxed,
+                    );
                 }
-                let t0 = Instant::now();
-                // Symplectic Euler: v += dt·a (+ XSPH), x += dt·v; clamp
-                // into the container; a non-finite particle is restored to
-                // its last position, at rest.
-                for li in 0..p_c.len() {
-                    // (+0 without XSPH, as the zero correction added before.)
-                    let xs = if eps_xsph > 0.0 { x_c[li] } else { V3::zeros() };
-                    let v = v_c[li] + a_c[li] * dt + xs;
-                    let mut x = p_c[li] + v * dt;
-                    let mut v = v;
-                    if !(x.iter().all(|e| e.is_finite()) && v.iter().all(|e| e.is_finite())) {
-                        x = p_c[li];
-                        v = V3::zeros();
-                        out.quarantined += 1;
-                    }
-                    if walls {
-                        let mut clamped = false;
-                        for a in 0..3 {
-                            if x[a] < lo[a] {
-                                x[a] = lo[a];
-                                v[a] = v[a].max(0.0);
-                                clamped = true;
-                            } else if x[a] > hi[a] {
-                                x[a] = hi[a];
-                                v[a] = v[a].min(0.0);
-                                clamped = true;
-                            }
-                        }
-                        out.clamped += clamped as usize;
-                    }
-                    p_c[li] = x;
-                    v_c[li] = v;
-                }
-                integrate_ns.fetch_add(
-                    t0.elapsed().as_nanos() as u64,
-                    std::sync::atomic::Ordering::Relaxed,
-                );
                 out
             })
         };
@@ -262,4 +216,67 @@ impl Solver {
             }
         }
     }
+}
+
+/// Largest finite |a|² of a chunk, for the next step's force criterion (a
+/// non-finite one counts as 0: its particle is quarantined by the
+/// integration).
+fn max_finite_norm2(a_c: &[V3]) -> f64 {
+    a_c.iter().fold(0.0f64, |m, a| {
+        let a2 = a.norm_squared();
+        if a2.is_finite() {
+            m.max(a2)
+        } else {
+            m
+        }
+    })
+}
+
+/// Symplectic Euler over one chunk: v += dt·a (+ the XSPH correction
+/// `x_c`), x += dt·v; clamped into the container `walls` (lo, hi) if given;
+/// a particle that became non-finite is restored to its last position, at
+/// rest. Returns (quarantined, clamped).
+fn integrate_chunk(
+    p_c: &mut [V3],
+    v_c: &mut [V3],
+    a_c: &[V3],
+    x_c: Option<&[V3]>,
+    dt: f64,
+    walls: Option<(V3, V3)>,
+) -> (usize, usize) {
+    let (mut quarantined, mut clamped_n) = (0, 0);
+    for li in 0..p_c.len() {
+        // Without XSPH, +0 all the same: it turns a −0 component into +0,
+        // as the XSPH sum does.
+        let xs = match x_c {
+            Some(x_c) => x_c[li],
+            None => V3::zeros(),
+        };
+        let v = v_c[li] + a_c[li] * dt + xs;
+        let mut x = p_c[li] + v * dt;
+        let mut v = v;
+        if !(x.iter().all(|e| e.is_finite()) && v.iter().all(|e| e.is_finite())) {
+            x = p_c[li];
+            v = V3::zeros();
+            quarantined += 1;
+        }
+        if let Some((lo, hi)) = walls {
+            let mut clamped = false;
+            for a in 0..3 {
+                if x[a] < lo[a] {
+                    x[a] = lo[a];
+                    v[a] = v[a].max(0.0);
+                    clamped = true;
+                } else if x[a] > hi[a] {
+                    x[a] = hi[a];
+                    v[a] = v[a].min(0.0);
+                    clamped = true;
+                }
+            }
+            clamped_n += clamped as usize;
+        }
+        p_c[li] = x;
+        v_c[li] = v;
+    }
+    (quarantined, clamped_n)
 }

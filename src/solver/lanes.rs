@@ -156,6 +156,12 @@ unsafe fn density<T: Lanes>(
 /// artificial viscosity (VISC), XSPH (XS), boundary pressure and boundary
 /// friction (BF), gravity, and the unweighted compensation term (CP, during
 /// transitions), summed over the same fluid list in the same pass.
+///
+/// One function of about 120 lines on purpose: every term of a pair shares
+/// one walk of the row (its loads, r and q computed once), the per-lane
+/// partial sums must be added in this fixed order for the bits to match
+/// across builds, and the row walks are `for_blocks!` bodies (a macro:
+/// closures do not inherit `#[target_feature]`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, const CP: bool>(

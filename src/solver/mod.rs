@@ -233,25 +233,14 @@ impl Solver {
         pool.install(|| with_pollers(|| self.step_on_pool()))
     }
 
+    /// The step, on a worker of the pool: quarantine, the sub-step count,
+    /// the sub-steps, the report.
     fn step_on_pool(&mut self) -> Result<StepReport, StepError> {
         let t0 = Instant::now();
         let (pre, vmax, amax) = self.quarantine_state();
         let cfl = self.cfl_for_speed(vmax);
         let dt = self.params.dt;
-        // Speed (CFL) and force criteria: dt_sub·(c+v)/h ≤ cfl_max and
-        // dt_sub ≤ 0.25·√(h/a_max) (Monaghan 1992).
-        let by_speed = (cfl / self.params.cfl_max).ceil();
-        let by_force = if amax > 0.0 {
-            (dt / (0.25 * (self.h / amax).sqrt())).ceil()
-        } else {
-            1.0
-        };
-        // Viscous criterion (Monaghan 1992, dt·0.6·α·c/h ≤ cfl_max): binds
-        // only for large α, where the explicit viscosity would otherwise blow up.
-        let by_visc = (dt * 0.6 * self.artificial_alpha() * self.sound_speed()
-            / (self.h * self.params.cfl_max))
-            .ceil();
-        let needed = by_speed.max(by_force).max(by_visc).max(1.0);
+        let needed = self.substeps_needed(cfl, amax);
         if !needed.is_finite() || needed > self.params.max_substeps as f64 {
             // What the quarantine pass measured is for this step only.
             self.disp_hint = None;
@@ -293,6 +282,9 @@ impl Solver {
         Ok(r)
     }
 
+    /// One sub-step of length `dt`: boundaries, lists, density, the tools'
+    /// wrench (weighted by `wrench_weight`), forces and integration. Adds
+    /// its phase times to `ph`; returns (quarantined, clamped).
     fn substep(&mut self, dt: f64, wrench_weight: f64, ph: &mut PhaseTimes) -> (usize, usize) {
         let t = Instant::now();
         if self.terms.boundaries && self.bnd.volumes_h != self.h {
@@ -333,6 +325,26 @@ impl Solver {
         self.neighbour_search();
         self.density_pass();
         self.force_pass(self.params.dt, false);
+    }
+
+    /// Sub-steps of dt the step needs (≥ 1; not finite if the state is
+    /// not), for CFL number `cfl` and largest acceleration `amax`.
+    fn substeps_needed(&self, cfl: f64, amax: f64) -> f64 {
+        let dt = self.params.dt;
+        // Speed (CFL) and force criteria: dt_sub·(c+v)/h ≤ cfl_max and
+        // dt_sub ≤ 0.25·√(h/a_max) (Monaghan 1992).
+        let by_speed = (cfl / self.params.cfl_max).ceil();
+        let by_force = if amax > 0.0 {
+            (dt / (0.25 * (self.h / amax).sqrt())).ceil()
+        } else {
+            1.0
+        };
+        // Viscous criterion (Monaghan 1992, dt·0.6·α·c/h ≤ cfl_max): binds
+        // only for large α, where the explicit viscosity would otherwise blow up.
+        let by_visc = (dt * 0.6 * self.artificial_alpha() * self.sound_speed()
+            / (self.h * self.params.cfl_max))
+            .ceil();
+        by_speed.max(by_force).max(by_visc).max(1.0)
     }
 
     /// CFL number dt·(c + v_max)/h for the whole dt [-].

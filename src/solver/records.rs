@@ -36,8 +36,8 @@ pub(super) struct R4(pub(super) [f64; 4]);
 /// entry at the end: `a` = (x, y, z, m), `b` = (vx, vy, vz, P/ρ²/K) for
 /// fluid, (vx, vy, vz, 0) for boundary, where m is the mass or Ψ. (The
 /// kernels read the fluid's ρ from `FluidParticles::density`. No list
-/// entry points at the phantom any more: the lanes past a row's end read
-/// real records with their mass set to 0, `Lanes::load8`.)
+/// entry points at the phantom: the lanes past a row's end read real
+/// records with their mass set to 0, `Lanes::load8`.)
 #[derive(Debug, Clone, Default)]
 pub(super) struct Soa {
     pub(super) a: Vec<R4>,
