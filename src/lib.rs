@@ -1,21 +1,26 @@
 //! adaptive_sph: a real-time weakly compressible SPH fluid whose particle
 //! count follows the compute time available (Komatsu & Kawai), for robotic
-//! VR and haptic teleoperation. The solver here is pure Rust with no ROS;
-//! the ROS 2 node lives in `ros` and the binaries.
+//! VR and haptic teleoperation.
+//!
+//! The floors, from the physics up (docs/ARCHITECTURE.md): `kernel`, `grid`,
+//! `params`; `scene`, `boundary`; `solver` (pure WCSPH); `adapt` (the
+//! adaptive count: controllers, transitions, compensation policy); the
+//! offline `experiments` behind `sph`; and `ros`, the node (cargo feature
+//! `ros`), which is the only module that touches DDS.
 
 #![allow(clippy::needless_range_loop)] // xyz-axis index loops read best as they are
 
 pub mod adapt;
 pub mod boundary;
-pub mod compensation;
 pub mod experiments;
 pub mod grid;
 pub mod kernel;
 pub mod params;
 pub mod scene;
-pub mod sim;
 pub mod solver;
 
+pub use adapt::compensation;
+pub use adapt::simulation as sim;
 pub use scene::Scene;
 pub use sim::{SimReport, Simulation};
 pub use solver::{Solver, StepError, StepReport};

@@ -1,20 +1,22 @@
 //! `Simulation`: the solver with the adaptive particle count (method.md §2)
 //! and the mass-change compensation (§4). Pure, no ROS: the node and the
-//! offline tools drive it the same way.
+//! offline tools drive it the same way. It decides when counts change,
+//! which particles vanish, where new ones go and how masses, h and β ramp;
+//! the solver's transition API applies each step of that.
 //!
 //! A change of count runs as a transition over T_b. Requests that arrive
 //! while one runs are queued: the newest request waits and starts when the
 //! running transition ends (earlier queued requests are replaced). The
 //! controller makes no decision while a transition runs.
 
-use crate::adapt::calibrate::{calibrate, scene_at_count, Calibration};
-use crate::adapt::planner::{
-    transition_time, work, Coefficients, CostSample, Planner, ENVELOPE_WINDOWS,
+use super::calibrate::{calibrate, scene_at_count, Calibration};
+use super::compensation::TransitionTerms;
+use super::planner::{
+    transition_time, work, Coefficients, CostSample, PlanParams, Planner, ENVELOPE_WINDOWS,
 };
-use crate::adapt::threads::{IdleMeter, ThreadChooser, ThreadEvent};
-use crate::adapt::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
+use super::threads::{IdleMeter, ThreadChooser, ThreadEvent};
+use super::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
-use crate::compensation::TransitionTerms;
 use crate::params::ParamError;
 use crate::scene::Scene;
 use crate::solver::{Solver, StepError, StepReport};
@@ -346,7 +348,7 @@ impl Simulation {
         }
         let s = &self.solver;
         Some(Checkpoint {
-            fluid: s.fluid.clone(),
+            fluid: s.fluid().clone(),
             h: s.h(),
             stiffness: s.stiffness(),
             time: s.time(),
@@ -358,7 +360,6 @@ impl Simulation {
     pub fn restore(&mut self, c: &Checkpoint) {
         self.solver
             .restore_state(&c.fluid, c.h, c.stiffness, c.time);
-        self.solver.transition = TransitionTerms::default();
         self.m_max = c.m_max;
         self.transition = None;
         self.queued = None;
@@ -420,73 +421,11 @@ impl Simulation {
             );
         }
         let far_now = self.planner.filtered().is_some_and(|f| f > dt);
-        let mut choosing = probing;
-        if let Some(c) = self.chooser.as_mut() {
-            if t1 - self.idle_at >= 1.0 {
-                self.idle_at = t1;
-                if let Some(idle) = self.idle.sample() {
-                    c.idle_hint(idle, t1);
-                }
-            }
-            self.raw_cost += (dtc - self.raw_cost) / 50.0;
-            let mut ev = None;
-            if in_transition && self.raw_cost > FORCE_ONE_THREAD * dt {
-                ev = c.force_one(t1);
-            } else if !in_transition {
-                let units = work(n_stepped, pf + pb) * step.substeps.max(1) as f64;
-                ev = c.observe(dtc / units, t1, dt / units);
-                if ev.is_none() && far_now {
-                    ev = c.far_behind(t1, self.raw_cost / units);
-                }
-            }
-            match ev {
-                Some(ThreadEvent::Use(n)) => {
-                    self.solver.use_threads(n);
-                    choosing = c.probing();
-                }
-                Some(ThreadEvent::Switched(n)) => {
-                    self.solver.use_threads(n);
-                    self.planner.new_regime(t1);
-                    choosing = true;
-                }
-                None => {}
-            }
-            // Lost real time on several threads: the probe of one thread
-            // comes before any cut.
-            if far_now && c.should_probe_first(t1) {
-                choosing = true;
-            }
-        }
+        let units = work(n_stepped, pf + pb) * step.substeps.max(1) as f64;
+        let choosing = self.choose_threads(dtc, t1, units, in_transition, far_now, probing);
         if self.transition.is_none() {
             self.controller.observe(dtc, dt, t1, &self.params);
-        }
-        if self.transition.is_none() {
-            if let Some(n) = self.queued.take() {
-                if n != self.solver.fluid().len() {
-                    self.start_transition(n);
-                }
-            } else if self.params.enabled {
-                let n = self.solver.fluid().len();
-                let next = match self.params.controller {
-                    ControllerKind::Paper => {
-                        self.controller.decide(n, dt, t1, &self.params, self.n_max)
-                    }
-                    ControllerKind::Model if choosing => None,
-                    ControllerKind::Model => self.planner.decide(n, dt, false, t1, &plan),
-                };
-                if let Some(w) = self.planner.warning.take() {
-                    self.warnings.push(w);
-                }
-                if let Some(nn) = next {
-                    let tb = match (self.params.controller, self.planner.decisions().last()) {
-                        (ControllerKind::Model, Some(d)) if d.to == nn => {
-                            transition_time(self.params.transition_time, d, dt)
-                        }
-                        _ => self.params.transition_time,
-                    };
-                    self.start_transition_over(nn, tb);
-                }
-            }
+            self.decide_count(t1, &plan, choosing);
         }
         let n = self.solver.fluid().len();
         let filtered = match self.params.controller {
@@ -506,6 +445,94 @@ impl Simulation {
         })
     }
 
+    /// Shows the thread choice, if it runs, the step just taken (compute
+    /// time `dtc` at clock `t1`, `units` of work) and switches the solver's
+    /// threads as it says. Returns whether a choice is under way, during
+    /// which the model controller does not cut: `probing` (the step ran in
+    /// a probe) unless the choice's event says otherwise.
+    fn choose_threads(
+        &mut self,
+        dtc: f64,
+        t1: f64,
+        units: f64,
+        in_transition: bool,
+        far_now: bool,
+        probing: bool,
+    ) -> bool {
+        let dt = self.solver.params().dt;
+        let Some(c) = self.chooser.as_mut() else {
+            return probing;
+        };
+        let mut choosing = probing;
+        if t1 - self.idle_at >= 1.0 {
+            self.idle_at = t1;
+            if let Some(idle) = self.idle.sample() {
+                c.idle_hint(idle, t1);
+            }
+        }
+        self.raw_cost += (dtc - self.raw_cost) / 50.0;
+        let mut ev = None;
+        if in_transition && self.raw_cost > FORCE_ONE_THREAD * dt {
+            ev = c.force_one(t1);
+        } else if !in_transition {
+            ev = c.observe(dtc / units, t1, dt / units);
+            if ev.is_none() && far_now {
+                ev = c.far_behind(t1, self.raw_cost / units);
+            }
+        }
+        match ev {
+            Some(ThreadEvent::Use(n)) => {
+                self.solver.use_threads(n);
+                choosing = c.probing();
+            }
+            Some(ThreadEvent::Switched(n)) => {
+                self.solver.use_threads(n);
+                self.planner.new_regime(t1);
+                choosing = true;
+            }
+            None => {}
+        }
+        // Lost real time on several threads: the probe of one thread
+        // comes before any cut.
+        if far_now && c.should_probe_first(t1) {
+            choosing = true;
+        }
+        choosing
+    }
+
+    /// Between transitions: starts the queued count, or the count the
+    /// controller decides on (none while the thread choice is `choosing`).
+    fn decide_count(&mut self, t1: f64, plan: &PlanParams, choosing: bool) {
+        let dt = self.solver.params().dt;
+        if let Some(n) = self.queued.take() {
+            if n != self.solver.fluid().len() {
+                self.start_transition(n);
+            }
+            return;
+        }
+        if !self.params.enabled {
+            return;
+        }
+        let n = self.solver.fluid().len();
+        let next = match self.params.controller {
+            ControllerKind::Paper => self.controller.decide(n, dt, t1, &self.params, self.n_max),
+            ControllerKind::Model if choosing => None,
+            ControllerKind::Model => self.planner.decide(n, dt, false, t1, plan),
+        };
+        if let Some(w) = self.planner.warning.take() {
+            self.warnings.push(w);
+        }
+        if let Some(nn) = next {
+            let tb = match (self.params.controller, self.planner.decisions().last()) {
+                (ControllerKind::Model, Some(d)) if d.to == nn => {
+                    transition_time(self.params.transition_time, d, dt)
+                }
+                _ => self.params.transition_time,
+            };
+            self.start_transition_over(nn, tb);
+        }
+    }
+
     /// Sets masses, ṁ, h, β for the current simulated time; finishes the
     /// transition (exact targets, vanished particles removed) when s ≥ 1.
     fn apply_transition_state(&mut self) {
@@ -522,37 +549,22 @@ impl Simulation {
         let rate = tr.ramp.rate(s) / tr.duration;
         let h = tr.h_from + r * (tr.h_to - tr.h_from);
         let beta = tr.beta_from * (h / tr.h_from).powi(2);
-        let f = &mut self.solver.fluid;
-        for i in 0..f.len() {
-            let dm = f.mass_target[i] - f.mass_start[i];
-            f.mass[i] = f.mass_start[i] + r * dm;
-        }
-        self.solver.set_h_and_stiffness(h, beta);
-        self.solver.transition = self.terms(true, rate);
+        let terms = self.terms();
+        self.solver.ramp_transition(r, rate, h, beta, terms);
     }
 
-    fn terms(&self, active: bool, ramp_rate: f64) -> TransitionTerms {
-        TransitionTerms {
-            active,
-            ramp_rate,
-            mode: self.params.compensation,
-            extra_viscosity: self.params.transition_viscosity
-                + self.params.compensation.extra_viscosity(),
-        }
+    /// What the solver adds while a transition runs, as the compensation
+    /// mode and `transition_viscosity` say (read at every step, so a change
+    /// of mode applies at once).
+    fn terms(&self) -> TransitionTerms {
+        self.params
+            .compensation
+            .transition_terms(self.params.transition_viscosity)
     }
 
     fn finish_transition(&mut self, tr: &Transition) {
-        let f = &mut self.solver.fluid;
-        let keep: Vec<bool> = f.mass_target.iter().map(|&m| m > 0.0).collect();
-        for i in 0..f.len() {
-            f.mass[i] = f.mass_target[i];
-            f.mass_start[i] = f.mass_target[i];
-        }
-        f.retain_by(&keep);
-        self.solver.set_h_and_stiffness(tr.h_to, tr.beta_to);
-        self.solver.transition = self.terms(false, 0.0);
+        self.solver.finish_transition(tr.h_to, tr.beta_to);
         self.transition = None;
-        self.solver.compute_density_only();
         // The last clock reading (the step before this one ended then): a
         // step reads the clock exactly twice, so injected clocks stay simple.
         let now = self.last_time;
@@ -578,22 +590,17 @@ impl Simulation {
         self.transitions_started += 1;
         let seed = self.scene.seed ^ self.transitions_started.wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let n_to = if n_to < n {
-            self.mark_vanishing(n - n_to, &mut rng);
-            n_to
+        let (vanishing, new, n_to) = if n_to < n {
+            (self.choose(n - n_to, &mut rng), Vec::new(), n_to)
         } else {
-            n + self.insert_particles(n_to - n, &mut rng)
+            let new = self.place_particles(n_to - n, &mut rng);
+            let n_to = n + new.len();
+            (Vec::new(), new, n_to)
         };
+        // Survivors and new particles go to m_n (eq 8), the vanishing to 0.
         let m_n = self.m_max / n_to as f64;
-        let f = &mut self.solver.fluid;
-        for i in 0..f.len() {
-            f.mass_start[i] = f.mass[i];
-            if f.mass_target[i] != 0.0 || f.mass[i] == 0.0 {
-                // Survivors and new particles go to m_n (eq 8); a particle
-                // marked vanishing has mass_target = 0 and mass > 0.
-                f.mass_target[i] = m_n;
-            }
-        }
+        let rho0 = self.scene.solver.rest_density;
+        self.solver.begin_transition(&vanishing, &new, rho0, m_n);
         let h_from = self.solver.h();
         let beta_from = self.solver.stiffness();
         // eq (9) and eq (12)
@@ -615,19 +622,6 @@ impl Simulation {
             self.finish_transition(&tr);
         } else {
             self.apply_transition_state();
-        }
-    }
-
-    /// Marks `k` particles vanishing (mass_target = 0); the rest keep a
-    /// non-zero mass_target.
-    fn mark_vanishing(&mut self, k: usize, rng: &mut ChaCha8Rng) {
-        let chosen = self.choose(k, rng);
-        let f = &mut self.solver.fluid;
-        for i in 0..f.len() {
-            f.mass_target[i] = 1.0;
-        }
-        for i in chosen {
-            f.mass_target[i] = 0.0;
         }
     }
 
@@ -680,14 +674,15 @@ impl Simulation {
         }
     }
 
-    /// Inserts up to `k` particles of mass 0 next to existing fluid: inside
-    /// the container, outside every tool, away from every particle. A first
+    /// Places up to `k` new particles next to existing fluid, as (position,
+    /// velocity of the host): inside the container, outside every tool,
+    /// away from every particle. A first
     /// pass puts one candidate per host half a spacing out and keeps it at
     /// least 0.35 of the current spacing dx from every particle; if that
     /// leaves some unplaced (a large increase of a small fluid), a second
     /// pass tries random hosts at 0.3–0.7 dx and keeps 0.35 of the *target*
-    /// spacing dx·(n/(n+k))^(1/3). Returns how many were placed.
-    fn insert_particles(&mut self, k: usize, rng: &mut ChaCha8Rng) -> usize {
+    /// spacing dx·(n/(n+k))^(1/3).
+    fn place_particles(&self, k: usize, rng: &mut ChaCha8Rng) -> Vec<(V3, V3)> {
         let n = self.solver.fluid().len();
         // Current spacing: h / h_factor.
         let dx = self.solver.h() / self.solver.params().h_factor;
@@ -774,15 +769,6 @@ impl Simulation {
                 new.push((p, self.solver.fluid().vel[host]));
             }
         }
-        let placed = new.len();
-        for (p, v) in new {
-            let id = self.solver.new_id();
-            let f = &mut self.solver.fluid;
-            f.push(p, v, 0.0, id);
-            let last = f.len() - 1;
-            f.mass_target[last] = 1.0; // marks "not vanishing"; set to m_n by the caller
-            f.density[last] = self.scene.solver.rest_density;
-        }
-        placed
+        new
     }
 }
