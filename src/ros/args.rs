@@ -1,7 +1,7 @@
 //! Command line (`--scene`, `--ros-args -p/-r/--params-file`), params files
 //! and the ROS environment variables. Pure: no DDS.
 
-use ros2_client::ParameterValue;
+use super::params::ParamValue;
 use serde_yaml::Value;
 
 /// One remapping rule `[node:]from:=to`.
@@ -19,7 +19,7 @@ pub struct CliArgs {
     /// `--scene <file|name>`.
     pub scene: Option<String>,
     /// `-p name:=value`, in order.
-    pub params: Vec<(String, ParameterValue)>,
+    pub params: Vec<(String, ParamValue)>,
     /// `--params-file file`, in order.
     pub params_files: Vec<String>,
     /// `-r from:=to` (including `__ns` and `__node`).
@@ -106,33 +106,34 @@ pub fn parse_args<S: AsRef<str>>(args: &[S]) -> Result<CliArgs, String> {
     Ok(out)
 }
 
-/// A `-p name:=value` value, read as YAML like rcl does.
-pub fn parse_param_value(s: &str) -> Result<ParameterValue, String> {
+/// A `-p name:=value` (or `--set NAME=VALUE`) value, read as YAML like rcl
+/// does.
+pub fn parse_param_value(s: &str) -> Result<ParamValue, String> {
     let v: Value =
         serde_yaml::from_str(s).map_err(|e| format!("cannot parse parameter value `{s}`: {e}"))?;
     yaml_to_param(&v).map_err(|e| format!("parameter value `{s}`: {e}"))
 }
 
-/// A YAML value as a ROS parameter value.
-pub fn yaml_to_param(v: &Value) -> Result<ParameterValue, String> {
+/// A YAML value as a parameter value.
+pub fn yaml_to_param(v: &Value) -> Result<ParamValue, String> {
     Ok(match v {
-        Value::Bool(b) => ParameterValue::Boolean(*b),
+        Value::Bool(b) => ParamValue::Boolean(*b),
         Value::Number(n) => match n.as_i64() {
-            Some(i) => ParameterValue::Integer(i),
-            None => ParameterValue::Double(n.as_f64().ok_or("number out of range")?),
+            Some(i) => ParamValue::Integer(i),
+            None => ParamValue::Double(n.as_f64().ok_or("number out of range")?),
         },
-        Value::String(s) => ParameterValue::String(s.clone()),
+        Value::String(s) => ParamValue::String(s.clone()),
         Value::Sequence(items) => {
             if items.is_empty() {
-                ParameterValue::StringArray(vec![])
+                ParamValue::StringArray(vec![])
             } else if items.iter().all(|x| x.is_bool()) {
-                ParameterValue::BooleanArray(items.iter().filter_map(|x| x.as_bool()).collect())
+                ParamValue::BooleanArray(items.iter().filter_map(|x| x.as_bool()).collect())
             } else if items.iter().all(|x| x.is_i64()) {
-                ParameterValue::IntegerArray(items.iter().filter_map(|x| x.as_i64()).collect())
+                ParamValue::IntegerArray(items.iter().filter_map(|x| x.as_i64()).collect())
             } else if items.iter().all(|x| x.is_number()) {
-                ParameterValue::DoubleArray(items.iter().filter_map(|x| x.as_f64()).collect())
+                ParamValue::DoubleArray(items.iter().filter_map(|x| x.as_f64()).collect())
             } else if items.iter().all(|x| x.is_string()) {
-                ParameterValue::StringArray(
+                ParamValue::StringArray(
                     items
                         .iter()
                         .filter_map(|x| x.as_str().map(String::from))
@@ -148,7 +149,7 @@ pub fn yaml_to_param(v: &Value) -> Result<ParameterValue, String> {
     })
 }
 
-fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, ParameterValue)>) -> Result<(), String> {
+fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, ParamValue)>) -> Result<(), String> {
     if let Value::Mapping(m) = v {
         for (k, v) in m {
             let k = k
@@ -184,7 +185,7 @@ pub fn node_key_matches(key: &str, fqn: &str) -> bool {
 }
 
 /// The parameters a params file sets for node `fqn`, in file order.
-pub fn parse_params_file(text: &str, fqn: &str) -> Result<Vec<(String, ParameterValue)>, String> {
+pub fn parse_params_file(text: &str, fqn: &str) -> Result<Vec<(String, ParamValue)>, String> {
     let doc: Value = serde_yaml::from_str(text).map_err(|e| format!("not valid YAML: {e}"))?;
     let top = doc
         .as_mapping()
@@ -298,21 +299,18 @@ mod tests {
         ])
         .unwrap();
         assert_eq!(a.scene.as_deref(), Some("dam_break"));
-        assert_eq!(a.params[0], ("dt".into(), ParameterValue::Double(0.002)));
-        assert_eq!(
-            a.params[1],
-            ("adaptive".into(), ParameterValue::Boolean(false))
-        );
+        assert_eq!(a.params[0], ("dt".into(), ParamValue::Double(0.002)));
+        assert_eq!(a.params[1], ("adaptive".into(), ParamValue::Boolean(false)));
         assert_eq!(
             a.params[2],
             (
                 "gravity".into(),
-                ParameterValue::DoubleArray(vec![0.0, 0.0, -1.0])
+                ParamValue::DoubleArray(vec![0.0, 0.0, -1.0])
             )
         );
         assert_eq!(
             a.params[3],
-            ("frame_id".into(), ParameterValue::String("map".into()))
+            ("frame_id".into(), ParamValue::String("map".into()))
         );
         assert_eq!(a.params_files, vec!["x.yaml".to_string()]);
         assert_eq!(
@@ -349,7 +347,7 @@ mod tests {
         // `--` ends the ROS section
         let a = parse_args(&["--ros-args", "-p", "seed:=3", "--", "--scene=x"]).unwrap();
         assert_eq!(a.scene.as_deref(), Some("x"));
-        assert_eq!(a.params[0].1, ParameterValue::Integer(3));
+        assert_eq!(a.params[0].1, ParamValue::Integer(3));
     }
 
     #[test]
@@ -359,10 +357,10 @@ mod tests {
         assert_eq!(
             p,
             vec![
-                ("dt".into(), ParameterValue::Double(0.001)),
-                ("frame_id".into(), ParameterValue::String("world".into())),
-                ("dt".into(), ParameterValue::Double(0.002)),
-                ("nested.a".into(), ParameterValue::Integer(1)),
+                ("dt".into(), ParamValue::Double(0.001)),
+                ("frame_id".into(), ParamValue::String("world".into())),
+                ("dt".into(), ParamValue::Double(0.002)),
+                ("nested.a".into(), ParamValue::Integer(1)),
             ]
         );
         // in a namespace, the bare name no longer matches; the full name does
@@ -373,7 +371,7 @@ mod tests {
             "/lab/adaptive_sph",
         )
         .unwrap();
-        assert_eq!(p, vec![("seed".into(), ParameterValue::Integer(4))]);
+        assert_eq!(p, vec![("seed".into(), ParamValue::Integer(4))]);
         assert!(parse_params_file("/**: {dt: 1}", "/adaptive_sph").is_err());
         assert!(parse_params_file("- 1", "/adaptive_sph").is_err());
     }

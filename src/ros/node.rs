@@ -11,8 +11,8 @@ use anyhow::{anyhow, Context as _};
 use ros2_client::{
     qos::{Durability, History, Reliability, WhenFull},
     ros2::LogLevel,
-    rosout, Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
-    QosProfile, ServiceMapping, ServiceTypeName,
+    rosout, Context, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
+    ServiceMapping, ServiceTypeName,
 };
 use ros2_interfaces_jazzy_serde as m;
 use rustdds::DomainParticipantBuilder;
@@ -139,7 +139,7 @@ pub fn startup_params(
             .iter()
             .rev()
             .find_map(|(n, v, _)| match (n.as_str(), v) {
-                ("scene", ParameterValue::String(s)) => Some(s.clone()),
+                ("scene", params::ParamValue::String(s)) => Some(s.clone()),
                 _ => None,
             })
             .unwrap_or_else(|| "default".to_string()),
@@ -377,7 +377,7 @@ pub fn run_with_security(
         .start_parameter_services(true)
         .allow_undeclared_parameters(true);
     for (name, value) in params0.values() {
-        options = options.declare_parameter(name, value);
+        options = options.declare_parameter(name, value.into());
     }
     {
         let gate = gate.clone();

@@ -1,12 +1,18 @@
-//! The node's parameters: declarations (type, default, units, meaning),
-//! validation by type and range with a reason, read-only refusals, and the
-//! mapping onto the solver and adaptation parameters. Pure: no DDS.
+//! The node's parameters, each declared once in [`PARAMS`]: name, type,
+//! units, where the default comes from, range or choices, read-only flag,
+//! meaning, and how it is read from and written to [`NodeParams`]. The
+//! descriptor list, [`NodeParams::values`] and the set path (with type and
+//! range checks, read-only refusals) all come from that table.
+//!
+//! Pure: no DDS. Values are [`ParamValue`]; the conversion to and from
+//! ros2-client's `ParameterValue` is in the `dds` submodule alone.
 
 use crate::adapt::{AdaptParams, ControllerKind, Ramp, Selection};
 use crate::compensation::CompensationMode;
 use crate::params::SolverParams;
 use crate::Scene;
-use ros2_client::ParameterValue;
+
+mod dds;
 
 /// Extra float32 fields the cloud may carry after x, y, z.
 pub const CLOUD_FIELD_NAMES: [&str; 2] = ["speed", "density"];
@@ -15,247 +21,779 @@ pub const CLOUD_FIELD_NAMES: [&str; 2] = ["speed", "density"];
 /// stream, long enough that a few late or lost samples do not trigger it.
 pub const DEFAULT_POSE_TIMEOUT: f64 = 0.5;
 
-/// One row of the parameter table (docs/node.md lists the same).
+/// Largest particle count a count parameter takes: far above what fits in
+/// memory, and it keeps the conversion from i64 to usize exact.
+const MAX_COUNT: i64 = 100_000_000;
+
+/// A parameter value as rcl_interfaces/ParameterValue has it, without DDS.
+/// The variant names are ros2-client's, so code reads the same for both.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParamValue {
+    NotSet,
+    Boolean(bool),
+    Integer(i64),
+    Double(f64),
+    String(String),
+    ByteArray(Vec<u8>),
+    BooleanArray(Vec<bool>),
+    IntegerArray(Vec<i64>),
+    DoubleArray(Vec<f64>),
+    StringArray(Vec<String>),
+}
+
+impl ParamValue {
+    /// The type as error messages name it ("a double", "not set").
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            ParamValue::NotSet => "not set",
+            ParamValue::Boolean(_) => "a bool",
+            ParamValue::Integer(_) => "an integer",
+            ParamValue::Double(_) => "a double",
+            ParamValue::String(_) => "a string",
+            ParamValue::ByteArray(_) => "a byte array",
+            ParamValue::BooleanArray(_) => "a bool array",
+            ParamValue::IntegerArray(_) => "an integer array",
+            ParamValue::DoubleArray(_) => "a double array",
+            ParamValue::StringArray(_) => "a string array",
+        }
+    }
+}
+
+/// What the set path takes: a [`ParamValue`], or ros2-client's value (the
+/// impl is in `dds`), so that the node hands over what ros2-client gives it
+/// and the pure callers need not name ros2-client.
+pub trait ToParamValue {
+    fn to_param_value(&self) -> ParamValue;
+}
+
+impl ToParamValue for ParamValue {
+    fn to_param_value(&self) -> ParamValue {
+        self.clone()
+    }
+}
+
+/// Where a parameter's default comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// The loaded scene (its `solver`, `adaptation`, `gravity`, `seed`).
+    Scene,
+    /// The node's own default, set in [`NodeParams::from_scene`].
+    Node,
+}
+
+/// An interval of finite doubles; an open end excludes its bound, an
+/// infinite upper bound means "no upper bound".
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Range {
+    lo: f64,
+    lo_open: bool,
+    hi: f64,
+    hi_open: bool,
+}
+
+impl Range {
+    /// [lo, hi]
+    const fn closed(lo: f64, hi: f64) -> Range {
+        Range {
+            lo,
+            lo_open: false,
+            hi,
+            hi_open: false,
+        }
+    }
+    /// (lo, hi]
+    const fn left_open(lo: f64, hi: f64) -> Range {
+        Range {
+            lo_open: true,
+            ..Range::closed(lo, hi)
+        }
+    }
+    /// [lo, hi)
+    const fn right_open(lo: f64, hi: f64) -> Range {
+        Range {
+            hi_open: true,
+            ..Range::closed(lo, hi)
+        }
+    }
+    /// > lo
+    const fn above(lo: f64) -> Range {
+        Range::left_open(lo, f64::INFINITY)
+    }
+    /// >= lo
+    const fn at_least(lo: f64) -> Range {
+        Range::closed(lo, f64::INFINITY)
+    }
+
+    pub fn contains(&self, x: f64) -> bool {
+        let above_lo = if self.lo_open {
+            x > self.lo
+        } else {
+            x >= self.lo
+        };
+        let below_hi = if self.hi_open {
+            x < self.hi
+        } else {
+            x <= self.hi
+        };
+        x.is_finite() && above_lo && below_hi
+    }
+
+    /// `[0, 1)`, `(0, 0.1]`, `> 0`, `>= 0`.
+    pub fn text(&self) -> String {
+        if self.hi.is_infinite() {
+            let op = if self.lo_open { ">" } else { ">=" };
+            return format!("{op} {}", self.lo);
+        }
+        let l = if self.lo_open { '(' } else { '[' };
+        let r = if self.hi_open { ')' } else { ']' };
+        format!("{l}{}, {}{r}", self.lo, self.hi)
+    }
+
+    /// As it follows "must be" in an error message.
+    fn phrase(&self) -> String {
+        if self.hi.is_infinite() {
+            self.text()
+        } else {
+            format!("in {}", self.text())
+        }
+    }
+}
+
+/// The type of a parameter together with how it is read from and written
+/// to [`NodeParams`] and what values it takes. The setters get values of
+/// the right type, already checked against `lo..=hi`, `choices` and the
+/// shape of a vector; doubles, texts and names are checked on the whole
+/// set by [`NodeParams::validate`] (so that scene values are checked too).
+#[derive(Debug, Clone, Copy)]
+enum Access {
+    Bool {
+        get: fn(&NodeParams) -> bool,
+        set: fn(&mut NodeParams, bool),
+    },
+    /// Checked when set: the fields are unsigned.
+    Integer {
+        lo: i64,
+        hi: i64,
+        get: fn(&NodeParams) -> i64,
+        set: fn(&mut NodeParams, i64),
+    },
+    Double {
+        range: Range,
+        get: fn(&NodeParams) -> f64,
+        set: fn(&mut NodeParams, f64),
+    },
+    Text {
+        non_empty: bool,
+        get: fn(&NodeParams) -> String,
+        set: fn(&mut NodeParams, String),
+    },
+    /// One of `choices()`; `set` returns None for a name it does not know.
+    Choice {
+        choices: fn() -> Vec<&'static str>,
+        get: fn(&NodeParams) -> &'static str,
+        set: fn(&mut NodeParams, &str) -> Option<()>,
+    },
+    /// Three finite doubles; `labels` names them in messages.
+    Vector3 {
+        labels: &'static str,
+        get: fn(&NodeParams) -> [f64; 3],
+        set: fn(&mut NodeParams, [f64; 3]),
+    },
+    /// A list, each entry one of `allowed`.
+    Names {
+        allowed: &'static [&'static str],
+        get: fn(&NodeParams) -> Vec<String>,
+        set: fn(&mut NodeParams, Vec<String>),
+    },
+}
+
+/// One parameter's declaration: a row of [`PARAMS`].
 #[derive(Debug, Clone, Copy)]
 pub struct ParamInfo {
     pub name: &'static str,
-    pub ty: &'static str,
+    /// `-` when dimensionless.
     pub units: &'static str,
+    pub default: Source,
+    /// One line: the descriptor's text and the YAML comment.
     pub meaning: &'static str,
+    /// More for the README's table (Markdown), empty if nothing.
+    pub note: &'static str,
     /// Why it cannot change at run time, if it cannot.
     pub read_only: Option<&'static str>,
+    access: Access,
 }
 
-const fn p(
-    name: &'static str,
-    ty: &'static str,
-    units: &'static str,
-    meaning: &'static str,
-) -> ParamInfo {
-    ParamInfo {
-        name,
-        ty,
-        units,
-        meaning,
-        read_only: None,
+impl ParamInfo {
+    const fn new(
+        name: &'static str,
+        units: &'static str,
+        default: Source,
+        meaning: &'static str,
+        access: Access,
+    ) -> ParamInfo {
+        ParamInfo {
+            name,
+            units,
+            default,
+            meaning,
+            note: "",
+            read_only: None,
+            access,
+        }
+    }
+
+    /// Refused at run time with this reason; settable at start-up.
+    const fn startup_only(self, why: &'static str) -> ParamInfo {
+        ParamInfo {
+            read_only: Some(why),
+            ..self
+        }
+    }
+
+    const fn note(self, note: &'static str) -> ParamInfo {
+        ParamInfo { note, ..self }
+    }
+
+    /// The ROS type name: bool, integer, double, string, double[3], string[].
+    pub fn ty(&self) -> &'static str {
+        match self.access {
+            Access::Bool { .. } => "bool",
+            Access::Integer { .. } => "integer",
+            Access::Double { .. } => "double",
+            Access::Text { .. } | Access::Choice { .. } => "string",
+            Access::Vector3 { .. } => "double[3]",
+            Access::Names { .. } => "string[]",
+        }
+    }
+
+    /// The value in `p`.
+    pub fn get(&self, p: &NodeParams) -> ParamValue {
+        use ParamValue as V;
+        match self.access {
+            Access::Bool { get, .. } => V::Boolean(get(p)),
+            Access::Integer { get, .. } => V::Integer(get(p)),
+            Access::Double { get, .. } => V::Double(get(p)),
+            Access::Text { get, .. } => V::String(get(p)),
+            Access::Choice { get, .. } => V::String(get(p).into()),
+            Access::Vector3 { get, .. } => V::DoubleArray(get(p).to_vec()),
+            Access::Names { get, .. } => V::StringArray(get(p)),
+        }
+    }
+
+    /// Writes `v` into `p` after the checks of the value on its own (type,
+    /// integer range, choice, vector shape). `lenient` (start-up) takes
+    /// integers for doubles.
+    fn assign(&self, p: &mut NodeParams, v: &ParamValue, lenient: bool) -> Result<(), String> {
+        use ParamValue as V;
+        let name = self.name;
+        let wrong = |want: &str| Err(format!("{name} must be {want}, got {}", v.type_name()));
+        match (self.access, v) {
+            (Access::Bool { set, .. }, V::Boolean(b)) => set(p, *b),
+            (Access::Bool { .. }, _) => return wrong("a bool"),
+            (Access::Integer { lo, hi, set, .. }, V::Integer(i)) => {
+                if !(lo..=hi).contains(i) {
+                    let range = if hi == i64::MAX {
+                        format!(">= {lo}")
+                    } else {
+                        format!("in [{lo}, {hi}]")
+                    };
+                    return Err(format!("{name} must be {range}, got {i}"));
+                }
+                set(p, *i)
+            }
+            (Access::Integer { .. }, _) => return wrong("an integer"),
+            (Access::Double { set, .. }, V::Double(x)) => set(p, *x),
+            (Access::Double { set, .. }, V::Integer(i)) if lenient => set(p, *i as f64),
+            (Access::Double { .. }, _) => return wrong("a double"),
+            (Access::Text { set, .. }, V::String(s)) => set(p, s.clone()),
+            (Access::Choice { choices, set, .. }, V::String(s)) => {
+                if set(p, s).is_none() {
+                    let all = choices().join(", ");
+                    return Err(format!("{name} must be one of {all}, got `{s}`"));
+                }
+            }
+            (Access::Text { .. } | Access::Choice { .. }, _) => return wrong("a string"),
+            (Access::Vector3 { labels, set, .. }, _) => {
+                let g: Vec<f64> = match v {
+                    V::DoubleArray(a) => a.clone(),
+                    V::IntegerArray(a) if lenient => a.iter().map(|&i| i as f64).collect(),
+                    _ => return wrong(&format!("a double array {labels}")),
+                };
+                match g[..] {
+                    [x, y, z] if g.iter().all(|c| c.is_finite()) => set(p, [x, y, z]),
+                    _ => {
+                        let units = self.units;
+                        return Err(format!(
+                            "{name} must be 3 finite numbers {labels} {units}, got {g:?}"
+                        ));
+                    }
+                }
+            }
+            (Access::Names { set, .. }, V::StringArray(a)) => set(p, a.clone()),
+            (Access::Names { .. }, _) => return wrong("a string array"),
+        }
+        Ok(())
+    }
+
+    /// The checks on the value in a whole set: double ranges, texts that
+    /// must not be empty, names that must be known.
+    fn check(&self, p: &NodeParams) -> Result<(), String> {
+        let name = self.name;
+        match self.access {
+            Access::Double { range, get, .. } => {
+                let x = get(p);
+                if !range.contains(x) {
+                    let units = match self.units {
+                        "-" => String::new(),
+                        u => format!(" {u}"),
+                    };
+                    return Err(format!("{name} must be {}{units}, got {x}", range.phrase()));
+                }
+            }
+            Access::Text {
+                non_empty: true,
+                get,
+                ..
+            } if get(p).is_empty() => return Err(format!("{name} must not be empty")),
+            Access::Names { allowed, get, .. } => {
+                if let Some(f) = get(p).iter().find(|f| !allowed.contains(&f.as_str())) {
+                    let known = allowed.join(", ");
+                    return Err(format!("{name}: unknown field `{f}`; known: {known}"));
+                }
+            }
+            _ => {}
+        }
+        Ok(())
     }
 }
 
-const fn ro(
-    name: &'static str,
-    ty: &'static str,
-    units: &'static str,
-    meaning: &'static str,
-    why: &'static str,
-) -> ParamInfo {
-    ParamInfo {
-        name,
-        ty,
-        units,
-        meaning,
-        read_only: Some(why),
-    }
+/// The names of a choice parameter's values, from the type's own list.
+fn names_of<T>(all: &[T], name: fn(&T) -> &'static str) -> Vec<&'static str> {
+    all.iter().map(name).collect()
 }
 
-/// Every parameter the node declares (besides ros2-client's `use_sim_time`).
+/// Every parameter the node declares (besides ros2-client's `use_sim_time`),
+/// in declaration order. Scene-sourced ranges repeat the checks of
+/// `SolverParams::validate` and `AdaptParams::validate` (which run first and
+/// give their own messages); `declared_ranges_match_validation` checks that
+/// the two agree.
 pub const PARAMS: &[ParamInfo] = &[
-    ro(
+    ParamInfo::new(
         "scene",
-        "string",
         "-",
+        Source::Node,
         "built-in scene name or YAML file",
-        "the scene is loaded at start-up; restart the node with --scene or -p scene:=...",
-    ),
-    p(
+        Access::Text {
+            non_empty: false,
+            get: |p| p.scene.clone(),
+            set: |p, s| p.scene = s,
+        },
+    )
+    .startup_only("the scene is loaded at start-up; restart the node with --scene or -p scene:=..."),
+    ParamInfo::new(
         "adaptive",
-        "bool",
         "-",
+        Source::Scene,
         "let the controller change the particle count",
+        Access::Bool {
+            get: |p| p.adapt.enabled,
+            set: |p, b| p.adapt.enabled = b,
+        },
     ),
-    p(
+    ParamInfo::new(
         "transition_time",
-        "double",
         "s",
+        Source::Scene,
         "transition time T_b of a count change",
-    ),
-    p(
+        Access::Double {
+            range: Range::closed(0.0, 600.0),
+            get: |p| p.adapt.transition_time,
+            set: |p, x| p.adapt.transition_time = x,
+        },
+    )
+    .note("0 = instant; from the next transition"),
+    ParamInfo::new(
         "mass_compensation",
-        "string",
         "-",
-        "mass-change compensation: off, paper, paper_all, paper_viscous, kernel",
-    ),
-    p(
+        Source::Scene,
+        "mass-change compensation",
+        Access::Choice {
+            choices: || names_of(&CompensationMode::ALL, CompensationMode::name),
+            get: |p| p.adapt.compensation.name(),
+            set: |p, s| CompensationMode::parse(s).map(|m| p.adapt.compensation = m),
+        },
+    )
+    .note("see [compensation](#mass-change-compensation)"),
+    ParamInfo::new(
         "ramp",
-        "string",
         "-",
-        "shape of the transition ramp: linear, smoothstep, smootherstep",
-    ),
-    p(
+        Source::Scene,
+        "shape of the transition ramp",
+        Access::Choice {
+            choices: || names_of(&Ramp::ALL, Ramp::name),
+            get: |p| p.adapt.ramp.name(),
+            set: |p, s| Ramp::parse(s).map(|r| p.adapt.ramp = r),
+        },
+    )
+    .note("`linear` is the paper's; from the next transition"),
+    ParamInfo::new(
         "selection",
-        "string",
         "-",
-        "which particles vanish when the count falls: random, even",
-    ),
-    p(
+        Source::Scene,
+        "which particles vanish when the count falls",
+        Access::Choice {
+            choices: || names_of(&Selection::ALL, Selection::name),
+            get: |p| p.adapt.selection.name(),
+            set: |p, s| Selection::parse(s).map(|x| p.adapt.selection = x),
+        },
+    )
+    .note("`random` is the paper's, `even` is spatially even"),
+    ParamInfo::new(
         "min_particles",
-        "integer",
         "particles",
+        Source::Scene,
         "smallest count the controller may choose",
-    ),
-    p(
+        Access::Integer {
+            lo: 0,
+            hi: MAX_COUNT,
+            get: |p| p.adapt.min_particles as i64,
+            set: |p, i| p.adapt.min_particles = i as usize,
+        },
+    )
+    .note("at least 1"),
+    ParamInfo::new(
         "max_particles",
-        "integer",
         "particles",
+        Source::Scene,
         "largest count; 0 = the scene's initial count",
+        Access::Integer {
+            lo: 0,
+            hi: MAX_COUNT,
+            get: |p| p.adapt.max_particles as i64,
+            set: |p, i| p.adapt.max_particles = i as usize,
+        },
     ),
-    p(
+    ParamInfo::new(
         "target_particles",
-        "integer",
         "particles",
+        Source::Node,
         "count requested when adaptive is false; 0 = keep the current count",
-    ),
-    p(
+        Access::Integer {
+            lo: 0,
+            hi: MAX_COUNT,
+            get: |p| p.target_particles as i64,
+            set: |p, i| p.target_particles = i as usize,
+        },
+    )
+    .note("otherwise within [`min_particles`, `max_particles`]"),
+    ParamInfo::new(
         "budget",
-        "double",
         "-",
+        Source::Scene,
         "fraction of dt the compute time per step may use",
+        Access::Double {
+            range: Range::closed(0.05, 1.0),
+            get: |p| p.adapt.budget,
+            set: |p, x| p.adapt.budget = x,
+        },
     ),
-    p(
+    ParamInfo::new(
         "decision_period",
-        "double",
         "s",
+        Source::Scene,
         "wall time between controller decisions",
+        Access::Double {
+            range: Range::closed(0.0, 3600.0),
+            get: |p| p.adapt.decision_period,
+            set: |p, x| p.adapt.decision_period = x,
+        },
     ),
-    p(
+    ParamInfo::new(
         "filter_time",
-        "double",
         "s",
+        Source::Scene,
         "time constant of the filter on the measured compute time",
+        Access::Double {
+            range: Range::closed(0.0, 3600.0),
+            get: |p| p.adapt.filter_time,
+            set: |p, x| p.adapt.filter_time = x,
+        },
+    )
+    .note(
+        "in simulated time (every step weighs the same, so the filter is the mean compute \
+         time per step)",
     ),
-    p(
+    ParamInfo::new(
         "hysteresis",
-        "double",
         "-",
+        Source::Scene,
         "dead band: no change while |n_new/n - 1| is below this",
+        Access::Double {
+            range: Range::right_open(0.0, 1.0),
+            get: |p| p.adapt.hysteresis,
+            set: |p, x| p.adapt.hysteresis = x,
+        },
+    )
+    .note(
+        "used by the `paper` controller; the `model` controller sizes its band from the \
+         measured noise",
     ),
-    p(
+    ParamInfo::new(
         "max_change",
-        "double",
         "-",
+        Source::Scene,
         "largest relative change of the count per transition",
-    ),
-    p(
+        Access::Double {
+            range: Range::left_open(0.0, 0.9),
+            get: |p| p.adapt.max_change,
+            set: |p, x| p.adapt.max_change = x,
+        },
+    )
+    .note("the `model` controller cuts further when real time is lost"),
+    ParamInfo::new(
         "controller",
-        "string",
         "-",
-        "which controller picks the count: model (cost model, default) or paper (eq 6)",
+        Source::Scene,
+        "which controller picks the count: model (cost model) or paper (eq 6)",
+        Access::Choice {
+            choices: || names_of(&ControllerKind::ALL, ControllerKind::name),
+            get: |p| p.adapt.controller.name(),
+            set: |p, s| ControllerKind::parse(s).map(|c| p.adapt.controller = c),
+        },
+    )
+    .note(
+        "see [real time](#real-time-that-settles); `paper` uses `hysteresis` (the \
+         reproduction)",
     ),
-    p(
+    ParamInfo::new(
         "dwell",
-        "double",
         "s",
+        Source::Scene,
         "wall time after a transition before the model controller decides again",
-    ),
-    ro(
+        Access::Double {
+            range: Range::closed(0.0, 3600.0),
+            get: |p| p.adapt.dwell,
+            set: |p, x| p.adapt.dwell = x,
+        },
+    )
+    .note("a cut forced by lost real time does not wait"),
+    ParamInfo::new(
         "calibrate",
-        "bool",
         "-",
+        Source::Scene,
         "with adaptive: time the scene at start-up and build the fluid at the count the budget holds",
-        "the calibration runs once at start-up; restart the node with -p calibrate:=...",
-    ),
-    p("dt", "double", "s", "time step"),
-    p(
+        Access::Bool {
+            get: |p| p.adapt.calibrate,
+            set: |p, b| p.adapt.calibrate = b,
+        },
+    )
+    .startup_only("the calibration runs once at start-up; restart the node with -p calibrate:=...")
+    .note("takes about 2 s; `false` starts at the authored count"),
+    ParamInfo::new(
+        "dt",
+        "s",
+        Source::Scene,
+        "time step",
+        Access::Double {
+            range: Range::left_open(0.0, 0.1),
+            get: |p| p.solver.dt,
+            set: |p, x| p.solver.dt = x,
+        },
+    )
+    .note("with `stiffness`, at most `max_substeps` CFL sub-steps per step"),
+    ParamInfo::new(
         "stiffness",
-        "double",
         "Pa",
+        Source::Scene,
         "stiffness beta of the Tait equation of state",
-    ),
-    p(
+        Access::Double {
+            range: Range::above(0.0),
+            get: |p| p.solver.stiffness,
+            set: |p, x| p.solver.stiffness = x,
+        },
+    )
+    .note("applied at the end of a running transition"),
+    ParamInfo::new(
         "exponent",
-        "double",
         "-",
+        Source::Scene,
         "exponent gamma of the Tait equation of state",
+        Access::Double {
+            range: Range::closed(1.0, 20.0),
+            get: |p| p.solver.exponent,
+            set: |p, x| p.solver.exponent = x,
+        },
     ),
-    p("rest_density", "double", "kg/m^3", "rest density rho0"),
-    p(
+    ParamInfo::new(
+        "rest_density",
+        "kg/m^3",
+        Source::Scene,
+        "rest density rho0",
+        Access::Double {
+            range: Range::above(0.0),
+            get: |p| p.solver.rest_density,
+            set: |p, x| p.solver.rest_density = x,
+        },
+    ),
+    ParamInfo::new(
         "viscosity",
-        "double",
         "-",
+        Source::Scene,
         "viscosity coefficient (alpha, or epsilon for xsph)",
-    ),
-    ro(
+        Access::Double {
+            range: Range::at_least(0.0),
+            get: |p| p.solver.viscosity,
+            set: |p, x| p.solver.viscosity = x,
+        },
+    )
+    .note("at most 1 for XSPH"),
+    ParamInfo::new(
         "h_factor",
-        "double",
         "-",
+        Source::Scene,
         "kernel support radius in particle spacings",
-        "it fixes the scene's resolution; set it in the scene file",
+        Access::Double {
+            range: Range::closed(1.0, 5.0),
+            get: |p| p.solver.h_factor,
+            set: |p, x| p.solver.h_factor = x,
+        },
+    )
+    .startup_only("it fixes the scene's resolution; set it in the scene file"),
+    ParamInfo::new(
+        "gravity",
+        "m/s^2",
+        Source::Scene,
+        "gravity vector",
+        Access::Vector3 {
+            labels: "[gx, gy, gz]",
+            get: |p| p.gravity,
+            set: |p, g| p.gravity = g,
+        },
     ),
-    p("gravity", "double[3]", "m/s^2", "gravity vector"),
-    p(
+    ParamInfo::new(
         "threads",
-        "integer",
         "-",
-        "solver worker threads; 0 = all cores",
+        Source::Scene,
+        "solver worker threads; 0 = auto",
+        Access::Integer {
+            lo: 0,
+            hi: 1024,
+            get: |p| p.solver.threads as i64,
+            set: |p, i| p.solver.threads = i as usize,
+        },
+    )
+    .note(
+        "auto: with the `model` controller, all cores or one, whichever measures faster now \
+         (short probes; another process on a core makes one thread faster), else all cores. \
+         While a step runs, every thread is busy: the idle ones poll for work instead of \
+         sleeping (yielding to any other runnable thread); give a core to a haptic loop with \
+         `threads:=1`",
     ),
-    p(
+    ParamInfo::new(
         "tick_rate",
-        "double",
         "Hz",
+        Source::Node,
         "simulation thread ticks per second of wall time",
+        Access::Double {
+            range: Range::closed(1.0, 2000.0),
+            get: |p| p.tick_rate,
+            set: |p, x| p.tick_rate = x,
+        },
     ),
-    p(
+    ParamInfo::new(
         "max_lag",
-        "double",
         "s",
+        Source::Node,
         "largest simulated-time debt kept; beyond it time is dropped",
+        Access::Double {
+            range: Range::closed(0.0, 10.0),
+            get: |p| p.max_lag,
+            set: |p, x| p.max_lag = x,
+        },
     ),
-    p(
+    ParamInfo::new(
         "publish_rate",
-        "double",
         "Hz",
+        Source::Node,
         "rate of the cloud and the scalar topics",
+        Access::Double {
+            range: Range::closed(0.1, 200.0),
+            get: |p| p.publish_rate,
+            set: |p, x| p.publish_rate = x,
+        },
     ),
-    p(
+    ParamInfo::new(
         "frame_id",
-        "string",
         "-",
+        Source::Node,
         "frame of the cloud, the wrenches and the state",
-    ),
-    p(
+        Access::Text {
+            non_empty: true,
+            get: |p| p.frame_id.clone(),
+            set: |p, s| p.frame_id = s,
+        },
+    )
+    .note("and the parent frame of the tools' TF"),
+    ParamInfo::new(
         "cloud_fields",
-        "string[]",
         "-",
-        "extra float32 cloud fields after x,y,z: speed, density",
+        Source::Node,
+        "extra float32 cloud fields after x,y,z",
+        Access::Names {
+            allowed: &CLOUD_FIELD_NAMES,
+            get: |p| p.cloud_fields.clone(),
+            set: |p, a| p.cloud_fields = a,
+        },
     ),
-    ro(
+    ParamInfo::new(
         "cloud_reliable",
-        "bool",
         "-",
+        Source::Node,
         "publish ~/particles reliable instead of best effort",
-        "QoS is fixed when the publisher is created; set it at start-up",
-    ),
-    ro(
+        Access::Bool {
+            get: |p| p.cloud_reliable,
+            set: |p, b| p.cloud_reliable = b,
+        },
+    )
+    .startup_only("QoS is fixed when the publisher is created; set it at start-up"),
+    ParamInfo::new(
         "seed",
-        "integer",
         "-",
+        Source::Scene,
         "seed of every random choice",
-        "it seeds the run at start-up; set it with -p seed:=N or in the scene",
-    ),
-    p(
+        Access::Integer {
+            lo: 0,
+            hi: i64::MAX,
+            get: |p| p.seed as i64,
+            set: |p, i| p.seed = i as u64,
+        },
+    )
+    .startup_only("it seeds the run at start-up; set it with -p seed:=N or in the scene"),
+    ParamInfo::new(
         "pose_margin",
-        "double",
         "m",
+        Source::Node,
         "tool poses farther than this outside the container are dropped",
+        Access::Double {
+            range: Range::closed(0.0, 1000.0),
+            get: |p| p.pose_margin,
+            set: |p, x| p.pose_margin = x,
+        },
     ),
-    p(
+    ParamInfo::new(
         "pose_timeout",
-        "double",
         "s",
+        Source::Node,
         "dead-man: a tool with no accepted pose for this long holds still; 0 = never",
+        Access::Double {
+            range: Range::closed(0.0, 3600.0),
+            get: |p| p.pose_timeout,
+            set: |p, x| p.pose_timeout = x,
+        },
     ),
 ];
 
-/// The info row of a parameter.
+/// The declaration of a parameter.
 pub fn info(name: &str) -> Option<&'static ParamInfo> {
     PARAMS.iter().find(|p| p.name == name)
 }
@@ -284,92 +822,17 @@ pub struct NodeParams {
     pub spacing: f64,
 }
 
-fn want_f64(name: &str, v: &ParameterValue, lenient: bool) -> Result<f64, String> {
-    match v {
-        ParameterValue::Double(x) => Ok(*x),
-        ParameterValue::Integer(i) if lenient => Ok(*i as f64),
-        _ => Err(format!("{name} must be a double, got {}", type_name(v))),
-    }
-}
-
-fn want_int(name: &str, v: &ParameterValue) -> Result<i64, String> {
-    match v {
-        ParameterValue::Integer(i) => Ok(*i),
-        _ => Err(format!("{name} must be an integer, got {}", type_name(v))),
-    }
-}
-
-fn want_count(name: &str, v: &ParameterValue) -> Result<usize, String> {
-    let i = want_int(name, v)?;
-    if !(0..=100_000_000).contains(&i) {
-        return Err(format!("{name} must be in [0, 100000000], got {i}"));
-    }
-    Ok(i as usize)
-}
-
-fn want_bool(name: &str, v: &ParameterValue) -> Result<bool, String> {
-    match v {
-        ParameterValue::Boolean(b) => Ok(*b),
-        _ => Err(format!("{name} must be a bool, got {}", type_name(v))),
-    }
-}
-
-fn want_string(name: &str, v: &ParameterValue) -> Result<String, String> {
-    match v {
-        ParameterValue::String(s) => Ok(s.clone()),
-        _ => Err(format!("{name} must be a string, got {}", type_name(v))),
-    }
-}
-
-/// Names of the ramp shapes, as the `ramp` parameter takes them.
-pub const RAMP_NAMES: [&str; 3] = ["linear", "smoothstep", "smootherstep"];
-/// Names of the selections, as the `selection` parameter takes them.
-pub const SELECTION_NAMES: [&str; 2] = ["random", "even"];
-
 pub fn ramp_name(r: Ramp) -> &'static str {
     r.name()
-}
-
-pub fn parse_ramp(s: &str) -> Option<Ramp> {
-    Ramp::parse(s)
 }
 
 pub fn selection_name(s: Selection) -> &'static str {
     s.name()
 }
 
-pub fn parse_selection(s: &str) -> Option<Selection> {
-    Selection::parse(s)
-}
-
-fn one_of<T>(name: &str, s: &str, parsed: Option<T>, all: &[&str]) -> Result<T, String> {
-    parsed.ok_or_else(|| format!("{name} must be one of {}, got `{s}`", all.join(", ")))
-}
-
-fn type_name(v: &ParameterValue) -> &'static str {
-    match v {
-        ParameterValue::NotSet => "not set",
-        ParameterValue::Boolean(_) => "a bool",
-        ParameterValue::Integer(_) => "an integer",
-        ParameterValue::Double(_) => "a double",
-        ParameterValue::String(_) => "a string",
-        ParameterValue::ByteArray(_) => "a byte array",
-        ParameterValue::BooleanArray(_) => "a bool array",
-        ParameterValue::IntegerArray(_) => "an integer array",
-        ParameterValue::DoubleArray(_) => "a double array",
-        ParameterValue::StringArray(_) => "a string array",
-    }
-}
-
-fn in_range(name: &str, x: f64, lo: f64, hi: f64, units: &str) -> Result<(), String> {
-    if !x.is_finite() || x < lo || x > hi {
-        return Err(format!("{name} must be in [{lo}, {hi}] {units}, got {x}"));
-    }
-    Ok(())
-}
-
 impl NodeParams {
-    /// Defaults: the scene's values, and the node's own defaults.
+    /// Defaults: the scene's values, and the node's own defaults (the
+    /// parameters declared with [`Source::Node`]).
     pub fn from_scene(scene: &Scene, scene_arg: &str) -> NodeParams {
         NodeParams {
             scene: scene_arg.to_string(),
@@ -392,56 +855,13 @@ impl NodeParams {
     }
 
     /// The parameter values to declare, in table order.
-    pub fn values(&self) -> Vec<(&'static str, ParameterValue)> {
-        use ParameterValue as V;
-        let s = &self.solver;
-        vec![
-            ("scene", V::String(self.scene.clone())),
-            ("adaptive", V::Boolean(self.adapt.enabled)),
-            ("transition_time", V::Double(self.adapt.transition_time)),
-            (
-                "mass_compensation",
-                V::String(self.adapt.compensation.name().into()),
-            ),
-            ("ramp", V::String(ramp_name(self.adapt.ramp).into())),
-            (
-                "selection",
-                V::String(selection_name(self.adapt.selection).into()),
-            ),
-            ("min_particles", V::Integer(self.adapt.min_particles as i64)),
-            ("max_particles", V::Integer(self.adapt.max_particles as i64)),
-            ("target_particles", V::Integer(self.target_particles as i64)),
-            ("budget", V::Double(self.adapt.budget)),
-            ("decision_period", V::Double(self.adapt.decision_period)),
-            ("filter_time", V::Double(self.adapt.filter_time)),
-            ("hysteresis", V::Double(self.adapt.hysteresis)),
-            ("max_change", V::Double(self.adapt.max_change)),
-            ("controller", V::String(self.adapt.controller.name().into())),
-            ("dwell", V::Double(self.adapt.dwell)),
-            ("calibrate", V::Boolean(self.adapt.calibrate)),
-            ("dt", V::Double(s.dt)),
-            ("stiffness", V::Double(s.stiffness)),
-            ("exponent", V::Double(s.exponent)),
-            ("rest_density", V::Double(s.rest_density)),
-            ("viscosity", V::Double(s.viscosity)),
-            ("h_factor", V::Double(s.h_factor)),
-            ("gravity", V::DoubleArray(self.gravity.to_vec())),
-            ("threads", V::Integer(s.threads as i64)),
-            ("tick_rate", V::Double(self.tick_rate)),
-            ("max_lag", V::Double(self.max_lag)),
-            ("publish_rate", V::Double(self.publish_rate)),
-            ("frame_id", V::String(self.frame_id.clone())),
-            ("cloud_fields", V::StringArray(self.cloud_fields.clone())),
-            ("cloud_reliable", V::Boolean(self.cloud_reliable)),
-            ("seed", V::Integer(self.seed as i64)),
-            ("pose_margin", V::Double(self.pose_margin)),
-            ("pose_timeout", V::Double(self.pose_timeout)),
-        ]
+    pub fn values(&self) -> Vec<(&'static str, ParamValue)> {
+        PARAMS.iter().map(|p| (p.name, p.get(self))).collect()
     }
 
     /// A run-time change (parameter service): strict types, read-only
     /// parameters refused. Returns the new parameter set; `self` is unchanged.
-    pub fn with_change(&self, name: &str, value: &ParameterValue) -> Result<NodeParams, String> {
+    pub fn with_change(&self, name: &str, value: &impl ToParamValue) -> Result<NodeParams, String> {
         let n = self.with_change_unchecked(name, value)?;
         n.validate()?;
         Ok(n)
@@ -452,120 +872,30 @@ impl NodeParams {
     pub fn with_change_unchecked(
         &self,
         name: &str,
-        value: &ParameterValue,
+        value: &impl ToParamValue,
     ) -> Result<NodeParams, String> {
         if let Some(why) = info(name).and_then(|i| i.read_only) {
             return Err(format!("{name} is read-only at run time: {why}"));
         }
-        self.parse_value(name, value, false)
+        self.parse_value(name, &value.to_param_value(), false)
     }
 
     /// A start-up override (`-p`, params file): read-only parameters allowed,
     /// integers accepted for doubles.
-    pub fn with_override(&self, name: &str, value: &ParameterValue) -> Result<NodeParams, String> {
-        let n = self.parse_value(name, value, true)?;
+    pub fn with_override(
+        &self,
+        name: &str,
+        value: &impl ToParamValue,
+    ) -> Result<NodeParams, String> {
+        let n = self.parse_value(name, &value.to_param_value(), true)?;
         n.validate()?;
         Ok(n)
     }
 
-    fn parse_value(
-        &self,
-        name: &str,
-        v: &ParameterValue,
-        lenient: bool,
-    ) -> Result<NodeParams, String> {
+    fn parse_value(&self, name: &str, v: &ParamValue, lenient: bool) -> Result<NodeParams, String> {
+        let p = info(name).ok_or_else(|| format!("unknown parameter `{name}`"))?;
         let mut n = self.clone();
-        let f = |v: &ParameterValue| want_f64(name, v, lenient);
-        match name {
-            "scene" => n.scene = want_string(name, v)?,
-            "adaptive" => n.adapt.enabled = want_bool(name, v)?,
-            "transition_time" => n.adapt.transition_time = f(v)?,
-            "mass_compensation" => {
-                let s = want_string(name, v)?;
-                let all: Vec<&str> = CompensationMode::ALL.iter().map(|m| m.name()).collect();
-                n.adapt.compensation = one_of(name, &s, CompensationMode::parse(&s), &all)?;
-            }
-            "ramp" => {
-                let s = want_string(name, v)?;
-                n.adapt.ramp = one_of(name, &s, parse_ramp(&s), &RAMP_NAMES)?;
-            }
-            "selection" => {
-                let s = want_string(name, v)?;
-                n.adapt.selection = one_of(name, &s, parse_selection(&s), &SELECTION_NAMES)?;
-            }
-            "min_particles" => n.adapt.min_particles = want_count(name, v)?,
-            "max_particles" => n.adapt.max_particles = want_count(name, v)?,
-            "target_particles" => n.target_particles = want_count(name, v)?,
-            "budget" => n.adapt.budget = f(v)?,
-            "decision_period" => n.adapt.decision_period = f(v)?,
-            "filter_time" => n.adapt.filter_time = f(v)?,
-            "hysteresis" => n.adapt.hysteresis = f(v)?,
-            "max_change" => n.adapt.max_change = f(v)?,
-            "controller" => {
-                let s = want_string(name, v)?;
-                let all: Vec<&str> = ControllerKind::ALL.iter().map(|c| c.name()).collect();
-                n.adapt.controller = one_of(name, &s, ControllerKind::parse(&s), &all)?;
-            }
-            "dwell" => n.adapt.dwell = f(v)?,
-            "calibrate" => n.adapt.calibrate = want_bool(name, v)?,
-            "dt" => n.solver.dt = f(v)?,
-            "stiffness" => n.solver.stiffness = f(v)?,
-            "exponent" => n.solver.exponent = f(v)?,
-            "rest_density" => n.solver.rest_density = f(v)?,
-            "viscosity" => n.solver.viscosity = f(v)?,
-            "h_factor" => n.solver.h_factor = f(v)?,
-            "gravity" => {
-                let g: Vec<f64> = match v {
-                    ParameterValue::DoubleArray(a) => a.clone(),
-                    ParameterValue::IntegerArray(a) if lenient => {
-                        a.iter().map(|&i| i as f64).collect()
-                    }
-                    _ => {
-                        return Err(format!(
-                            "gravity must be a double array [gx, gy, gz], got {}",
-                            type_name(v)
-                        ))
-                    }
-                };
-                if g.len() != 3 || !g.iter().all(|x| x.is_finite()) {
-                    return Err(format!(
-                        "gravity must be 3 finite numbers [gx, gy, gz] m/s^2, got {g:?}"
-                    ));
-                }
-                n.gravity = [g[0], g[1], g[2]];
-            }
-            "threads" => {
-                let t = want_int(name, v)?;
-                if !(0..=1024).contains(&t) {
-                    return Err(format!("threads must be in [0, 1024], got {t}"));
-                }
-                n.solver.threads = t as usize;
-            }
-            "tick_rate" => n.tick_rate = f(v)?,
-            "max_lag" => n.max_lag = f(v)?,
-            "publish_rate" => n.publish_rate = f(v)?,
-            "frame_id" => n.frame_id = want_string(name, v)?,
-            "cloud_fields" => match v {
-                ParameterValue::StringArray(a) => n.cloud_fields = a.clone(),
-                _ => {
-                    return Err(format!(
-                        "cloud_fields must be a string array, got {}",
-                        type_name(v)
-                    ))
-                }
-            },
-            "cloud_reliable" => n.cloud_reliable = want_bool(name, v)?,
-            "seed" => {
-                let s = want_int(name, v)?;
-                if s < 0 {
-                    return Err(format!("seed must be >= 0, got {s}"));
-                }
-                n.seed = s as u64;
-            }
-            "pose_margin" => n.pose_margin = f(v)?,
-            "pose_timeout" => n.pose_timeout = f(v)?,
-            _ => return Err(format!("unknown parameter `{name}`")),
-        }
+        p.assign(&mut n, v, lenient)?;
         Ok(n)
     }
 
@@ -589,30 +919,8 @@ impl NodeParams {
                 ));
             }
         }
-        in_range("tick_rate", self.tick_rate, 1.0, 2000.0, "Hz")?;
-        in_range("max_lag", self.max_lag, 0.0, 10.0, "s")?;
-        in_range("publish_rate", self.publish_rate, 0.1, 200.0, "Hz")?;
-        in_range("pose_margin", self.pose_margin, 0.0, 1000.0, "m")?;
-        in_range("pose_timeout", self.pose_timeout, 0.0, 3600.0, "s")?;
-        in_range(
-            "decision_period",
-            self.adapt.decision_period,
-            0.0,
-            3600.0,
-            "s",
-        )?;
-        in_range("filter_time", self.adapt.filter_time, 0.0, 3600.0, "s")?;
-        in_range("dwell", self.adapt.dwell, 0.0, 3600.0, "s")?;
-        if self.frame_id.is_empty() {
-            return Err("frame_id must not be empty".into());
-        }
-        for f in &self.cloud_fields {
-            if !CLOUD_FIELD_NAMES.contains(&f.as_str()) {
-                return Err(format!(
-                    "cloud_fields: unknown field `{f}`; known: {}",
-                    CLOUD_FIELD_NAMES.join(", ")
-                ));
-            }
+        for p in PARAMS {
+            p.check(self)?;
         }
         // CFL at rest for the scene's resolution: more sub-steps than allowed
         // would make every step fail.
@@ -686,7 +994,7 @@ impl ParamGate {
     }
 
     /// The validator: checks `value` on its own and stages it.
-    pub fn validate(&mut self, name: &str, value: &ParameterValue) -> Result<(), String> {
+    pub fn validate(&mut self, name: &str, value: &impl ToParamValue) -> Result<(), String> {
         let now = std::time::Instant::now();
         if self
             .last_validate
@@ -715,7 +1023,7 @@ impl ParamGate {
     pub fn apply(
         &mut self,
         name: &str,
-        value: &ParameterValue,
+        value: &impl ToParamValue,
     ) -> Result<Option<NodeParams>, String> {
         if self.committed.front().map(String::as_str) == Some(name) {
             self.committed.pop_front();
@@ -754,7 +1062,7 @@ impl ParamGate {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ParameterValue as V;
+    use ParamValue as V;
 
     fn defaults() -> NodeParams {
         NodeParams::from_scene(&Scene::default_scene(), "default")
@@ -803,11 +1111,11 @@ mod tests {
                 .unwrap();
             assert_eq!(n.adapt.compensation, m);
         }
-        for r in RAMP_NAMES {
+        for r in Ramp::ALL.map(|r| r.name()) {
             let n = d.with_change("ramp", &V::String(r.into())).unwrap();
             assert_eq!(ramp_name(n.adapt.ramp), r);
         }
-        for x in SELECTION_NAMES {
+        for x in Selection::ALL.map(|s| s.name()) {
             let n = d.with_change("selection", &V::String(x.into())).unwrap();
             assert_eq!(selection_name(n.adapt.selection), x);
         }
@@ -841,6 +1149,57 @@ mod tests {
         assert!(e.contains("target_particles"), "{e}");
         let e = d.with_change("publish_rate", &V::Double(0.0)).unwrap_err();
         assert!(e.contains("publish_rate"), "{e}");
+    }
+
+    /// The declared double ranges (what the README and the YAML show) are
+    /// the ones enforced, including those `SolverParams::validate` and
+    /// `AdaptParams::validate` check first: each bound is probed just inside
+    /// and just outside. A value inside may still fail the CFL cross-check,
+    /// which runs after every range check.
+    #[test]
+    fn declared_ranges_match_validation() {
+        let d = defaults();
+        let mut probed = 0;
+        for p in PARAMS {
+            let Access::Double { range, .. } = p.access else {
+                continue;
+            };
+            let step = |x: f64| 1e-9 * x.abs().max(1.0);
+            let (mut inside, mut outside) = (vec![], vec![]);
+            if range.lo_open {
+                inside.push(range.lo + step(range.lo));
+                outside.push(range.lo);
+            } else {
+                inside.push(range.lo);
+                outside.push(range.lo - step(range.lo));
+            }
+            if range.hi.is_finite() {
+                if range.hi_open {
+                    inside.push(range.hi - step(range.hi));
+                    outside.push(range.hi);
+                } else {
+                    inside.push(range.hi);
+                    outside.push(range.hi + step(range.hi));
+                }
+            }
+            outside.push(f64::NAN);
+            for x in inside {
+                if let Err(e) = d.with_override(p.name, &V::Double(x)) {
+                    assert!(
+                        e.contains("CFL sub-steps"),
+                        "{} = {x} is inside its declared {} but refused: {e}",
+                        p.name,
+                        range.text()
+                    );
+                }
+            }
+            for x in outside {
+                let e = d.with_override(p.name, &V::Double(x)).unwrap_err();
+                assert!(e.contains(p.name), "{} = {x}: {e}", p.name);
+            }
+            probed += 1;
+        }
+        assert!(probed >= 15, "{probed}");
     }
 
     /// The controller's finer knobs and the dead-man timeout: accepted in
