@@ -1,40 +1,41 @@
 # adaptive_sph_node: every parameter at its default (embedded `default` scene).
 # Use with: adaptive_sph_node --ros-args --params-file config/adaptive_sph.yaml
-# Units and meaning: docs/node.md. Read-only at run time: scene, h_factor,
-# cloud_reliable, seed, calibrate.
+# Read-only at run time: scene, calibrate, h_factor, cloud_reliable, seed.
+# Generated from the declaration in src/ros/params.rs; regenerate with
+#   cargo run --example print_params -- write
 /**:
   ros__parameters:
     scene: default            # built-in scene name or YAML file
-    adaptive: true            # controller may change the particle count
-    transition_time: 2.0      # T_b [s]
-    mass_compensation: paper_viscous # off | paper | paper_all | paper_viscous | kernel
-    ramp: smoothstep          # transition ramp: linear | smoothstep | smootherstep
-    selection: even           # vanishing particles: random | even
-    min_particles: 500        # [particles]
-    max_particles: 0          # [particles], 0 = the scene's initial count
-    target_particles: 0       # [particles] when adaptive is false, 0 = keep
-    budget: 0.7               # fraction of dt the compute time per step may use [-]
-    decision_period: 1.0      # wall time between controller decisions [s]
-    filter_time: 0.5          # time constant of the compute-time filter [s]
-    hysteresis: 0.1           # paper controller's dead band on n_new/n - 1 [-]
-    max_change: 0.5           # largest relative count change per transition [-]
-    controller: model         # model (cost model, default) | paper (eq 6)
-    dwell: 2.0                # wall time after a transition before the next decision [s]
-    calibrate: true           # time the scene at start-up, start at the count the budget holds
-    dt: 0.001                 # time step [s]
-    stiffness: 50000.0        # beta [Pa]
-    exponent: 7.0             # gamma [-]
-    rest_density: 1000.0      # rho0 [kg/m^3]
-    viscosity: 0.02           # alpha (artificial viscosity) [-]
-    h_factor: 2.0             # support radius / spacing [-]
-    gravity: [0.0, 0.0, -9.81] # [m/s^2]
-    threads: 0                # solver threads, 0 = all cores
-    tick_rate: 100.0          # simulation ticks per wall second [Hz]
-    max_lag: 0.25             # simulated-time debt kept at most [s]
-    publish_rate: 30.0        # cloud and scalar topics [Hz]
-    frame_id: world           # frame of cloud, state and tf parent
-    cloud_fields: []          # extra float32 cloud fields: speed, density
-    cloud_reliable: false     # reliable ~/particles instead of best effort
-    seed: 1                   # seed of random choices
-    pose_margin: 0.5          # poses farther outside the container are dropped [m]
-    pose_timeout: 0.5         # dead-man: no pose for this long -> the tool holds still [s], 0 = never
+    adaptive: true            # let the controller change the particle count
+    transition_time: 2.0      # transition time T_b of a count change [s]; [0, 600]
+    mass_compensation: paper_viscous # mass-change compensation; one of off, paper, paper_all, paper_viscous, kernel
+    ramp: smoothstep          # shape of the transition ramp; one of linear, smoothstep, smootherstep
+    selection: even           # which particles vanish when the count falls; one of random, even
+    min_particles: 500        # smallest count the controller may choose [particles]; [0, 100000000]
+    max_particles: 0          # largest count; 0 = the scene's initial count [particles]; [0, 100000000]
+    target_particles: 0       # count requested when adaptive is false; 0 = keep the current count [particles]; [0, 100000000]
+    budget: 0.7               # fraction of dt the compute time per step may use; [0.05, 1]
+    decision_period: 1.0      # wall time between controller decisions [s]; [0, 3600]
+    filter_time: 0.5          # time constant of the filter on the measured compute time [s]; [0, 3600]
+    hysteresis: 0.1           # dead band: no change while |n_new/n - 1| is below this; [0, 1)
+    max_change: 0.5           # largest relative change of the count per transition; (0, 0.9]
+    controller: model         # which controller picks the count: model (cost model) or paper (eq 6); one of paper, model
+    dwell: 2.0                # wall time after a transition before the model controller decides again [s]; [0, 3600]
+    calibrate: true           # with adaptive: time the scene at start-up and build the fluid at the count the budget holds
+    dt: 0.001                 # time step [s]; (0, 0.1]
+    stiffness: 50000.0        # stiffness beta of the Tait equation of state [Pa]; > 0
+    exponent: 7.0             # exponent gamma of the Tait equation of state; [1, 20]
+    rest_density: 1000.0      # rest density rho0 [kg/m^3]; > 0
+    viscosity: 0.02           # viscosity coefficient (alpha, or epsilon for xsph); >= 0
+    h_factor: 2.0             # kernel support radius in particle spacings; [1, 5]
+    gravity: [0.0, 0.0, -9.81] # gravity vector [m/s^2]; finite
+    threads: 0                # solver worker threads; 0 = auto; [0, 1024]
+    tick_rate: 100.0          # simulation thread ticks per second of wall time [Hz]; [1, 2000]
+    max_lag: 0.25             # largest simulated-time debt kept; beyond it time is dropped [s]; [0, 10]
+    publish_rate: 30.0        # rate of the cloud and the scalar topics [Hz]; [0.1, 200]
+    frame_id: world           # frame of the cloud, the wrenches and the state; not empty
+    cloud_fields: []          # extra float32 cloud fields after x,y,z; any of speed, density
+    cloud_reliable: false     # publish ~/particles reliable instead of best effort
+    seed: 1                   # seed of every random choice; >= 0
+    pose_margin: 0.5          # tool poses farther than this outside the container are dropped [m]; [0, 1000]
+    pose_timeout: 0.5         # dead-man: a tool with no accepted pose for this long holds still; 0 = never [s]; [0, 3600]

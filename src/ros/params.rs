@@ -1,8 +1,9 @@
 //! The node's parameters, each declared once in [`PARAMS`]: name, type,
 //! units, where the default comes from, range or choices, read-only flag,
 //! meaning, and how it is read from and written to [`NodeParams`]. The
-//! descriptor list, [`NodeParams::values`] and the set path (with type and
-//! range checks, read-only refusals) all come from that table.
+//! descriptor list, [`NodeParams::values`], the set path (with type and
+//! range checks, read-only refusals), the shipped config/adaptive_sph.yaml
+//! and the README's parameter table ([`render`]) all come from that table.
 //!
 //! Pure: no DDS. Values are [`ParamValue`]; the conversion to and from
 //! ros2-client's `ParameterValue` is in the `dds` submodule alone.
@@ -13,6 +14,7 @@ use crate::params::SolverParams;
 use crate::Scene;
 
 mod dds;
+pub mod render;
 
 /// Extra float32 fields the cloud may carry after x, y, z.
 pub const CLOUD_FIELD_NAMES: [&str; 2] = ["speed", "density"];
