@@ -1,7 +1,7 @@
 # adaptive_sph_node: every parameter at its default (embedded `default` scene).
 # Use with: adaptive_sph_node --ros-args --params-file config/adaptive_sph.yaml
 # Read-only at run time: scene, calibrate, h_factor, cloud_reliable, seed.
-# Generated from the declaration in src/ros/params.rs; regenerate with
+# Generated from the declaration in src/live/params.rs; regenerate with
 #   cargo run --example print_params -- write
 /**:
   ros__parameters:

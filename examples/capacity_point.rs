@@ -6,8 +6,8 @@
 //! the lists' cell size, the median of 200.
 //! `cargo run --release --example capacity_point -- [n=6859] [beta=40000] [threads=2]`
 mod common;
-use adaptive_sph::grid::CellGrid;
 use adaptive_sph::experiments::capacity;
+use adaptive_sph::grid::CellGrid;
 use adaptive_sph::{Scene, Solver};
 use common::arg;
 use std::time::Instant;

@@ -7,8 +7,8 @@
 //! the busy thread shares it:
 //! `taskset -c 1 cargo run --release --example hog_probe -- [hog_at=8] [T_b=2]`
 mod common;
-use adaptive_sph::ros::params::NodeParams;
-use adaptive_sph::ros::sim_thread::{build_engine, spawn, Command, Shared};
+use adaptive_sph::live::params::NodeParams;
+use adaptive_sph::live::sim_thread::{build_engine, spawn, Command, Shared};
 use adaptive_sph::Scene;
 use common::arg;
 use std::sync::atomic::{AtomicBool, Ordering};

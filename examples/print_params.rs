@@ -1,4 +1,4 @@
-//! What is rendered from the parameter declaration (src/ros/params.rs):
+//! What is rendered from the parameter declaration (src/live/params.rs):
 //!
 //! * `yaml`: prints config/adaptive_sph.yaml;
 //! * `readme`: prints the README's parameter table (the lines between
@@ -8,7 +8,7 @@
 //!
 //! `cargo run --example print_params -- write`
 
-use adaptive_sph::ros::params::render;
+use adaptive_sph::live::params::render;
 use anyhow::{anyhow, bail, Context as _};
 
 fn main() -> anyhow::Result<()> {

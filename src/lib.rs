@@ -4,7 +4,8 @@
 //!
 //! The floors, from the physics up (docs/ARCHITECTURE.md): `kernel`, `grid`,
 //! `params`; `scene`, `boundary`; `solver` (pure WCSPH); `adapt` (the
-//! adaptive count: controllers, transitions, compensation policy); the
+//! adaptive count: controllers, transitions, compensation policy); `live`
+//! (the simulation against the wall clock, and the node's parameters); the
 //! offline `experiments` behind `sph`; and `ros`, the node (cargo feature
 //! `ros`), which is the only module that touches DDS.
 
@@ -15,6 +16,7 @@ pub mod boundary;
 pub mod experiments;
 pub mod grid;
 pub mod kernel;
+pub mod live;
 pub mod params;
 pub mod scene;
 pub mod solver;

@@ -18,8 +18,8 @@
 
 use std::sync::Mutex;
 
+use adaptive_sph::live::params::{NodeParams, ParamGate};
 use adaptive_sph::ros::node::cdr_le;
-use adaptive_sph::ros::params::{NodeParams, ParamGate};
 use adaptive_sph::ros::pose::{PoseCounters, PoseIntake};
 use adaptive_sph::ros::sim_thread::build_engine;
 use adaptive_sph::Scene;
@@ -271,7 +271,7 @@ fn param_value() -> BoxedStrategy<ParameterValue> {
 }
 
 fn param_name() -> BoxedStrategy<String> {
-    let names: Vec<String> = adaptive_sph::ros::params::PARAMS
+    let names: Vec<String> = adaptive_sph::live::params::PARAMS
         .iter()
         .map(|p| p.name.to_string())
         .chain(["use_sim_time".to_string(), "no_such".to_string()])

@@ -1,8 +1,8 @@
 //! The shipped params file and the README's parameter table are rendered
-//! from the parameter declaration (src/ros/params.rs, `PARAMS`); these
+//! from the parameter declaration (src/live/params.rs, `PARAMS`); these
 //! tests fail when a file and the declaration disagree. No DDS.
 
-use adaptive_sph::ros::params::render;
+use adaptive_sph::live::params::render;
 
 fn read(rel: &str) -> String {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
@@ -19,7 +19,7 @@ fn assert_same(file_name: &str, file: &str, want: &str) {
         .find(|&i| f.get(i) != w.get(i))
         .unwrap_or(f.len().min(w.len()));
     panic!(
-        "{file_name} differs from the parameter declaration in src/ros/params.rs at its \
+        "{file_name} differs from the parameter declaration in src/live/params.rs at its \
          line {} of the generated text:\n  file:        {:?}\n  declaration: {:?}\n\
          regenerate with `{}`",
         i + 1,

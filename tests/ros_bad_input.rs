@@ -743,7 +743,7 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
     // needs too many CFL sub-steps at the current stiffness is accepted
     // together with a lower stiffness (found with the node's own rules)
     let scene = adaptive_sph::Scene::from_yaml(SCENE, "bad_input").unwrap();
-    let np = adaptive_sph::ros::params::NodeParams::from_scene(&scene, "bad_input");
+    let np = adaptive_sph::live::params::NodeParams::from_scene(&scene, "bad_input");
     let beta0 = np.solver.stiffness;
     let beta1 = beta0 / 100.0;
     let dt1 = (2..100)

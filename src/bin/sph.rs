@@ -432,7 +432,10 @@ fn main() -> anyhow::Result<()> {
                     serde_json::json!({"scene": sc.name, "points": pts, "capacity": caps})
                 );
             } else {
-                print!("{}", adaptive_sph::experiments::capacity::table(&pts, &caps));
+                print!(
+                    "{}",
+                    adaptive_sph::experiments::capacity::table(&pts, &caps)
+                );
             }
         }
         Cmd::Bench {

@@ -17,9 +17,9 @@
 //! the largest count that holds among the β whose mean density error at
 //! that count is within the bound.
 
+use super::validate::RunStats;
 use crate::scene::Scene;
 use crate::solver::Solver;
-use super::validate::RunStats;
 use serde::Serialize;
 use std::fmt::Write as _;
 

@@ -3,8 +3,8 @@
 //! stirring on a scripted path and an optional CPU-burning thread over a
 //! time window. Reports how the count settles and how real time holds.
 
-use crate::ros::params::NodeParams;
-use crate::ros::sim_thread::{build_engine, spawn, Command, Shared, Status};
+use crate::live::params::NodeParams;
+use crate::live::sim_thread::{build_engine, spawn, Command, Shared, Status};
 use crate::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use serde::Serialize;
@@ -124,14 +124,17 @@ pub fn run(o: &RealtimeOptions) -> anyhow::Result<(RealtimeReport, Vec<Sample>)>
     let scene = Scene::load(&o.scene)?;
     let mut p = NodeParams::from_scene(&scene, &o.scene);
     for (k, v) in &o.overrides {
-        let value = crate::ros::args::parse_param_value(v).map_err(|e| anyhow::anyhow!(e))?;
+        let value = crate::live::params::parse_param_value(v).map_err(|e| anyhow::anyhow!(e))?;
         p = p
             .with_override(k, &value)
             .map_err(|e| anyhow::anyhow!("{k}: {e}"))?;
     }
     if let Some(t) = o.threads {
         p = p
-            .with_override("threads", &ros2_client::ParameterValue::Integer(t as i64))
+            .with_override(
+                "threads",
+                &crate::live::params::ParamValue::Integer(t as i64),
+            )
             .map_err(|e| anyhow::anyhow!(e))?;
     }
     let engine = build_engine(&scene, &p).map_err(|e| anyhow::anyhow!(e))?;

@@ -5,8 +5,8 @@
 //! hydrostatic pressure error or dam-break front error, mechanical energy
 //! change).
 
-use crate::scene::Scene;
 use super::validate::{self, RunStats};
+use crate::scene::Scene;
 use anyhow::Context;
 use plotters::prelude::*;
 use serde::Serialize;

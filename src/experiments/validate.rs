@@ -1,8 +1,8 @@
 //! Validation cases (issue 2): each measures something against a reference
 //! and a tolerance. `sph validate` prints them; the tests assert them.
 
-use crate::kernel;
 use super::run;
+use crate::kernel;
 use crate::scene::Scene;
 use crate::solver::Solver;
 use nalgebra::Vector3;

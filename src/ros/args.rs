@@ -1,7 +1,8 @@
 //! Command line (`--scene`, `--ros-args -p/-r/--params-file`), params files
 //! and the ROS environment variables. Pure: no DDS.
 
-use super::params::ParamValue;
+use crate::live::params::ParamValue;
+pub use crate::live::params::{parse_param_value, yaml_to_param};
 use serde_yaml::Value;
 
 /// One remapping rule `[node:]from:=to`.
@@ -104,49 +105,6 @@ pub fn parse_args<S: AsRef<str>>(args: &[S]) -> Result<CliArgs, String> {
         i += 1;
     }
     Ok(out)
-}
-
-/// A `-p name:=value` (or `--set NAME=VALUE`) value, read as YAML like rcl
-/// does.
-pub fn parse_param_value(s: &str) -> Result<ParamValue, String> {
-    let v: Value =
-        serde_yaml::from_str(s).map_err(|e| format!("cannot parse parameter value `{s}`: {e}"))?;
-    yaml_to_param(&v).map_err(|e| format!("parameter value `{s}`: {e}"))
-}
-
-/// A YAML value as a parameter value.
-pub fn yaml_to_param(v: &Value) -> Result<ParamValue, String> {
-    Ok(match v {
-        Value::Bool(b) => ParamValue::Boolean(*b),
-        Value::Number(n) => match n.as_i64() {
-            Some(i) => ParamValue::Integer(i),
-            None => ParamValue::Double(n.as_f64().ok_or("number out of range")?),
-        },
-        Value::String(s) => ParamValue::String(s.clone()),
-        Value::Sequence(items) => {
-            if items.is_empty() {
-                ParamValue::StringArray(vec![])
-            } else if items.iter().all(|x| x.is_bool()) {
-                ParamValue::BooleanArray(items.iter().filter_map(|x| x.as_bool()).collect())
-            } else if items.iter().all(|x| x.is_i64()) {
-                ParamValue::IntegerArray(items.iter().filter_map(|x| x.as_i64()).collect())
-            } else if items.iter().all(|x| x.is_number()) {
-                ParamValue::DoubleArray(items.iter().filter_map(|x| x.as_f64()).collect())
-            } else if items.iter().all(|x| x.is_string()) {
-                ParamValue::StringArray(
-                    items
-                        .iter()
-                        .filter_map(|x| x.as_str().map(String::from))
-                        .collect(),
-                )
-            } else {
-                return Err("arrays must hold one type (bool, integer, double or string)".into());
-            }
-        }
-        Value::Null => return Err("empty value".into()),
-        Value::Mapping(_) => return Err("a mapping is not a parameter value".into()),
-        Value::Tagged(t) => return yaml_to_param(&t.value),
-    })
 }
 
 fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, ParamValue)>) -> Result<(), String> {

@@ -12,13 +12,13 @@ pub mod args;
 pub mod cloud;
 pub mod deadman;
 pub mod diag;
-pub mod engine;
 pub mod msgs;
 pub mod names;
 pub mod node;
-pub mod params;
+pub mod param_dds;
 pub mod pose;
 pub mod security;
-pub mod sim_thread;
 
+// The node's pure parts that the live loop shares, under their old paths.
+pub use crate::live::{engine, params, sim_thread};
 pub use node::{run, NodeConfig};

@@ -76,7 +76,7 @@ pub fn yaml() -> String {
         "# adaptive_sph_node: every parameter at its default (embedded `default` scene).\n\
          # Use with: adaptive_sph_node --ros-args --params-file config/adaptive_sph.yaml\n\
          # Read-only at run time: {}.\n\
-         # Generated from the declaration in src/ros/params.rs; regenerate with\n\
+         # Generated from the declaration in src/live/params.rs; regenerate with\n\
          #   {REGENERATE}\n\
          /**:\n  ros__parameters:\n",
         read_only.join(", ")
@@ -104,7 +104,7 @@ pub fn readme_table() -> String {
     let cell = |s: &str| s.replace('|', "\\|");
     let code = |s: &str| format!("`{s}`");
     let mut out = format!(
-        "<!-- generated from src/ros/params.rs: {REGENERATE} -->\n\
+        "<!-- generated from src/live/params.rs: {REGENERATE} -->\n\
          | name | type | default | units | values | meaning | run time |\n\
          |---|---|---|---|---|---|---|\n"
     );
@@ -179,12 +179,13 @@ pub fn splice_readme(readme: &str) -> Result<String, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ros::args::parse_params_file;
 
-    /// The rendered file reads back as every parameter at its default.
+    /// The rendered file reads back as every parameter at its default
+    /// (through the node's params-file reader, so only with the node).
+    #[cfg(feature = "ros")]
     #[test]
     fn yaml_reads_back_as_the_defaults() {
-        let got = parse_params_file(&yaml(), "/adaptive_sph").unwrap();
+        let got = crate::ros::args::parse_params_file(&yaml(), "/adaptive_sph").unwrap();
         let want: Vec<(String, ParamValue)> = defaults()
             .values()
             .into_iter()
@@ -208,7 +209,7 @@ mod tests {
         ] {
             let text = yaml_value(&v);
             assert_eq!(
-                crate::ros::args::parse_param_value(&text).unwrap(),
+                crate::live::params::parse_param_value(&text).unwrap(),
                 v,
                 "{text}"
             );

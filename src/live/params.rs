@@ -12,8 +12,8 @@ use crate::adapt::{AdaptParams, ControllerKind, Ramp, Selection};
 use crate::compensation::CompensationMode;
 use crate::params::SolverParams;
 use crate::Scene;
+use serde_yaml::Value;
 
-mod dds;
 pub mod render;
 
 /// Extra float32 fields the cloud may carry after x, y, z.
@@ -1059,6 +1059,51 @@ impl ParamGate {
             }
         }
     }
+}
+
+// ---- values written as YAML text (`-p name:=value`, params files, `sph realtime --set`) ----
+
+/// A `-p name:=value` (or `--set NAME=VALUE`) value, read as YAML like rcl
+/// does.
+pub fn parse_param_value(s: &str) -> Result<ParamValue, String> {
+    let v: Value =
+        serde_yaml::from_str(s).map_err(|e| format!("cannot parse parameter value `{s}`: {e}"))?;
+    yaml_to_param(&v).map_err(|e| format!("parameter value `{s}`: {e}"))
+}
+
+/// A YAML value as a parameter value.
+pub fn yaml_to_param(v: &Value) -> Result<ParamValue, String> {
+    Ok(match v {
+        Value::Bool(b) => ParamValue::Boolean(*b),
+        Value::Number(n) => match n.as_i64() {
+            Some(i) => ParamValue::Integer(i),
+            None => ParamValue::Double(n.as_f64().ok_or("number out of range")?),
+        },
+        Value::String(s) => ParamValue::String(s.clone()),
+        Value::Sequence(items) => {
+            if items.is_empty() {
+                ParamValue::StringArray(vec![])
+            } else if items.iter().all(|x| x.is_bool()) {
+                ParamValue::BooleanArray(items.iter().filter_map(|x| x.as_bool()).collect())
+            } else if items.iter().all(|x| x.is_i64()) {
+                ParamValue::IntegerArray(items.iter().filter_map(|x| x.as_i64()).collect())
+            } else if items.iter().all(|x| x.is_number()) {
+                ParamValue::DoubleArray(items.iter().filter_map(|x| x.as_f64()).collect())
+            } else if items.iter().all(|x| x.is_string()) {
+                ParamValue::StringArray(
+                    items
+                        .iter()
+                        .filter_map(|x| x.as_str().map(String::from))
+                        .collect(),
+                )
+            } else {
+                return Err("arrays must hold one type (bool, integer, double or string)".into());
+            }
+        }
+        Value::Null => return Err("empty value".into()),
+        Value::Mapping(_) => return Err("a mapping is not a parameter value".into()),
+        Value::Tagged(t) => return yaml_to_param(&t.value),
+    })
 }
 
 #[cfg(test)]

@@ -2,7 +2,7 @@
 //! the parameter module meets a DDS type, so that it can go behind the
 //! `ros` feature with the node.
 
-use super::{ParamValue as P, ToParamValue};
+use crate::live::params::{ParamValue as P, ToParamValue};
 use ros2_client::ParameterValue as R;
 
 impl From<R> for P {
