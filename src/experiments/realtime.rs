@@ -1,5 +1,5 @@
 //! `sph realtime`: the node's simulation thread against the wall clock,
-//! without DDS (the same loop, `ros::sim_thread`), with the scene's tool
+//! without DDS (the same loop, `live::sim_thread`), with the scene's tool
 //! stirring on a scripted path and an optional CPU-burning thread over a
 //! time window. Reports how the count settles and how real time holds.
 
