@@ -185,6 +185,10 @@ fn timed_steps(solvers: &mut [Solver]) -> Result<Vec<f64>, ParamError> {
 
 /// Calibrates `scene` (its adaptation parameters give the budget and the
 /// bounds) on this machine and returns what it chose.
+///
+/// Long (about 140 lines) on purpose: the rest timing, the choice, and up to
+/// three motion previews are one sequence whose later steps read the earlier
+/// ones' measurements; split, each part would take most of the state.
 pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
     let t0 = Instant::now();
     let p = &scene.adaptation;

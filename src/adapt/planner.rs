@@ -774,6 +774,10 @@ impl Planner {
 
     /// A new target count, or None to stay. `n` is the current count, `dt`
     /// the step, `transition` whether one runs (no decision then).
+    ///
+    /// Long (about 140 lines) on purpose: the rules are tried in their order
+    /// of precedence (far behind, danger, dwell, dead band, growth), and that
+    /// order is what a reader checks; each rule is a few lines.
     pub fn decide(
         &mut self,
         n: usize,

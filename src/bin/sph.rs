@@ -218,6 +218,223 @@ fn print_summary(r: &RunSummary) {
     );
 }
 
+/// `sph run`: a headless run of a scene, its summary, optionally a snapshot.
+fn cmd_run(
+    scene: String,
+    duration: f64,
+    threads: usize,
+    json: bool,
+    snap: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    if !duration.is_finite() || duration < 0.0 {
+        anyhow::bail!("--duration must be a finite number >= 0, got {duration}");
+    }
+    let mut sc = Scene::load(&scene)?;
+    sc.solver.threads = threads;
+    let mut solver = Solver::new(&sc)?;
+    let steps = (duration / sc.solver.dt).round() as u64;
+    let pb = if json { None } else { progress(steps) };
+    let r = run_solver(&mut solver, &sc.name, duration, |_, rep| {
+        if let Some(pb) = &pb {
+            pb.inc(1);
+            if rep.time.fract() < sc.solver.dt {
+                pb.set_message(format!("KE {:.3e} J", rep.kinetic_energy));
+            }
+        }
+    })?;
+    if let Some(pb) = pb {
+        pb.finish_and_clear();
+    }
+    if json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        print_summary(&r);
+    }
+    if let Some(path) = snap {
+        let title = format!(
+            "{} at t = {:.2} s, {} particles (colour: speed)",
+            sc.name,
+            solver.time(),
+            r.particles
+        );
+        snapshot::write_svg(&solver, &path, &title)
+            .with_context(|| format!("writing {}", path.display()))?;
+        if !json {
+            println!("snapshot            {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+/// `sph validate`: every case as a table or JSON; exits 1 on a failure.
+fn cmd_validate(scene_seconds: f64, json: bool) -> anyhow::Result<()> {
+    let rows = validate::all(scene_seconds);
+    if json {
+        println!("{}", serde_json::to_string(&rows)?);
+    } else {
+        println!(
+            "{:<48} {:>12} {:>10} {:>10} {:>6}  result  note",
+            "case", "measured", "reference", "tolerance", "unit"
+        );
+        for c in &rows {
+            println!(
+                "{:<48} {:>12.4e} {:>10} {:>10} {:>6}  {}    {}",
+                c.name,
+                c.measured,
+                c.reference,
+                c.tolerance,
+                c.unit,
+                if c.pass { "pass" } else { "FAIL" },
+                c.note
+            );
+        }
+    }
+    let failed = rows.iter().filter(|c| !c.pass).count();
+    if failed > 0 {
+        eprintln!("{failed} validation case(s) failed");
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+/// `sph realtime`: the live loop against the wall clock, reported.
+#[allow(clippy::too_many_arguments)] // one argument per command-line option
+fn cmd_realtime(
+    scene: String,
+    duration: f64,
+    threads: Option<usize>,
+    hog: Option<String>,
+    no_stir: bool,
+    set: Vec<String>,
+    json: bool,
+    out: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        duration.is_finite() && duration > 0.0,
+        "--duration must be > 0"
+    );
+    let hog = match hog {
+        None => None,
+        Some(h) => {
+            let v: Vec<f64> = h
+                .split(':')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("--hog must be START:END in seconds, got `{h}`"))?;
+            anyhow::ensure!(
+                v.len() == 2 && v[0].is_finite() && v[1].is_finite() && v[0] >= 0.0 && v[1] > v[0],
+                "--hog must be START:END with 0 <= START < END, got `{h}`"
+            );
+            Some((v[0], v[1]))
+        }
+    };
+    let overrides = set
+        .iter()
+        .map(|kv| {
+            kv.split_once('=')
+                .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
+                .ok_or_else(|| anyhow::anyhow!("--set wants NAME=VALUE, got `{kv}`"))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let opt = adaptive_sph::experiments::realtime::RealtimeOptions {
+        scene,
+        duration,
+        threads,
+        hog,
+        stir: !no_stir,
+        overrides,
+    };
+    let (rep, samples) = adaptive_sph::experiments::realtime::run(&opt)?;
+    if let Some(dir) = &out {
+        adaptive_sph::experiments::realtime::write_outputs(dir, &rep, &samples)?;
+    }
+    if json {
+        println!("{}", serde_json::to_string(&rep)?);
+    } else {
+        print!("{}", rep.text());
+    }
+    Ok(())
+}
+
+/// `sph reproduce`: the paper's 1-DOF model or its §4 experiment.
+fn cmd_reproduce(what: Reproduce) -> anyhow::Result<()> {
+    match what {
+        Reproduce::OneDof { out } => {
+            let rows = reproduce::reproduce_one_dof(&out)?;
+            for r in rows {
+                println!(
+                    "{:<10} peak KE {:.4e} J at t = {:.2} s: {}",
+                    r.mode,
+                    r.peak_kinetic_energy,
+                    r.peak_time_s,
+                    if r.peak_before_vanished {
+                        "before k has vanished (the paper's finding holds)"
+                    } else {
+                        "after k has vanished"
+                    }
+                );
+            }
+            println!("wrote {}", out.display());
+        }
+        Reproduce::Paper { out, modes } => {
+            let modes: Vec<CompensationMode> = match modes {
+                None => CompensationMode::ALL.to_vec(),
+                Some(s) => s
+                    .split(',')
+                    .map(|m| {
+                        CompensationMode::parse(m.trim())
+                            .ok_or_else(|| anyhow::anyhow!("unknown mode `{m}`"))
+                    })
+                    .collect::<anyhow::Result<_>>()?,
+            };
+            if !modes.contains(&CompensationMode::Off) {
+                anyhow::bail!("--modes must include `off` (ratios are taken to it)");
+            }
+            reproduce::reproduce_paper(&out, &modes)?;
+            print!("{}", std::fs::read_to_string(out.join("table1.md"))?);
+            println!("wrote {}", out.display());
+        }
+    }
+    Ok(())
+}
+
+/// `sph capacity`: the largest count that holds real time at the error bound.
+fn cmd_capacity(
+    scene: String,
+    threads: String,
+    max_error: f64,
+    stiffness_factors: String,
+    duration: f64,
+    repeats: usize,
+    json: bool,
+) -> anyhow::Result<()> {
+    let sc = Scene::load(&scene)?;
+    let opt = adaptive_sph::experiments::capacity::Options {
+        duration,
+        max_error_pct: max_error,
+        stiffness_factors: csv_list(&stiffness_factors, "stiffness-factors")?,
+        threads: csv_list(&threads, "threads")?,
+        repeats,
+    };
+    anyhow::ensure!(
+        duration > 0.0 && max_error > 0.0,
+        "--duration and --max-error must be > 0"
+    );
+    let (pts, caps) = adaptive_sph::experiments::capacity::run(&sc, &opt)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"scene": sc.name, "points": pts, "capacity": caps})
+        );
+    } else {
+        print!(
+            "{}",
+            adaptive_sph::experiments::capacity::table(&pts, &caps)
+        );
+    }
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
@@ -227,113 +444,12 @@ fn main() -> anyhow::Result<()> {
             threads,
             json,
             snapshot: snap,
-        } => {
-            if !duration.is_finite() || duration < 0.0 {
-                anyhow::bail!("--duration must be a finite number >= 0, got {duration}");
-            }
-            let mut sc = Scene::load(&scene)?;
-            sc.solver.threads = threads;
-            let mut solver = Solver::new(&sc)?;
-            let steps = (duration / sc.solver.dt).round() as u64;
-            let pb = if json { None } else { progress(steps) };
-            let r = run_solver(&mut solver, &sc.name, duration, |_, rep| {
-                if let Some(pb) = &pb {
-                    pb.inc(1);
-                    if rep.time.fract() < sc.solver.dt {
-                        pb.set_message(format!("KE {:.3e} J", rep.kinetic_energy));
-                    }
-                }
-            })?;
-            if let Some(pb) = pb {
-                pb.finish_and_clear();
-            }
-            if json {
-                println!("{}", serde_json::to_string(&r)?);
-            } else {
-                print_summary(&r);
-            }
-            if let Some(path) = snap {
-                let title = format!(
-                    "{} at t = {:.2} s, {} particles (colour: speed)",
-                    sc.name,
-                    solver.time(),
-                    r.particles
-                );
-                snapshot::write_svg(&solver, &path, &title)
-                    .with_context(|| format!("writing {}", path.display()))?;
-                if !json {
-                    println!("snapshot            {}", path.display());
-                }
-            }
-        }
+        } => cmd_run(scene, duration, threads, json, snap)?,
         Cmd::Validate {
             scene_seconds,
             json,
-        } => {
-            let rows = validate::all(scene_seconds);
-            if json {
-                println!("{}", serde_json::to_string(&rows)?);
-            } else {
-                println!(
-                    "{:<48} {:>12} {:>10} {:>10} {:>6}  result  note",
-                    "case", "measured", "reference", "tolerance", "unit"
-                );
-                for c in &rows {
-                    println!(
-                        "{:<48} {:>12.4e} {:>10} {:>10} {:>6}  {}    {}",
-                        c.name,
-                        c.measured,
-                        c.reference,
-                        c.tolerance,
-                        c.unit,
-                        if c.pass { "pass" } else { "FAIL" },
-                        c.note
-                    );
-                }
-            }
-            let failed = rows.iter().filter(|c| !c.pass).count();
-            if failed > 0 {
-                eprintln!("{failed} validation case(s) failed");
-                std::process::exit(1);
-            }
-        }
-        Cmd::Reproduce { what } => match what {
-            Reproduce::OneDof { out } => {
-                let rows = reproduce::reproduce_one_dof(&out)?;
-                for r in rows {
-                    println!(
-                        "{:<10} peak KE {:.4e} J at t = {:.2} s: {}",
-                        r.mode,
-                        r.peak_kinetic_energy,
-                        r.peak_time_s,
-                        if r.peak_before_vanished {
-                            "before k has vanished (the paper's finding holds)"
-                        } else {
-                            "after k has vanished"
-                        }
-                    );
-                }
-                println!("wrote {}", out.display());
-            }
-            Reproduce::Paper { out, modes } => {
-                let modes: Vec<CompensationMode> = match modes {
-                    None => CompensationMode::ALL.to_vec(),
-                    Some(s) => s
-                        .split(',')
-                        .map(|m| {
-                            CompensationMode::parse(m.trim())
-                                .ok_or_else(|| anyhow::anyhow!("unknown mode `{m}`"))
-                        })
-                        .collect::<anyhow::Result<_>>()?,
-                };
-                if !modes.contains(&CompensationMode::Off) {
-                    anyhow::bail!("--modes must include `off` (ratios are taken to it)");
-                }
-                reproduce::reproduce_paper(&out, &modes)?;
-                print!("{}", std::fs::read_to_string(out.join("table1.md"))?);
-                println!("wrote {}", out.display());
-            }
-        },
+        } => cmd_validate(scene_seconds, json)?,
+        Cmd::Reproduce { what } => cmd_reproduce(what)?,
         Cmd::Tradeoff {
             out,
             threads,
@@ -352,58 +468,7 @@ fn main() -> anyhow::Result<()> {
             set,
             json,
             out,
-        } => {
-            anyhow::ensure!(
-                duration.is_finite() && duration > 0.0,
-                "--duration must be > 0"
-            );
-            let hog = match hog {
-                None => None,
-                Some(h) => {
-                    let v: Vec<f64> = h
-                        .split(':')
-                        .map(|x| x.trim().parse::<f64>())
-                        .collect::<Result<_, _>>()
-                        .map_err(|_| {
-                            anyhow::anyhow!("--hog must be START:END in seconds, got `{h}`")
-                        })?;
-                    anyhow::ensure!(
-                        v.len() == 2
-                            && v[0].is_finite()
-                            && v[1].is_finite()
-                            && v[0] >= 0.0
-                            && v[1] > v[0],
-                        "--hog must be START:END with 0 <= START < END, got `{h}`"
-                    );
-                    Some((v[0], v[1]))
-                }
-            };
-            let overrides = set
-                .iter()
-                .map(|kv| {
-                    kv.split_once('=')
-                        .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
-                        .ok_or_else(|| anyhow::anyhow!("--set wants NAME=VALUE, got `{kv}`"))
-                })
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            let opt = adaptive_sph::experiments::realtime::RealtimeOptions {
-                scene,
-                duration,
-                threads,
-                hog,
-                stir: !no_stir,
-                overrides,
-            };
-            let (rep, samples) = adaptive_sph::experiments::realtime::run(&opt)?;
-            if let Some(dir) = &out {
-                adaptive_sph::experiments::realtime::write_outputs(dir, &rep, &samples)?;
-            }
-            if json {
-                println!("{}", serde_json::to_string(&rep)?);
-            } else {
-                print!("{}", rep.text());
-            }
-        }
+        } => cmd_realtime(scene, duration, threads, hog, no_stir, set, json, out)?,
         Cmd::Capacity {
             scene,
             threads,
@@ -412,32 +477,15 @@ fn main() -> anyhow::Result<()> {
             duration,
             repeats,
             json,
-        } => {
-            let sc = Scene::load(&scene)?;
-            let opt = adaptive_sph::experiments::capacity::Options {
-                duration,
-                max_error_pct: max_error,
-                stiffness_factors: csv_list(&stiffness_factors, "stiffness-factors")?,
-                threads: csv_list(&threads, "threads")?,
-                repeats,
-            };
-            anyhow::ensure!(
-                duration > 0.0 && max_error > 0.0,
-                "--duration and --max-error must be > 0"
-            );
-            let (pts, caps) = adaptive_sph::experiments::capacity::run(&sc, &opt)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::json!({"scene": sc.name, "points": pts, "capacity": caps})
-                );
-            } else {
-                print!(
-                    "{}",
-                    adaptive_sph::experiments::capacity::table(&pts, &caps)
-                );
-            }
-        }
+        } => cmd_capacity(
+            scene,
+            threads,
+            max_error,
+            stiffness_factors,
+            duration,
+            repeats,
+            json,
+        )?,
         Cmd::Bench {
             scene,
             steps,

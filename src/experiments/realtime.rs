@@ -244,6 +244,8 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[i]
 }
 
+/// The figures of one run from its samples. Long (about 130 lines): one
+/// pass per figure of the report, each a few lines, in the report's order.
 fn report(
     o: &RealtimeOptions,
     p: &NodeParams,

@@ -467,7 +467,9 @@ fn run_arm(
 /// The transition times of Table 1.
 pub const TB: [f64; 4] = [1.0, 2.0, 4.0, 8.0];
 
-/// `sph reproduce paper --out DIR`.
+/// `sph reproduce paper --out DIR`. Long (about 140 lines): the settle,
+/// the arms from one checkpoint, the table and the plots are one
+/// experiment, written in the order docs/reproduction.md describes it.
 pub fn reproduce_paper(out: &Path, modes: &[CompensationMode]) -> anyhow::Result<Vec<Arm>> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (scene, s800, s600) = settled_states(1)?;
