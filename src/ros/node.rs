@@ -8,12 +8,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context as _};
-use ros2_client::{
-    qos::{Durability, History, Reliability, WhenFull},
-    ros2::LogLevel,
-    rosout, Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
-    QosProfile, ServiceMapping, ServiceTypeName,
-};
+use ros2_client::{ros2::LogLevel, rosout, Context, NodeName, NodeOptions, ParameterValue};
 use ros2_interfaces_jazzy_serde as m;
 use rustdds::DomainParticipantBuilder;
 use serde::Serialize;
@@ -21,19 +16,18 @@ use serde::Serialize;
 use m::builtin_interfaces::msg::Time;
 use m::diagnostic_msgs::msg::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use m::geometry_msgs::msg::{
-    PoseStamped, Quaternion, Transform, TransformStamped, Vector3, Wrench, WrenchStamped,
+    Quaternion, Transform, TransformStamped, Vector3, Wrench, WrenchStamped,
 };
 use m::std_msgs::msg::{Float64, Header, UInt32};
-use m::std_srvs::srv::{TriggerRequest, TriggerResponse};
+use m::std_srvs::srv::TriggerResponse;
 
 use super::args::{self, CliArgs, DiscoveryRange};
 use super::cloud::{pack_cloud, CloudField};
-use super::deadman::DeadMan;
 use super::diag::{self, Health};
-use super::msgs::{FluidState, PointCloud2Fast, FLUID_STATE_TYPE};
-use super::names::{split_name, NameResolver};
+use super::msgs::FluidState;
+use super::names::NameResolver;
 use super::params::{self, NodeParams};
-use super::pose::{PoseCounters, PoseIntake};
+use super::pose::PoseCounters;
 use super::security;
 use super::sim_thread::{self, Command, Shared, Status};
 use crate::Scene;
@@ -110,6 +104,11 @@ macro_rules! say {
     }};
 }
 
+mod endpoints;
+
+use endpoints::Endpoints;
+pub use endpoints::{cloud_qos, TfMessage};
+
 /// Loads the scene and the parameter set from the command line, params files
 /// and `-p` overrides (in that order; later wins). Returns warnings too.
 pub fn startup_params(
@@ -163,55 +162,6 @@ pub fn startup_params(
             .map_err(|e| anyhow!("{source}: parameter `{name}`: {e}"))?;
     }
     Ok((scene, p, warnings))
-}
-
-fn topic_name(r: &NameResolver, name: &str) -> anyhow::Result<Name> {
-    let abs = r.resolve(name);
-    let (dir, base) = split_name(&abs);
-    Name::new(&dir, &base).map_err(|e| anyhow!("bad topic name {abs}: {e:?}"))
-}
-
-fn reliable(depth: usize) -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth })
-}
-
-/// QoS of `~/particles`: best effort keep-last-1, or reliable keep-last-1
-/// that never blocks the node (a full queue drops the frame).
-pub fn cloud_qos(reliable_cloud: bool) -> QosProfile {
-    if reliable_cloud {
-        QosProfile::publisher_default()
-            .reliability(Reliability::Reliable {
-                when_full: WhenFull::Fail,
-            })
-            .durability(Durability::Volatile)
-            .history(History::KeepLast { depth: 1 })
-    } else {
-        QosProfile::subscription_default()
-            .reliability(Reliability::BestEffort)
-            .durability(Durability::Volatile)
-            .history(History::KeepLast { depth: 1 })
-    }
-}
-
-/// tf2_msgs/msg/TFMessage (the interface crate has no tf2_msgs).
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
-pub struct TfMessage {
-    pub transforms: Vec<TransformStamped>,
-}
-impl ros2_client::Message for TfMessage {}
-
-struct ToolIo {
-    name: String,
-    frame: String,
-    pose_sub: ros2_client::Subscription<PoseStamped>,
-    wrench_pub: ros2_client::Publisher<WrenchStamped>,
-    intake: PoseIntake,
-    deadman: DeadMan,
 }
 
 /// Most pose samples taken from one tool's subscription in one I/O pass
@@ -417,96 +367,7 @@ pub fn run_with_security(
         .map_err(|e| anyhow!("node: {e:?}"))?;
 
     // ---- endpoints ----
-    let r10 = reliable(10);
-    let cq = cloud_qos(params0.cloud_reliable);
-    let mk_topic = |node: &mut Node,
-                    name: &str,
-                    pkg: &str,
-                    ty: &str,
-                    qos: &QosProfile|
-     -> anyhow::Result<rustdds::Topic> {
-        node.create_topic(
-            &topic_name(&resolver, name)?,
-            MessageTypeName::new(pkg, ty),
-            qos,
-        )
-        .map_err(|e| anyhow!("topic {name}: {e:?}"))
-    };
-    macro_rules! publisher {
-        ($t:ty, $name:expr, $pkg:expr, $ty:expr, $qos:expr) => {{
-            let topic = mk_topic(&mut node, $name, $pkg, $ty, &$qos)?;
-            node.create_publisher::<$t>(&topic, Some($qos.clone()))
-                .map_err(|e| anyhow!("publisher {}: {e:?}", $name))?
-        }};
-    }
-    let cloud_pub = publisher!(
-        PointCloud2Fast,
-        "~/particles",
-        "sensor_msgs",
-        "PointCloud2",
-        cq
-    );
-    let count_pub = publisher!(UInt32, "~/particle_count", "std_msgs", "UInt32", r10);
-    let h_pub = publisher!(Float64, "~/kernel_radius", "std_msgs", "Float64", r10);
-    let beta_pub = publisher!(Float64, "~/stiffness", "std_msgs", "Float64", r10);
-    let ke_pub = publisher!(Float64, "~/kinetic_energy", "std_msgs", "Float64", r10);
-    let state_pub = publisher!(
-        FluidState,
-        "~/state",
-        FLUID_STATE_TYPE.0,
-        FLUID_STATE_TYPE.1,
-        r10
-    );
-    let diag_pub = publisher!(
-        DiagnosticArray,
-        "/diagnostics",
-        "diagnostic_msgs",
-        "DiagnosticArray",
-        r10
-    );
-    let tf_qos = reliable(100);
-    let tf_pub = publisher!(TfMessage, "/tf", "tf2_msgs", "TFMessage", tf_qos);
-    let pose_qos = QosProfile::subscription_default()
-        .reliability(Reliability::BestEffort)
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 });
-    let mut tools = Vec::new();
-    for spec in &scene.tools {
-        let pose_topic = mk_topic(
-            &mut node,
-            &format!("~/tools/{}/pose", spec.name),
-            "geometry_msgs",
-            "PoseStamped",
-            &pose_qos,
-        )?;
-        let pose_sub = node
-            .create_subscription::<PoseStamped>(&pose_topic, Some(pose_qos.clone()))
-            .map_err(|e| anyhow!("pose subscription: {e:?}"))?;
-        let wrench_pub = publisher!(
-            WrenchStamped,
-            &format!("~/tools/{}/wrench", spec.name),
-            "geometry_msgs",
-            "WrenchStamped",
-            r10
-        );
-        tools.push(ToolIo {
-            name: spec.name.clone(),
-            frame: format!("{}_{}", resolver.node_name(), spec.name),
-            pose_sub,
-            wrench_pub,
-            intake: PoseIntake::default(),
-            deadman: DeadMan::default(),
-        });
-    }
-    let reset_srv = node
-        .create_server::<TriggerRequest, TriggerResponse>(
-            ServiceMapping::Enhanced,
-            &topic_name(&resolver, "~/reset")?,
-            &ServiceTypeName::new("std_srvs", "Trigger"),
-            r10.clone(),
-            r10.clone(),
-        )
-        .map_err(|e| anyhow!("reset service: {e:?}"))?;
+    let mut ep = Endpoints::new(&mut node, &resolver, &scene, params0.cloud_reliable)?;
 
     // ---- spinner (parameter services, discovery) ----
     let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
@@ -565,7 +426,7 @@ pub fn run_with_security(
         }
         // reset requests
         loop {
-            match reset_srv.receive_request() {
+            match ep.reset.receive_request() {
                 Ok(Some((id, _))) => {
                     let _ = cmd_tx.send(Command::Reset);
                     say!(
@@ -578,7 +439,7 @@ pub fn run_with_security(
                         success: true,
                         message: format!("scene `{}` restarted", p.scene),
                     };
-                    if let Err(e) = reset_srv.send_response(id, resp) {
+                    if let Err(e) = ep.reset.send_response(id, resp) {
                         log::warn!("reset response: {e:?}");
                     }
                 }
@@ -593,7 +454,7 @@ pub fn run_with_security(
         // accepted one of this pass goes to the simulation (a flood is
         // coalesced, and the command queue holds at most one per tool per pass)
         let now_s = t_start.elapsed().as_secs_f64();
-        for (k, t) in tools.iter_mut().enumerate() {
+        for (k, t) in ep.tools.iter_mut().enumerate() {
             for _ in 0..MAX_POSES_PER_PASS {
                 match t.pose_sub.take() {
                     Ok(Some((msg, _))) => {
@@ -625,7 +486,7 @@ pub fn run_with_security(
             }
         }
         let dropped_poses_total = pose_counts.dropped() + pose_counts.decode_errors;
-        for (k, t) in tools.iter_mut().enumerate() {
+        for (k, t) in ep.tools.iter_mut().enumerate() {
             if t.deadman.expired(Instant::now(), p.pose_timeout) {
                 let _ = cmd_tx.send(Command::HoldTool(k));
                 say!(
@@ -677,21 +538,21 @@ pub fn run_with_security(
                     &frame.density,
                     &extra,
                 );
-                if let Err(e) = cloud_pub.publish(cloud) {
+                if let Err(e) = ep.cloud.publish(cloud) {
                     log::debug!("cloud frame dropped: {e:?}");
                 }
                 let r = &st.report;
-                let _ = count_pub.publish(UInt32 {
+                let _ = ep.count.publish(UInt32 {
                     data: r.step.particles as u32,
                 });
-                let _ = h_pub.publish(Float64 { data: r.step.h });
-                let _ = beta_pub.publish(Float64 {
+                let _ = ep.h.publish(Float64 { data: r.step.h });
+                let _ = ep.beta.publish(Float64 {
                     data: r.step.stiffness,
                 });
-                let _ = ke_pub.publish(Float64 {
+                let _ = ep.ke.publish(Float64 {
                     data: r.step.kinetic_energy,
                 });
-                let _ = state_pub.publish(FluidState {
+                let _ = ep.state.publish(FluidState {
                     header: header.clone(),
                     count: r.step.particles as u32,
                     target_count: r.target_particles as u32,
@@ -708,7 +569,7 @@ pub fn run_with_security(
                     deadline_misses: st.deadline_misses,
                 });
                 let mut tfs = Vec::new();
-                for (t, ts) in tools.iter().zip(st.tools.iter()) {
+                for (t, ts) in ep.tools.iter().zip(st.tools.iter()) {
                     // wrench in the tool frame, torque about the tool origin
                     let inv = ts.pose.rotation.inverse();
                     let _ = t.wrench_pub.publish(WrenchStamped {
@@ -737,7 +598,7 @@ pub fn run_with_security(
                     });
                 }
                 if !tfs.is_empty() {
-                    let _ = tf_pub.publish(TfMessage { transforms: tfs });
+                    let _ = ep.tf.publish(TfMessage { transforms: tfs });
                 }
             }
         }
@@ -750,7 +611,8 @@ pub fn run_with_security(
                 dropped_poses: dropped_poses_total - diag_prev.0,
                 quarantined: st.quarantined_total - diag_prev.2,
                 step_error: st.step_error.clone(),
-                tools_held: tools
+                tools_held: ep
+                    .tools
                     .iter()
                     .filter(|t| t.deadman.held())
                     .map(|t| t.name.clone())
@@ -837,7 +699,7 @@ pub fn run_with_security(
                 kv("quarantined_total", st.quarantined_total.to_string()),
                 kv("resets", st.resets.to_string()),
             ]);
-            let _ = diag_pub.publish(DiagnosticArray {
+            let _ = ep.diag.publish(DiagnosticArray {
                 header: Header {
                     stamp: stamp_now(),
                     frame_id: String::new(),
@@ -871,11 +733,7 @@ pub fn run_with_security(
     say!(node, Info, "{fqn} shutting down");
     shared.stop.store(true, Ordering::SeqCst);
     let _ = sim.join();
-    drop(tools);
-    drop(reset_srv);
-    drop((
-        cloud_pub, count_pub, h_pub, beta_pub, ke_pub, state_pub, diag_pub, tf_pub,
-    ));
+    ep.close();
     drop(node);
     let _ = spin_thread.join();
     drop(context);
