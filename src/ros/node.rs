@@ -1,36 +1,63 @@
 //! The DDS side: participant, node, endpoints, parameter services, the I/O
 //! loop (conversion and publish scheduling) and shutdown.
+//! [`run_with_security`] starts the parts in order; the submodules are the
+//! parts.
 
 use std::net::Ipv4Addr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::thread::JoinHandle;
+use std::time::Instant;
 
 use anyhow::{anyhow, Context as _};
-use ros2_client::{ros2::LogLevel, rosout, Context, NodeName, NodeOptions, ParameterValue};
+use ros2_client::{Context, Node, NodeName, NodeOptions, ParameterValue};
 use ros2_interfaces_jazzy_serde as m;
 use rustdds::DomainParticipantBuilder;
 use serde::Serialize;
 
 use m::builtin_interfaces::msg::Time;
 use m::diagnostic_msgs::msg::{DiagnosticArray, DiagnosticStatus, KeyValue};
-use m::geometry_msgs::msg::{
-    Quaternion, Transform, TransformStamped, Vector3, Wrench, WrenchStamped,
-};
+use m::geometry_msgs::msg::{Vector3, Wrench, WrenchStamped};
 use m::std_msgs::msg::{Float64, Header, UInt32};
 use m::std_srvs::srv::TriggerResponse;
 
 use super::args::{self, CliArgs, DiscoveryRange};
 use super::cloud::{pack_cloud, CloudField};
-use super::diag::{self, Health};
 use super::msgs::FluidState;
 use super::names::NameResolver;
 use super::params::{self, NodeParams};
-use super::pose::PoseCounters;
 use super::security;
-use super::sim_thread::{self, Command, Shared, Status};
+use super::sim_thread::{self, Command, Shared};
 use crate::Scene;
+
+/// Logs to the log crate and to rosout at level `$lvl`. A macro, as
+/// rosout! is, so that rosout records the line it is said on; defined
+/// before the submodules so that they can use it.
+macro_rules! say {
+    ($node:expr, $lvl:ident, $($arg:tt)+) => {{
+        use ros2_client::ros2::LogLevel;
+        let text = format!($($arg)+);
+        match LogLevel::$lvl {
+            LogLevel::Error | LogLevel::Fatal => log::error!("{text}"),
+            LogLevel::Warn => log::warn!("{text}"),
+            LogLevel::Debug => log::debug!("{text}"),
+            _ => log::info!("{text}"),
+        }
+        // `$node` is a Node or a &Node
+        let node: &ros2_client::Node = &$node;
+        ros2_client::rosout!(*node, LogLevel::$lvl, "{}", text);
+    }};
+}
+
+mod diagnostics;
+mod endpoints;
+mod io_loop;
+mod publish;
+
+use endpoints::Endpoints;
+pub use endpoints::{cloud_qos, TfMessage};
+use io_loop::Wiring;
 
 /// Default node name.
 pub const NODE_NAME: &str = "adaptive_sph";
@@ -80,34 +107,6 @@ pub fn cdr_le<T: Serialize>(v: &T) -> Vec<u8> {
     .expect("CDR serialisation");
     out
 }
-
-fn stamp_now() -> Time {
-    let d = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
-    Time {
-        sec: d.as_secs() as i32,
-        nanosec: d.subsec_nanos(),
-    }
-}
-
-macro_rules! say {
-    ($node:expr, $lvl:ident, $($arg:tt)+) => {{
-        let text = format!($($arg)+);
-        match LogLevel::$lvl {
-            LogLevel::Error | LogLevel::Fatal => log::error!("{text}"),
-            LogLevel::Warn => log::warn!("{text}"),
-            LogLevel::Debug => log::debug!("{text}"),
-            _ => log::info!("{text}"),
-        }
-        rosout!($node, LogLevel::$lvl, "{}", text);
-    }};
-}
-
-mod endpoints;
-
-use endpoints::Endpoints;
-pub use endpoints::{cloud_qos, TfMessage};
 
 /// Loads the scene and the parameter set from the command line, params files
 /// and `-p` overrides (in that order; later wins). Returns warnings too.
@@ -162,19 +161,6 @@ pub fn startup_params(
             .map_err(|e| anyhow!("{source}: parameter `{name}`: {e}"))?;
     }
     Ok((scene, p, warnings))
-}
-
-/// Most pose samples taken from one tool's subscription in one I/O pass
-/// (the reader keeps at most its history depth; this bounds the pass even
-/// if samples keep arriving while it runs).
-const MAX_POSES_PER_PASS: usize = 1000;
-
-fn v3(v: &nalgebra::Vector3<f64>) -> Vector3 {
-    Vector3 {
-        x: v.x,
-        y: v.y,
-        z: v.z,
-    }
 }
 
 /// Writes sample CDR payloads of every published type (for layout checks).
@@ -295,71 +281,13 @@ pub fn run_with_security(
     }
 
     // ---- participant and context ----
-    let mut builder = DomainParticipantBuilder::new(cfg.domain_id);
-    match cfg.discovery {
-        DiscoveryRange::Subnet => {}
-        DiscoveryRange::Localhost => builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]),
-        DiscoveryRange::Off => {
-            builder = builder
-                .with_only_networks([Ipv4Addr::LOCALHOST])
-                .same_host_loopback(false)
-        }
-    }
-    let (builder, sec_summary) = security::apply(builder, &sec_plan).map_err(|e| anyhow!(e))?;
-    let participant = builder
-        .build()
-        .map_err(|e| anyhow!("DDS participant (security {sec_summary}): {e:?}"))?;
-    log::info!("DDS security {sec_summary}");
-    let context =
-        Context::from_domain_participant(participant).map_err(|e| anyhow!("ROS context: {e:?}"))?;
+    let context = open_context(&cfg, &sec_plan)?;
 
     // ---- parameters ----
-    // Every set goes through one ParamGate (all-or-nothing, atomic sets
-    // too). Undeclared names are "allowed" only so that ros2-client hands
-    // them to the gate, which refuses them with a reason.
-    let gate = Arc::new(Mutex::new(params::ParamGate::new(params0.clone())));
-    let current = Arc::new(Mutex::new(params0.clone()));
-    let started = Arc::new(AtomicBool::new(false));
+    let hub = ParamHub::new(&params0);
     let (cmd_tx, cmd_rx) = mpsc::channel::<Command>();
     let (log_tx, log_rx) = mpsc::channel::<String>();
-    let mut options = NodeOptions::new()
-        .enable_rosout(true)
-        .start_parameter_services(true)
-        .allow_undeclared_parameters(true);
-    for (name, value) in params0.values() {
-        options = options.declare_parameter(name, value);
-    }
-    {
-        let gate = gate.clone();
-        let started = started.clone();
-        options = options.parameter_validator(Box::new(move |name, value| {
-            if !started.load(Ordering::SeqCst) || name == "use_sim_time" {
-                return Ok(());
-            }
-            gate.lock().unwrap().validate(name, value)
-        }));
-    }
-    {
-        let gate = gate.clone();
-        let current = current.clone();
-        let started = started.clone();
-        let cmd_tx = Mutex::new(cmd_tx.clone());
-        let log_tx = Mutex::new(log_tx);
-        options = options.parameter_set_action(Box::new(move |name, value| {
-            if !started.load(Ordering::SeqCst) || name == "use_sim_time" {
-                return Ok(());
-            }
-            if let Some(next) = gate.lock().unwrap().apply(name, value)? {
-                *current.lock().unwrap() = next.clone();
-                let _ = cmd_tx.lock().unwrap().send(Command::Params(Box::new(next)));
-            }
-            let _ = log_tx
-                .lock()
-                .unwrap()
-                .send(format!("parameter {name} set to {value:?}"));
-            Ok(())
-        }));
-    }
+    let options = hub.node_options(&params0, &cmd_tx, log_tx);
     let node_name = NodeName::new(resolver.namespace(), resolver.node_name())
         .map_err(|e| anyhow!("node name: {e:?}"))?;
     let mut node = context
@@ -367,18 +295,11 @@ pub fn run_with_security(
         .map_err(|e| anyhow!("node: {e:?}"))?;
 
     // ---- endpoints ----
-    let mut ep = Endpoints::new(&mut node, &resolver, &scene, params0.cloud_reliable)?;
+    let ep = Endpoints::new(&mut node, &resolver, &scene, params0.cloud_reliable)?;
 
     // ---- spinner (parameter services, discovery) ----
-    let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
-    let spin_thread = std::thread::Builder::new()
-        .name("ros_spinner".into())
-        .spawn(move || {
-            if let Err(e) = smol::block_on(spinner.spin()) {
-                log::error!("spinner: {e:?}");
-            }
-        })?;
-    started.store(true, Ordering::SeqCst);
+    let spinner = spawn_spinner(&mut node)?;
+    hub.started.store(true, Ordering::SeqCst);
 
     // ---- simulation thread ----
     let shared = Arc::new(Shared::default());
@@ -389,10 +310,6 @@ pub fn run_with_security(
         shared.clone(),
         cmd_rx,
     )?;
-    let (lo, hi) = {
-        let c = &scene.container;
-        (c.lo(), c.hi())
-    };
     say!(
         node,
         Info,
@@ -408,340 +325,167 @@ pub fn run_with_security(
             "best effort"
         }
     );
+    let mut up = Up {
+        context,
+        node,
+        ep,
+        spinner,
+        shared,
+        sim,
+    };
 
     // ---- I/O loop ----
-    let mut next_pub = Instant::now();
-    let mut next_diag = Instant::now() + Duration::from_secs(1);
-    let mut next_status = Instant::now() + Duration::from_secs(1);
-    let mut frame_requested = false;
-    let t_start = Instant::now();
-    let mut pose_counts = PoseCounters::default();
-    let mut diag_prev = (0u64, 0u64, 0u64); // dropped, misses, quarantined at last diagnostics
-    let mut last_error_logged: Option<String> = None;
-    let mut warnings_logged = 0usize;
-    while !stop.load(Ordering::SeqCst) {
-        let p = current.lock().unwrap().clone();
-        for line in log_rx.try_iter() {
-            say!(node, Info, "{line}");
+    let wiring = Wiring {
+        node: &up.node,
+        ep: &mut up.ep,
+        shared: &up.shared,
+        cmd_tx: &cmd_tx,
+        log_rx: &log_rx,
+        current: &hub.current,
+        gate: &hub.gate,
+        fqn: &fqn,
+        bounds: (scene.container.lo(), scene.container.hi()),
+        status_line: cfg.status_line,
+    };
+    io_loop::run(wiring, &stop);
+
+    // ---- shutdown ----
+    up.shutdown(&fqn);
+    Ok(())
+}
+
+/// The DDS participant (domain, discovery range and security of `cfg` and
+/// `sec_plan`) and the ROS context on it.
+fn open_context(cfg: &NodeConfig, sec_plan: &security::Plan) -> anyhow::Result<Context> {
+    let mut builder = DomainParticipantBuilder::new(cfg.domain_id);
+    match cfg.discovery {
+        DiscoveryRange::Subnet => {}
+        DiscoveryRange::Localhost => builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]),
+        DiscoveryRange::Off => {
+            builder = builder
+                .with_only_networks([Ipv4Addr::LOCALHOST])
+                .same_host_loopback(false)
         }
-        // reset requests
-        loop {
-            match ep.reset.receive_request() {
-                Ok(Some((id, _))) => {
-                    let _ = cmd_tx.send(Command::Reset);
-                    say!(
-                        node,
-                        Warn,
-                        "reset requested: restarting scene `{}`",
-                        p.scene
-                    );
-                    let resp = TriggerResponse {
-                        success: true,
-                        message: format!("scene `{}` restarted", p.scene),
-                    };
-                    if let Err(e) = ep.reset.send_response(id, resp) {
-                        log::warn!("reset response: {e:?}");
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    log::warn!("reset request: {e:?}");
-                    break;
-                }
-            }
+    }
+    let (builder, sec_summary) = security::apply(builder, sec_plan).map_err(|e| anyhow!(e))?;
+    let participant = builder
+        .build()
+        .map_err(|e| anyhow!("DDS participant (security {sec_summary}): {e:?}"))?;
+    log::info!("DDS security {sec_summary}");
+    Context::from_domain_participant(participant).map_err(|e| anyhow!("ROS context: {e:?}"))
+}
+
+/// The parameter state that ros2-client's callbacks (on the spinner thread)
+/// share with the I/O loop. Every set goes through one ParamGate
+/// (all-or-nothing, atomic sets too).
+struct ParamHub {
+    gate: Arc<Mutex<params::ParamGate>>,
+    /// The parameters in force, as the I/O loop reads them.
+    current: Arc<Mutex<NodeParams>>,
+    /// Set once the spinner runs; until then the callbacks pass everything
+    /// (the declared values, checked at start-up).
+    started: Arc<AtomicBool>,
+}
+
+impl ParamHub {
+    fn new(params0: &NodeParams) -> ParamHub {
+        ParamHub {
+            gate: Arc::new(Mutex::new(params::ParamGate::new(params0.clone()))),
+            current: Arc::new(Mutex::new(params0.clone())),
+            started: Arc::new(AtomicBool::new(false)),
         }
-        // tool poses: every sample is checked and counted; only the newest
-        // accepted one of this pass goes to the simulation (a flood is
-        // coalesced, and the command queue holds at most one per tool per pass)
-        let now_s = t_start.elapsed().as_secs_f64();
-        for (k, t) in ep.tools.iter_mut().enumerate() {
-            for _ in 0..MAX_POSES_PER_PASS {
-                match t.pose_sub.take() {
-                    Ok(Some((msg, _))) => {
-                        match t
-                            .intake
-                            .offer(&msg, now_s, lo, hi, p.pose_margin, &mut pose_counts)
-                        {
-                            Ok(()) => {
-                                if t.deadman.accepted(Instant::now()) {
-                                    say!(node, Info, "tool {}: poses again, released", t.name);
-                                }
-                            }
-                            Err(why) => {
-                                log::debug!("tool {}: pose not used ({why:?})", t.name);
-                            }
-                        }
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        pose_counts.received += 1;
-                        pose_counts.decode_errors += 1;
-                        // rustdds consumes the sample that failed; go on
-                        log::debug!("tool {}: undecodable pose sample: {e:?}", t.name);
-                    }
-                }
-            }
-            if let Some(iso) = t.intake.take(&mut pose_counts) {
-                let _ = cmd_tx.send(Command::ToolTarget(k, iso));
-            }
-        }
-        let dropped_poses_total = pose_counts.dropped() + pose_counts.decode_errors;
-        for (k, t) in ep.tools.iter_mut().enumerate() {
-            if t.deadman.expired(Instant::now(), p.pose_timeout) {
-                let _ = cmd_tx.send(Command::HoldTool(k));
-                say!(
-                    node,
-                    Warn,
-                    "tool {}: no pose for {} s (pose_timeout), holding still",
-                    t.name,
-                    p.pose_timeout
-                );
-            }
-        }
-        let st: Status = shared.status.lock().unwrap().clone();
-        for w in st.warnings.iter().skip(warnings_logged) {
-            say!(node, Warn, "{w}");
-        }
-        warnings_logged = st.warnings.len();
-        if st.last_error != last_error_logged {
-            if let Some(e) = &st.last_error {
-                say!(node, Error, "{e}");
-            }
-            last_error_logged = st.last_error.clone();
-        }
-        let now = Instant::now();
-        // cloud + scalars at publish_rate
-        if now >= next_pub && !frame_requested {
-            shared.want_frame.store(true, Ordering::SeqCst);
-            frame_requested = true;
-        }
-        if frame_requested {
-            if let Some(frame) = shared.frame.lock().unwrap().take() {
-                frame_requested = false;
-                next_pub += Duration::from_secs_f64(1.0 / p.publish_rate);
-                if next_pub < now {
-                    next_pub = now;
-                }
-                let header = Header {
-                    stamp: stamp_now(),
-                    frame_id: p.frame_id.clone(),
-                };
-                let extra: Vec<CloudField> = p
-                    .cloud_fields
-                    .iter()
-                    .filter_map(|f| CloudField::parse(f))
-                    .collect();
-                let cloud = pack_cloud(
-                    header.clone(),
-                    &frame.pos,
-                    &frame.vel,
-                    &frame.density,
-                    &extra,
-                );
-                if let Err(e) = ep.cloud.publish(cloud) {
-                    log::debug!("cloud frame dropped: {e:?}");
-                }
-                let r = &st.report;
-                let _ = ep.count.publish(UInt32 {
-                    data: r.step.particles as u32,
-                });
-                let _ = ep.h.publish(Float64 { data: r.step.h });
-                let _ = ep.beta.publish(Float64 {
-                    data: r.step.stiffness,
-                });
-                let _ = ep.ke.publish(Float64 {
-                    data: r.step.kinetic_energy,
-                });
-                let _ = ep.state.publish(FluidState {
-                    header: header.clone(),
-                    count: r.step.particles as u32,
-                    target_count: r.target_particles as u32,
-                    kernel_radius: r.step.h,
-                    stiffness: r.step.stiffness,
-                    kinetic_energy: r.step.kinetic_energy,
-                    sum_v2: r.step.sum_v2,
-                    density_error_mean_pct: r.step.density_error_mean_pct,
-                    density_error_max_pct: r.step.density_error_max_pct,
-                    compute_time: r.compute_time_s,
-                    real_time_factor: st.real_time_factor,
-                    transition_progress: r.transition_progress,
-                    sim_time: st.sim_time,
-                    deadline_misses: st.deadline_misses,
-                });
-                let mut tfs = Vec::new();
-                for (t, ts) in ep.tools.iter().zip(st.tools.iter()) {
-                    // wrench in the tool frame, torque about the tool origin
-                    let inv = ts.pose.rotation.inverse();
-                    let _ = t.wrench_pub.publish(WrenchStamped {
-                        header: Header {
-                            stamp: header.stamp.clone(),
-                            frame_id: t.frame.clone(),
-                        },
-                        wrench: Wrench {
-                            force: v3(&(inv * ts.wrench.force)),
-                            torque: v3(&(inv * ts.wrench.torque)),
-                        },
-                    });
-                    let q = ts.pose.rotation.quaternion();
-                    tfs.push(TransformStamped {
-                        header: header.clone(),
-                        child_frame_id: t.frame.clone(),
-                        transform: Transform {
-                            translation: v3(&ts.pose.translation.vector),
-                            rotation: Quaternion {
-                                x: q.i,
-                                y: q.j,
-                                z: q.k,
-                                w: q.w,
-                            },
-                        },
-                    });
-                }
-                if !tfs.is_empty() {
-                    let _ = ep.tf.publish(TfMessage { transforms: tfs });
-                }
-            }
-        }
-        // diagnostics at 1 Hz
-        if now >= next_diag {
-            next_diag += Duration::from_secs(1);
-            let health = Health {
-                real_time_factor: st.real_time_factor,
-                deadline_misses: st.deadline_misses - diag_prev.1,
-                dropped_poses: dropped_poses_total - diag_prev.0,
-                quarantined: st.quarantined_total - diag_prev.2,
-                step_error: st.step_error.clone(),
-                tools_held: ep
-                    .tools
-                    .iter()
-                    .filter(|t| t.deadman.held())
-                    .map(|t| t.name.clone())
-                    .collect(),
-            };
-            diag_prev = (
-                dropped_poses_total,
-                st.deadline_misses,
-                st.quarantined_total,
-            );
-            let (level, message) = diag::assess(&health);
-            let kv = |k: &str, v: String| KeyValue {
-                key: k.into(),
-                value: v,
-            };
-            let r = &st.report;
-            let a = &st.adapt;
-            let mut status = DiagnosticStatus {
-                level,
-                name: format!("{}: simulation", fqn.trim_start_matches('/')),
-                message,
-                hardware_id: fqn.clone(),
-                values: vec![
-                    kv("particles", r.step.particles.to_string()),
-                    kv("target_particles", r.target_particles.to_string()),
-                    kv(
-                        "transition_progress",
-                        format!("{:.3}", r.transition_progress),
-                    ),
-                    kv(
-                        "queued_particles",
-                        r.queued_particles
-                            .map(|n| n.to_string())
-                            .unwrap_or_default(),
-                    ),
-                    kv("adaptive", a.enabled.to_string()),
-                    kv("min_particles", a.min_particles.to_string()),
-                    kv("max_particles", a.max_particles.to_string()),
-                    kv("transition_time_s", format!("{}", a.transition_time)),
-                    kv("mass_compensation", a.compensation.name().to_string()),
-                    kv("ramp", params::ramp_name(a.ramp).to_string()),
-                    kv("selection", params::selection_name(a.selection).to_string()),
-                    kv("budget", format!("{}", a.budget)),
-                    kv("decision_period_s", format!("{}", a.decision_period)),
-                    kv("filter_time_s", format!("{}", a.filter_time)),
-                    kv("hysteresis", format!("{}", a.hysteresis)),
-                    kv("max_change", format!("{}", a.max_change)),
-                    kv("real_time_factor", format!("{:.3}", st.real_time_factor)),
-                    kv("deadline_misses_last_s", health.deadline_misses.to_string()),
-                    kv("deadline_misses_total", st.deadline_misses.to_string()),
-                    kv("dropped_sim_time_s", format!("{:.3}", st.dropped_time)),
-                    kv(
-                        "compute_time_per_step_s",
-                        format!("{:.6}", r.compute_time_s),
-                    ),
-                    kv(
-                        "last_step_compute_time_s",
-                        format!("{:.6}", r.step_compute_s),
-                    ),
-                    kv("dt_s", format!("{}", p.solver.dt)),
-                    kv("kernel_radius_m", format!("{:.5}", r.step.h)),
-                    kv("stiffness_pa", format!("{:.1}", r.step.stiffness)),
-                    kv("sim_time_s", format!("{:.3}", st.sim_time)),
-                    kv("total_mass_kg", format!("{}", r.step.total_mass)),
-                    kv("max_speed_m_s", format!("{:.4}", r.step.max_speed)),
-                    kv("dropped_poses_last_s", health.dropped_poses.to_string()),
-                    kv("dropped_poses_total", dropped_poses_total.to_string()),
-                    kv("pose_timeout_s", format!("{}", p.pose_timeout)),
-                    kv("tools_held", health.tools_held.join(",")),
-                ],
-            };
-            status.values.extend(
-                pose_counts
-                    .key_values()
-                    .into_iter()
-                    .map(|(k, v)| kv(k, v.to_string())),
-            );
-            status.values.extend([
-                kv(
-                    "parameter_sets_rejected_total",
-                    gate.lock().unwrap().rejected.to_string(),
-                ),
-                kv("quarantined_last_s", health.quarantined.to_string()),
-                kv("quarantined_total", st.quarantined_total.to_string()),
-                kv("resets", st.resets.to_string()),
-            ]);
-            let _ = ep.diag.publish(DiagnosticArray {
-                header: Header {
-                    stamp: stamp_now(),
-                    frame_id: String::new(),
-                },
-                status: vec![status],
-            });
-        }
-        if cfg.status_line && now >= next_status {
-            next_status += Duration::from_secs(1);
-            let r = &st.report;
-            println!(
-                "[{fqn}] t={:.2}s n={} target={} s={:.2} rtf={:.2} h={:.4}m beta={:.0}Pa KE={:.3e}J step={:.2}ms misses={} dropped_poses={}",
-                st.sim_time,
-                r.step.particles,
-                r.target_particles,
-                r.transition_progress,
-                st.real_time_factor,
-                r.step.h,
-                r.step.stiffness,
-                r.step.kinetic_energy,
-                r.compute_time_s * 1e3,
-                st.deadline_misses,
-                dropped_poses_total
-            );
-        }
-        std::thread::sleep(Duration::from_millis(3));
     }
 
-    // ---- shutdown: sim thread, endpoints, node (stops the spinner), context ----
-    let t0 = Instant::now();
-    say!(node, Info, "{fqn} shutting down");
-    shared.stop.store(true, Ordering::SeqCst);
-    let _ = sim.join();
-    ep.close();
-    drop(node);
-    let _ = spin_thread.join();
-    drop(context);
-    log::info!(
-        "shutdown complete in {:.0} ms",
-        t0.elapsed().as_secs_f64() * 1e3
-    );
-    Ok(())
+    /// Node options with rosout, the parameter services and every parameter
+    /// of `params0` declared. A set the gate applies goes to the simulation
+    /// on `cmd_tx` and is logged through `log_tx` (by the I/O loop, which
+    /// owns the node). Undeclared names are "allowed" only so that
+    /// ros2-client hands them to the gate, which refuses them with a reason.
+    fn node_options(
+        &self,
+        params0: &NodeParams,
+        cmd_tx: &mpsc::Sender<Command>,
+        log_tx: mpsc::Sender<String>,
+    ) -> NodeOptions {
+        let mut options = NodeOptions::new()
+            .enable_rosout(true)
+            .start_parameter_services(true)
+            .allow_undeclared_parameters(true);
+        for (name, value) in params0.values() {
+            options = options.declare_parameter(name, value);
+        }
+        {
+            let gate = self.gate.clone();
+            let started = self.started.clone();
+            options = options.parameter_validator(Box::new(move |name, value| {
+                if !started.load(Ordering::SeqCst) || name == "use_sim_time" {
+                    return Ok(());
+                }
+                gate.lock().unwrap().validate(name, value)
+            }));
+        }
+        let gate = self.gate.clone();
+        let current = self.current.clone();
+        let started = self.started.clone();
+        let cmd_tx = Mutex::new(cmd_tx.clone());
+        let log_tx = Mutex::new(log_tx);
+        options.parameter_set_action(Box::new(move |name, value| {
+            if !started.load(Ordering::SeqCst) || name == "use_sim_time" {
+                return Ok(());
+            }
+            if let Some(next) = gate.lock().unwrap().apply(name, value)? {
+                *current.lock().unwrap() = next.clone();
+                let _ = cmd_tx.lock().unwrap().send(Command::Params(Box::new(next)));
+            }
+            let _ = log_tx
+                .lock()
+                .unwrap()
+                .send(format!("parameter {name} set to {value:?}"));
+            Ok(())
+        }))
+    }
+}
+
+/// The spinner thread: it serves the parameter services and discovery.
+fn spawn_spinner(node: &mut Node) -> anyhow::Result<JoinHandle<()>> {
+    let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
+    let spin_thread = std::thread::Builder::new()
+        .name("ros_spinner".into())
+        .spawn(move || {
+            if let Err(e) = smol::block_on(spinner.spin()) {
+                log::error!("spinner: {e:?}");
+            }
+        })?;
+    Ok(spin_thread)
+}
+
+/// The node once it is up: what shutdown takes down.
+struct Up {
+    context: Context,
+    node: Node,
+    ep: Endpoints,
+    spinner: JoinHandle<()>,
+    shared: Arc<Shared>,
+    sim: JoinHandle<()>,
+}
+
+impl Up {
+    /// The simulation thread, the endpoints, the node (which stops the
+    /// spinner), the context: in this order.
+    fn shutdown(self, fqn: &str) {
+        let t0 = Instant::now();
+        say!(self.node, Info, "{fqn} shutting down");
+        self.shared.stop.store(true, Ordering::SeqCst);
+        let _ = self.sim.join();
+        self.ep.close();
+        drop(self.node);
+        let _ = self.spinner.join();
+        drop(self.context);
+        log::info!(
+            "shutdown complete in {:.0} ms",
+            t0.elapsed().as_secs_f64() * 1e3
+        );
+    }
 }
 
 /// Exits with a message (used by the binary for start-up errors).

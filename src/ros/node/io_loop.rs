@@ -1,0 +1,271 @@
+//! The node's I/O loop: every 3 ms one pass serves reset requests, takes
+//! tool poses, forwards the simulation's warnings and errors to the log,
+//! and publishes frames, diagnostics and the status line when they are due.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Mutex};
+use std::time::{Duration, Instant};
+
+use nalgebra::Vector3;
+use ros2_client::Node;
+use ros2_interfaces_jazzy_serde::std_srvs::srv::TriggerResponse;
+
+use super::super::params::{NodeParams, ParamGate};
+use super::super::pose::PoseCounters;
+use super::super::sim_thread::{Command, Shared, Status};
+use super::diagnostics::{self, LastSecond, NodeCounts};
+use super::endpoints::Endpoints;
+
+/// Most pose samples taken from one tool's subscription in one I/O pass
+/// (the reader keeps at most its history depth; this bounds the pass even
+/// if samples keep arriving while it runs).
+const MAX_POSES_PER_PASS: usize = 1000;
+
+/// What the loop works with; all made by `run_with_security`.
+pub(super) struct Wiring<'a> {
+    pub node: &'a Node,
+    pub ep: &'a mut Endpoints,
+    pub shared: &'a Shared,
+    pub cmd_tx: &'a mpsc::Sender<Command>,
+    /// Lines from the parameter set action (spinner thread) to log here.
+    pub log_rx: &'a mpsc::Receiver<String>,
+    pub current: &'a Mutex<NodeParams>,
+    pub gate: &'a Mutex<ParamGate>,
+    pub fqn: &'a str,
+    /// The scene's container (lo, hi), for the pose bounds check.
+    pub bounds: (Vector3<f64>, Vector3<f64>),
+    pub status_line: bool,
+}
+
+/// Runs passes until `stop` is set.
+pub(super) fn run(w: Wiring, stop: &AtomicBool) {
+    let mut io = IoLoop::new(w);
+    while !stop.load(Ordering::SeqCst) {
+        io.pass();
+        std::thread::sleep(Duration::from_millis(3));
+    }
+}
+
+struct IoLoop<'a> {
+    w: Wiring<'a>,
+    next_pub: Instant,
+    next_diag: Instant,
+    next_status: Instant,
+    /// A frame was asked of the simulation and has not come yet.
+    frame_requested: bool,
+    /// The origin of the wall time the pose intake sees.
+    t_start: Instant,
+    pose_counts: PoseCounters,
+    last_second: LastSecond,
+    last_error_logged: Option<String>,
+    warnings_logged: usize,
+}
+
+impl<'a> IoLoop<'a> {
+    fn new(w: Wiring<'a>) -> IoLoop<'a> {
+        IoLoop {
+            w,
+            next_pub: Instant::now(),
+            next_diag: Instant::now() + Duration::from_secs(1),
+            next_status: Instant::now() + Duration::from_secs(1),
+            frame_requested: false,
+            t_start: Instant::now(),
+            pose_counts: PoseCounters::default(),
+            last_second: LastSecond::default(),
+            last_error_logged: None,
+            warnings_logged: 0,
+        }
+    }
+
+    fn pass(&mut self) {
+        let p = self.w.current.lock().unwrap().clone();
+        for line in self.w.log_rx.try_iter() {
+            say!(self.w.node, Info, "{line}");
+        }
+        self.serve_resets(&p);
+        self.take_poses(&p);
+        let dropped_poses_total = self.pose_counts.dropped() + self.pose_counts.decode_errors;
+        self.hold_silent_tools(&p);
+        let st: Status = self.w.shared.status.lock().unwrap().clone();
+        self.log_sim_messages(&st);
+        let now = Instant::now();
+        self.frame_when_due(now, &st, &p);
+        self.diagnostics_when_due(now, &st, &p, dropped_poses_total);
+        self.status_line_when_due(now, &st, dropped_poses_total);
+    }
+
+    fn serve_resets(&self, p: &NodeParams) {
+        let (node, reset) = (self.w.node, &self.w.ep.reset);
+        loop {
+            match reset.receive_request() {
+                Ok(Some((id, _))) => {
+                    let _ = self.w.cmd_tx.send(Command::Reset);
+                    say!(
+                        node,
+                        Warn,
+                        "reset requested: restarting scene `{}`",
+                        p.scene
+                    );
+                    let resp = TriggerResponse {
+                        success: true,
+                        message: format!("scene `{}` restarted", p.scene),
+                    };
+                    if let Err(e) = reset.send_response(id, resp) {
+                        log::warn!("reset response: {e:?}");
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    log::warn!("reset request: {e:?}");
+                    break;
+                }
+            }
+        }
+    }
+
+    /// Every sample is checked and counted; only the newest accepted one of
+    /// this pass goes to the simulation (a flood is coalesced, and the
+    /// command queue holds at most one per tool per pass).
+    fn take_poses(&mut self, p: &NodeParams) {
+        let now_s = self.t_start.elapsed().as_secs_f64();
+        let (lo, hi) = self.w.bounds;
+        let counts = &mut self.pose_counts;
+        for (k, t) in self.w.ep.tools.iter_mut().enumerate() {
+            for _ in 0..MAX_POSES_PER_PASS {
+                match t.pose_sub.take() {
+                    Ok(Some((msg, _))) => {
+                        match t.intake.offer(&msg, now_s, lo, hi, p.pose_margin, counts) {
+                            Ok(()) => {
+                                if t.deadman.accepted(Instant::now()) {
+                                    say!(
+                                        self.w.node,
+                                        Info,
+                                        "tool {}: poses again, released",
+                                        t.name
+                                    );
+                                }
+                            }
+                            Err(why) => {
+                                log::debug!("tool {}: pose not used ({why:?})", t.name);
+                            }
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        counts.received += 1;
+                        counts.decode_errors += 1;
+                        // rustdds consumes the sample that failed; go on
+                        log::debug!("tool {}: undecodable pose sample: {e:?}", t.name);
+                    }
+                }
+            }
+            if let Some(iso) = t.intake.take(counts) {
+                let _ = self.w.cmd_tx.send(Command::ToolTarget(k, iso));
+            }
+        }
+    }
+
+    /// The dead-man: a tool without poses for `pose_timeout` is held still.
+    fn hold_silent_tools(&mut self, p: &NodeParams) {
+        for (k, t) in self.w.ep.tools.iter_mut().enumerate() {
+            if t.deadman.expired(Instant::now(), p.pose_timeout) {
+                let _ = self.w.cmd_tx.send(Command::HoldTool(k));
+                say!(
+                    self.w.node,
+                    Warn,
+                    "tool {}: no pose for {} s (pose_timeout), holding still",
+                    t.name,
+                    p.pose_timeout
+                );
+            }
+        }
+    }
+
+    /// Logs the simulation's new warnings, and its last error when it changes.
+    fn log_sim_messages(&mut self, st: &Status) {
+        for w in st.warnings.iter().skip(self.warnings_logged) {
+            say!(self.w.node, Warn, "{w}");
+        }
+        self.warnings_logged = st.warnings.len();
+        if st.last_error != self.last_error_logged {
+            if let Some(e) = &st.last_error {
+                say!(self.w.node, Error, "{e}");
+            }
+            self.last_error_logged = st.last_error.clone();
+        }
+    }
+
+    /// Cloud and scalars at `publish_rate`: asks the simulation for a frame
+    /// when one is due and publishes it once it has come.
+    fn frame_when_due(&mut self, now: Instant, st: &Status, p: &NodeParams) {
+        if now >= self.next_pub && !self.frame_requested {
+            self.w.shared.want_frame.store(true, Ordering::SeqCst);
+            self.frame_requested = true;
+        }
+        if !self.frame_requested {
+            return;
+        }
+        if let Some(frame) = self.w.shared.frame.lock().unwrap().take() {
+            self.frame_requested = false;
+            self.next_pub += Duration::from_secs_f64(1.0 / p.publish_rate);
+            if self.next_pub < now {
+                self.next_pub = now;
+            }
+            self.w.ep.publish_frame(&frame, st, p);
+        }
+    }
+
+    /// Diagnostics at 1 Hz.
+    fn diagnostics_when_due(
+        &mut self,
+        now: Instant,
+        st: &Status,
+        p: &NodeParams,
+        dropped_poses_total: u64,
+    ) {
+        if now < self.next_diag {
+            return;
+        }
+        self.next_diag += Duration::from_secs(1);
+        let tools_held = self
+            .w
+            .ep
+            .tools
+            .iter()
+            .filter(|t| t.deadman.held())
+            .map(|t| t.name.clone())
+            .collect();
+        let health = self.last_second.health(st, dropped_poses_total, tools_held);
+        let counts = NodeCounts {
+            poses: &self.pose_counts,
+            dropped_poses_total,
+            parameter_sets_rejected: self.w.gate.lock().unwrap().rejected,
+        };
+        let status = diagnostics::status(self.w.fqn, st, p, &health, &counts);
+        self.w.ep.publish_diagnostics(status);
+    }
+
+    /// The one-line status on stdout, every second (if enabled).
+    fn status_line_when_due(&mut self, now: Instant, st: &Status, dropped_poses_total: u64) {
+        if !(self.w.status_line && now >= self.next_status) {
+            return;
+        }
+        self.next_status += Duration::from_secs(1);
+        let r = &st.report;
+        println!(
+            "[{}] t={:.2}s n={} target={} s={:.2} rtf={:.2} h={:.4}m beta={:.0}Pa KE={:.3e}J step={:.2}ms misses={} dropped_poses={}",
+            self.w.fqn,
+            st.sim_time,
+            r.step.particles,
+            r.target_particles,
+            r.transition_progress,
+            st.real_time_factor,
+            r.step.h,
+            r.step.stiffness,
+            r.step.kinetic_energy,
+            r.compute_time_s * 1e3,
+            st.deadline_misses,
+            dropped_poses_total
+        );
+    }
+}
