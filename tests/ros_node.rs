@@ -3,195 +3,38 @@
 //! a private network namespace:
 //!   cargo test --release --test ros_node -- --ignored --test-threads=1
 
-use std::net::Ipv4Addr;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::thread::JoinHandle;
+mod common;
+
 use std::time::{Duration, Instant};
 
-use adaptive_sph::ros::args::{parse_args, DiscoveryRange};
 use adaptive_sph::ros::cloud::read_field;
-use adaptive_sph::ros::msgs::{FluidState, PointCloud2Fast, FLUID_STATE_TYPE};
-use adaptive_sph::ros::NodeConfig;
-use adaptive_sph::Scene;
-use ros2_client::parameters::raw;
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::rcl_interfaces::{
-    GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
+use adaptive_sph::ros::msgs::PointCloud2Fast;
+use common::{
+    call, cloud_sub, get_client, get_params, latest, node_config, pose, pose_pub, reliable,
+    set_client, set_request, subscribe, wait_for, GetClient, Peer, Running, SetClient, UNIT,
 };
-use ros2_client::{
-    Client, Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
-    ServiceMapping, ServiceTypeName,
-};
-use ros2_interfaces_jazzy_serde::builtin_interfaces::msg::Time;
-use ros2_interfaces_jazzy_serde::diagnostic_msgs::msg::DiagnosticArray;
-use ros2_interfaces_jazzy_serde::geometry_msgs::msg::{
-    Point, Pose, PoseStamped, Quaternion, WrenchStamped,
-};
-use ros2_interfaces_jazzy_serde::std_msgs::msg::{Header, UInt32};
-use rustdds::DomainParticipantBuilder;
+use ros2_interfaces_jazzy_serde::geometry_msgs::msg::WrenchStamped;
+use ros2_interfaces_jazzy_serde::std_msgs::msg::UInt32;
 
-/// A small tank (10 x 10 x 5 = 500 particles) with a sphere tool above the fluid.
+/// The test tank (500 particles, the sphere tool above the fluid).
 fn scene_file() -> String {
-    let body = |shape: &str| {
-        format!(
-            "name: ros_test\ncontainer: {{min: [0.0, 0.0, 0.0], max: [0.6, 0.3, 0.4]}}\n\
-             fluid:\n  spacing: 0.03\n  blocks:\n    - {{min: [0.0, 0.0, 0.0], max: [0.3, 0.3, 0.15]}}\n\
-             solver: {{dt: 0.001, viscosity: 0.05}}\n\
-             tools:\n  - name: stylus\n    shape: {shape}\n    position: [0.45, 0.15, 0.3]\nseed: 1\n"
-        )
-    };
-    // the core's YAML form of the tool shape (it has changed; accept each)
-    let text = [
-        body("{type: sphere, radius: 0.05}"),
-        body("!sphere {radius: 0.05}"),
-        body("{sphere: {radius: 0.05}}"),
-    ]
-    .into_iter()
-    .find(|t| Scene::from_yaml(t, "ros_test").is_ok())
-    .expect("test scene parses");
-    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("adaptive_sph_ros_test_{}.yaml", std::process::id()));
-    std::fs::write(&path, text).unwrap();
-    path.to_string_lossy().into_owned()
-}
-
-struct Running {
-    stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<anyhow::Result<()>>>,
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(h) = self.handle.take() {
-            let t = Instant::now();
-            h.join().unwrap().unwrap();
-            assert!(
-                t.elapsed() < Duration::from_secs(1),
-                "shutdown took {:?}",
-                t.elapsed()
-            );
-        }
-    }
+    common::write_scene(
+        "adaptive_sph_ros_test",
+        &common::tank_yaml("ros_test", "", ""),
+    )
 }
 
 fn start_node(domain: u16, extra: &[&str]) -> Running {
-    std::env::set_var("ROS_DISTRO", "jazzy");
     let scene = scene_file();
     let mut argv = vec!["--scene", scene.as_str(), "--ros-args"];
     argv.extend_from_slice(extra);
-    let cfg = NodeConfig {
-        cli: parse_args(&argv).unwrap(),
-        domain_id: domain,
-        discovery: DiscoveryRange::Localhost,
-        status_line: false,
-    };
-    let stop = Arc::new(AtomicBool::new(false));
-    let s = stop.clone();
-    let handle = std::thread::spawn(move || adaptive_sph::ros::run(cfg, s));
-    Running {
-        stop,
-        handle: Some(handle),
-    }
-}
-
-struct Peer {
-    node: Node,
-    _context: Context,
+    let cfg = node_config(domain, &argv);
+    Running::spawn(move |stop| adaptive_sph::ros::run(cfg, stop))
+        .with_shutdown_limit(Duration::from_secs(1))
 }
 
 fn peer(domain: u16) -> Peer {
-    let dp = DomainParticipantBuilder::new(domain)
-        .with_only_networks([Ipv4Addr::LOCALHOST])
-        .build()
-        .unwrap();
-    let context = Context::from_domain_participant(dp).unwrap();
-    let node = context
-        .new_node(
-            NodeName::new("/", "ros_node_test_peer").unwrap(),
-            NodeOptions::new().enable_rosout(false),
-        )
-        .unwrap();
-    Peer {
-        node,
-        _context: context,
-    }
-}
-
-fn reliable() -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 })
-}
-
-fn best_effort() -> QosProfile {
-    QosProfile::subscription_default()
-        .reliability(Reliability::BestEffort)
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 1 })
-}
-
-fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if let Some(v) = f() {
-            return Some(v);
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    None
-}
-
-fn cloud_sub(p: &mut Peer) -> ros2_client::Subscription<PointCloud2Fast> {
-    let qos = best_effort();
-    let t = p
-        .node
-        .create_topic(
-            &Name::new("/adaptive_sph", "particles").unwrap(),
-            MessageTypeName::new("sensor_msgs", "PointCloud2"),
-            &qos,
-        )
-        .unwrap();
-    p.node
-        .create_subscription::<PointCloud2Fast>(&t, Some(qos))
-        .unwrap()
-}
-
-fn latest<M: Message + 'static>(s: &ros2_client::Subscription<M>, timeout: Duration) -> Option<M> {
-    wait_for(timeout, || {
-        let mut last = None;
-        while let Ok(Some((m, _))) = s.take() {
-            last = Some(m);
-        }
-        last
-    })
-}
-
-fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
-    c: &Client<Req, Resp>,
-    req: Req,
-) -> Resp {
-    let end = Instant::now() + Duration::from_secs(20);
-    while Instant::now() < end {
-        if let Ok(id) = c.send_request(req.clone()) {
-            let got = wait_for(Duration::from_millis(700), || match c.receive_response() {
-                Ok(Some((rid, r))) if rid == id => Some(r),
-                _ => None,
-            });
-            if let Some(r) = got {
-                return r;
-            }
-        }
-    }
-    panic!("no service reply");
-}
-
-fn pv_double(x: f64) -> raw::ParameterValue {
-    ros2_client::ParameterValue::Double(x).into()
+    common::peer(domain, "ros_node_test_peer")
 }
 
 #[test]
@@ -247,72 +90,47 @@ fn parameters_get_set_and_reject() {
     let _node = start_node(42, &[]);
     let mut p = peer(42);
     let (get, set) = param_clients(&mut p);
-    let get_vals = |names: &[&str]| -> Vec<ros2_client::ParameterValue> {
-        let r = call(
-            &get,
-            GetParametersRequest {
-                names: names.iter().map(|s| s.to_string()).collect(),
-            },
-        );
-        r.values.into_iter().map(Into::into).collect()
-    };
     use ros2_client::ParameterValue as V;
-    let v = get_vals(&[
-        "transition_time",
-        "mass_compensation",
-        "dt",
-        "frame_id",
-        "nope",
-    ]);
+    let v = get_params(
+        &get,
+        &[
+            "transition_time",
+            "mass_compensation",
+            "dt",
+            "frame_id",
+            "nope",
+        ],
+    );
     assert_eq!(v[0], V::Double(2.0));
     assert_eq!(v[1], V::String("paper_viscous".into()));
     assert_eq!(v[2], V::Double(0.001));
     assert_eq!(v[3], V::String("world".into()));
     assert_eq!(v[4], V::NotSet);
 
-    let r = call(
+    let res = set_params(
         &set,
-        SetParametersRequest {
-            parameter: vec![
-                raw::Parameter {
-                    name: "transition_time".into(),
-                    value: pv_double(0.5),
-                },
-                raw::Parameter {
-                    name: "stiffness".into(),
-                    value: pv_double(-1.0),
-                },
-                raw::Parameter {
-                    name: "h_factor".into(),
-                    value: pv_double(3.0),
-                },
-                raw::Parameter {
-                    name: "dt".into(),
-                    value: V::Integer(1).into(),
-                },
-                raw::Parameter {
-                    name: "mass_compensation".into(),
-                    value: V::String("kernel".into()).into(),
-                },
-            ],
-        },
+        &[
+            ("transition_time", V::Double(0.5)),
+            ("stiffness", V::Double(-1.0)),
+            ("h_factor", V::Double(3.0)),
+            ("dt", V::Integer(1)),
+            ("mass_compensation", V::String("kernel".into())),
+        ],
     );
-    let res: Vec<(bool, String)> = r
-        .results
-        .iter()
-        .map(|x| (x.successful, x.reason.clone()))
-        .collect();
     assert!(res[0].0, "{res:?}");
     assert!(!res[1].0 && res[1].1.contains("stiffness"), "{res:?}");
     assert!(!res[2].0 && res[2].1.contains("read-only"), "{res:?}");
     assert!(!res[3].0, "{res:?}");
     assert!(res[4].0, "{res:?}");
-    let v = get_vals(&[
-        "transition_time",
-        "stiffness",
-        "h_factor",
-        "mass_compensation",
-    ]);
+    let v = get_params(
+        &get,
+        &[
+            "transition_time",
+            "stiffness",
+            "h_factor",
+            "mass_compensation",
+        ],
+    );
     assert_eq!(v[0], V::Double(0.5));
     assert_eq!(v[1], V::Double(50_000.0), "old value kept");
     assert_eq!(v[2], V::Double(2.0));
@@ -325,31 +143,13 @@ fn tool_pose_displaces_fluid_and_wrench_opposes_motion() {
     let _node = start_node(43, &[]);
     let mut p = peer(43);
     let sub = cloud_sub(&mut p);
-    let rq = reliable();
-    let wt = p
-        .node
-        .create_topic(
-            &Name::new("/adaptive_sph/tools/stylus", "wrench").unwrap(),
-            MessageTypeName::new("geometry_msgs", "WrenchStamped"),
-            &rq,
-        )
-        .unwrap();
-    let wrench_sub = p
-        .node
-        .create_subscription::<WrenchStamped>(&wt, Some(rq.clone()))
-        .unwrap();
-    let pt = p
-        .node
-        .create_topic(
-            &Name::new("/adaptive_sph/tools/stylus", "pose").unwrap(),
-            MessageTypeName::new("geometry_msgs", "PoseStamped"),
-            &rq,
-        )
-        .unwrap();
-    let pose_pub = p
-        .node
-        .create_publisher::<PoseStamped>(&pt, Some(rq))
-        .unwrap();
+    let wrench_sub = subscribe::<WrenchStamped>(
+        &mut p,
+        ("/adaptive_sph/tools/stylus", "wrench"),
+        ("geometry_msgs", "WrenchStamped"),
+        reliable(10),
+    );
+    let pose_pub = pose_pub(&mut p, reliable(10));
 
     let start = nalgebra::Vector3::new(0.45, 0.15, 0.3);
     let target = nalgebra::Vector3::new(0.15, 0.15, 0.07);
@@ -376,28 +176,7 @@ fn tool_pose_displaces_fluid_and_wrench_opposes_motion() {
     let mut after = 0usize;
     while Instant::now() < end {
         pose_pub
-            .publish(PoseStamped {
-                header: Header {
-                    stamp: Time {
-                        sec: 10,
-                        nanosec: seq,
-                    },
-                    frame_id: "world".into(),
-                },
-                pose: Pose {
-                    position: Point {
-                        x: target.x,
-                        y: target.y,
-                        z: target.z,
-                    },
-                    orientation: Quaternion {
-                        x: 0.0,
-                        y: 0.0,
-                        z: 0.0,
-                        w: 1.0,
-                    },
-                },
-            })
+            .publish(pose(target.x, target.y, target.z, UNIT, (10, seq)))
             .unwrap();
         seq += 1;
         while let Ok(Some((w, _))) = wrench_sub.take() {
@@ -422,82 +201,16 @@ fn tool_pose_displaces_fluid_and_wrench_opposes_motion() {
     eprintln!("wrench opposing motion: {f:?}; particles near target {n_before} -> {after}");
 }
 
-type GetClient = Client<GetParametersRequest, GetParametersResponse>;
-type SetClient = Client<SetParametersRequest, SetParametersResponse>;
-
 fn param_clients(p: &mut Peer) -> (GetClient, SetClient) {
-    let q = QosProfile::publisher_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-        .history(History::KeepLast { depth: 1 });
-    let get = p
-        .node
-        .create_client::<GetParametersRequest, GetParametersResponse>(
-            ServiceMapping::Enhanced,
-            &Name::new("/adaptive_sph", "get_parameters").unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
-            q.clone(),
-            q.clone(),
-        )
-        .unwrap();
-    let set = p
-        .node
-        .create_client::<SetParametersRequest, SetParametersResponse>(
-            ServiceMapping::Enhanced,
-            &Name::new("/adaptive_sph", "set_parameters").unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
-            q.clone(),
-            q,
-        )
-        .unwrap();
-    (get, set)
-}
-
-fn get_params(get: &GetClient, names: &[&str]) -> Vec<ros2_client::ParameterValue> {
-    let r = call(
-        get,
-        GetParametersRequest {
-            names: names.iter().map(|s| s.to_string()).collect(),
-        },
-    );
-    r.values.into_iter().map(Into::into).collect()
+    (get_client(p), set_client(p))
 }
 
 fn set_params(set: &SetClient, ps: &[(&str, ros2_client::ParameterValue)]) -> Vec<(bool, String)> {
-    let r = call(
-        set,
-        SetParametersRequest {
-            parameter: ps
-                .iter()
-                .map(|(n, v)| raw::Parameter {
-                    name: n.to_string(),
-                    value: v.clone().into(),
-                })
-                .collect(),
-        },
-    );
-    r.results
+    call(set, set_request(ps))
+        .results
         .iter()
         .map(|x| (x.successful, x.reason.clone()))
         .collect()
-}
-
-fn reliable_sub<M: Message + 'static>(
-    p: &mut Peer,
-    (dir, base): (&str, &str),
-    (pkg, ty): (&str, &str),
-) -> ros2_client::Subscription<M> {
-    let qos = reliable();
-    let t = p
-        .node
-        .create_topic(
-            &Name::new(dir, base).unwrap(),
-            MessageTypeName::new(pkg, ty),
-            &qos,
-        )
-        .unwrap();
-    p.node.create_subscription::<M>(&t, Some(qos)).unwrap()
 }
 
 /// `transition_time`, `mass_compensation` and `ramp` set through the
@@ -506,6 +219,8 @@ fn reliable_sub<M: Message + 'static>(
 /// (simulated time) after which ~/particle_count is exactly the target; the
 /// simulation reports the mode it uses on /diagnostics. A bad mode string is
 /// rejected with a reason and the old value kept.
+// Long: one transition followed from the parameter set to its end on
+// ~/state, ~/particle_count and /diagnostics.
 #[test]
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn transition_time_and_mass_compensation_applied_live() {
@@ -514,18 +229,14 @@ fn transition_time_and_mass_compensation_applied_live() {
     let _node = start_node(44, &[]);
     let mut p = peer(44);
     let (get, set) = param_clients(&mut p);
-    let count_sub: ros2_client::Subscription<UInt32> = reliable_sub(
+    let count_sub = subscribe::<UInt32>(
         &mut p,
         ("/adaptive_sph", "particle_count"),
         ("std_msgs", "UInt32"),
+        reliable(10),
     );
-    let state_sub: ros2_client::Subscription<FluidState> =
-        reliable_sub(&mut p, ("/adaptive_sph", "state"), FLUID_STATE_TYPE);
-    let diag_sub: ros2_client::Subscription<DiagnosticArray> = reliable_sub(
-        &mut p,
-        ("/", "diagnostics"),
-        ("diagnostic_msgs", "DiagnosticArray"),
-    );
+    let state_sub = common::state_sub(&mut p, reliable(10));
+    let diag_sub = common::diag_sub(&mut p, reliable(10));
     let s0 = latest(&state_sub, Duration::from_secs(20)).expect("a state");
     assert_eq!((s0.count, s0.target_count), (500, 500), "{s0:?}");
     assert_eq!(s0.transition_progress, 1.0);
