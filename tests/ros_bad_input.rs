@@ -7,69 +7,38 @@
 //! a private network namespace:
 //!   cargo test --release --test ros_bad_input -- --ignored --test-threads=1
 
-use std::net::Ipv4Addr;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::thread::JoinHandle;
+mod common;
+
 use std::time::{Duration, Instant};
 
-use adaptive_sph::ros::args::{parse_args, DiscoveryRange};
-use adaptive_sph::ros::msgs::{FluidState, FLUID_STATE_TYPE};
+use adaptive_sph::ros::msgs::FluidState;
 use adaptive_sph::ros::node::TfMessage;
-use adaptive_sph::ros::NodeConfig;
-use ros2_client::parameters::raw;
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use common::{
+    best_effort, call, diag_sub, drain, get_client, get_params, node_config, param_client, pose,
+    publisher, reliable, set_client, set_request, state_sub, tf_sub, wait_for, GetClient, Peer,
+    Running, SetClient, POSE_TYPE, STYLUS_POSE, UNIT,
+};
 use ros2_client::rcl_interfaces::{
-    GetParametersRequest, GetParametersResponse, SetParametersAtomicallyResponse,
-    SetParametersRequest, SetParametersResponse,
+    SetParametersAtomicallyResponse, SetParametersRequest, SetParametersResponse,
 };
-use ros2_client::{
-    Client, Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
-    QosProfile, ServiceMapping, ServiceTypeName,
-};
-use ros2_interfaces_jazzy_serde::builtin_interfaces::msg::Time;
+use ros2_client::{Client, Message, ParameterValue};
 use ros2_interfaces_jazzy_serde::diagnostic_msgs::msg::DiagnosticArray;
-use ros2_interfaces_jazzy_serde::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
-use ros2_interfaces_jazzy_serde::std_msgs::msg::Header;
-use rustdds::DomainParticipantBuilder;
+use ros2_interfaces_jazzy_serde::geometry_msgs::msg::PoseStamped;
 use serde::{Deserialize, Serialize};
 
-const SCENE: &str = "name: bad_input\ncontainer: {min: [0.0, 0.0, 0.0], max: [0.6, 0.3, 0.4]}\n\
-fluid:\n  spacing: 0.03\n  blocks:\n    - {min: [0.0, 0.0, 0.0], max: [0.3, 0.3, 0.15]}\n\
-solver: {dt: 0.001, viscosity: 0.05}\n\
-tools:\n  - name: stylus\n    shape: {type: sphere, radius: 0.05}\n    position: [0.45, 0.15, 0.3]\nseed: 1\n";
+/// The test tank of tests/common (500 particles, a sphere tool above the
+/// fluid); the malformed-file cases edit its text.
+fn scene_text() -> String {
+    common::tank_yaml("bad_input", "", "")
+}
 
-/// A 500-particle tank with a sphere tool above the fluid (as tests/ros_node.rs).
 fn scene_file(tag: &str) -> String {
-    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!(
-        "adaptive_sph_bad_input_{tag}_{}.yaml",
-        std::process::id()
-    ));
-    std::fs::write(&path, SCENE).unwrap();
-    path.to_string_lossy().into_owned()
-}
-
-struct Running {
-    stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<anyhow::Result<()>>>,
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(h) = self.handle.take() {
-            let r = h.join();
-            if !std::thread::panicking() {
-                r.unwrap().unwrap();
-            }
-        }
-    }
+    common::write_scene(&format!("adaptive_sph_bad_input_{tag}"), &scene_text())
 }
 
 /// The node in this process. The count is pinned (`adaptive` false) so
 /// that "nothing lost" can be checked as an unchanged count and mass.
 fn start_node(domain: u16, tag: &str) -> Running {
-    std::env::set_var("ROS_DISTRO", "jazzy");
     let scene = scene_file(tag);
     let argv = [
         "--scene",
@@ -78,107 +47,12 @@ fn start_node(domain: u16, tag: &str) -> Running {
         "-p",
         "adaptive:=false",
     ];
-    let cfg = NodeConfig {
-        cli: parse_args(&argv).unwrap(),
-        domain_id: domain,
-        discovery: DiscoveryRange::Localhost,
-        status_line: false,
-    };
-    let stop = Arc::new(AtomicBool::new(false));
-    let s = stop.clone();
-    let handle = std::thread::spawn(move || adaptive_sph::ros::run(cfg, s));
-    Running {
-        stop,
-        handle: Some(handle),
-    }
-}
-
-struct Peer {
-    node: Node,
-    _context: Context,
+    let cfg = node_config(domain, &argv);
+    Running::spawn(move |stop| adaptive_sph::ros::run(cfg, stop))
 }
 
 fn peer(domain: u16) -> Peer {
-    let dp = DomainParticipantBuilder::new(domain)
-        .with_only_networks([Ipv4Addr::LOCALHOST])
-        .build()
-        .unwrap();
-    let context = Context::from_domain_participant(dp).unwrap();
-    let node = context
-        .new_node(
-            NodeName::new("/", "bad_input_peer").unwrap(),
-            NodeOptions::new().enable_rosout(false),
-        )
-        .unwrap();
-    Peer {
-        node,
-        _context: context,
-    }
-}
-
-fn qos(reliable: bool, depth: usize) -> QosProfile {
-    let q = if reliable {
-        QosProfile::publisher_default().reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-    } else {
-        QosProfile::subscription_default().reliability(Reliability::BestEffort)
-    };
-    q.durability(Durability::Volatile)
-        .history(History::KeepLast { depth })
-}
-
-fn sub<M: Message + 'static>(
-    p: &mut Peer,
-    (dir, base): (&str, &str),
-    (pkg, ty): (&str, &str),
-) -> ros2_client::Subscription<M> {
-    let q = qos(true, 100);
-    let t = p
-        .node
-        .create_topic(
-            &Name::new(dir, base).unwrap(),
-            MessageTypeName::new(pkg, ty),
-            &q,
-        )
-        .unwrap();
-    p.node.create_subscription::<M>(&t, Some(q)).unwrap()
-}
-
-fn publisher<M: Message + 'static>(
-    p: &mut Peer,
-    (dir, base): (&str, &str),
-    (pkg, ty): (&str, &str),
-    q: QosProfile,
-) -> ros2_client::Publisher<M> {
-    let t = p
-        .node
-        .create_topic(
-            &Name::new(dir, base).unwrap(),
-            MessageTypeName::new(pkg, ty),
-            &q,
-        )
-        .unwrap();
-    p.node.create_publisher::<M>(&t, Some(q)).unwrap()
-}
-
-fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if let Some(v) = f() {
-            return Some(v);
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    None
-}
-
-fn drain<M: Message + 'static>(s: &ros2_client::Subscription<M>) -> Vec<M> {
-    let mut v = Vec::new();
-    while let Ok(Some((m, _))) = s.take() {
-        v.push(m);
-    }
-    v
+    common::peer(domain, "bad_input_peer")
 }
 
 /// The node's /diagnostics key/values, newest message.
@@ -213,29 +87,6 @@ fn diag_after_now(s: &ros2_client::Subscription<DiagnosticArray>) -> Diag {
     })
     .expect("diagnostics")
 }
-
-fn pose(x: f64, y: f64, z: f64, q: [f64; 4], stamp: (i32, u32)) -> PoseStamped {
-    PoseStamped {
-        header: Header {
-            stamp: Time {
-                sec: stamp.0,
-                nanosec: stamp.1,
-            },
-            frame_id: "world".into(),
-        },
-        pose: Pose {
-            position: Point { x, y, z },
-            orientation: Quaternion {
-                x: q[0],
-                y: q[1],
-                z: q[2],
-                w: q[3],
-            },
-        },
-    }
-}
-
-const UNIT: [f64; 4] = [0.0, 0.0, 0.0, 1.0];
 
 /// The stylus position the node reports on /tf, newest.
 fn tool_position(tf: &ros2_client::Subscription<TfMessage>) -> Option<[f64; 3]> {
@@ -280,25 +131,18 @@ fn state(s: &ros2_client::Subscription<FluidState>) -> FluidState {
 fn bad_poses_are_dropped_counted_and_lose_nothing() {
     let _node = start_node(51, "poses");
     let mut p = peer(51);
-    let diag: ros2_client::Subscription<DiagnosticArray> = sub(
-        &mut p,
-        ("/", "diagnostics"),
-        ("diagnostic_msgs", "DiagnosticArray"),
-    );
-    let st_sub: ros2_client::Subscription<FluidState> =
-        sub(&mut p, ("/adaptive_sph", "state"), FLUID_STATE_TYPE);
-    let tf: ros2_client::Subscription<TfMessage> =
-        sub(&mut p, ("/", "tf"), ("tf2_msgs", "TFMessage"));
-    let topic = ("/adaptive_sph/tools/stylus", "pose");
-    let ty = ("geometry_msgs", "PoseStamped");
-    let pub_ = publisher::<PoseStamped>(&mut p, topic, ty, qos(true, 10));
+    let diag = diag_sub(&mut p, reliable(100));
+    let st_sub = state_sub(&mut p, reliable(100));
+    let tf = tf_sub(&mut p, reliable(100));
+    let (topic, ty) = (STYLUS_POSE, POSE_TYPE);
+    let pub_ = publisher::<PoseStamped>(&mut p, topic, ty, reliable(10));
     // a writer of a 4-byte type on the pose topic: undecodable samples
     #[derive(Debug, Clone, Serialize, Deserialize)]
     struct Short {
         a: u32,
     }
     impl Message for Short {}
-    let short_pub = publisher::<Short>(&mut p, topic, ty, qos(true, 10));
+    let short_pub = publisher::<Short>(&mut p, topic, ty, reliable(10));
 
     let d0 = diag_after_now(&diag);
     let s0 = state(&st_sub);
@@ -421,22 +265,11 @@ fn rss_kib() -> u64 {
 fn pose_flood_at_10_khz_keeps_the_newest_and_bounded_memory() {
     let _node = start_node(52, "flood");
     let mut p = peer(52);
-    let diag: ros2_client::Subscription<DiagnosticArray> = sub(
-        &mut p,
-        ("/", "diagnostics"),
-        ("diagnostic_msgs", "DiagnosticArray"),
-    );
-    let st_sub: ros2_client::Subscription<FluidState> =
-        sub(&mut p, ("/adaptive_sph", "state"), FLUID_STATE_TYPE);
-    let tf: ros2_client::Subscription<TfMessage> =
-        sub(&mut p, ("/", "tf"), ("tf2_msgs", "TFMessage"));
+    let diag = diag_sub(&mut p, reliable(100));
+    let st_sub = state_sub(&mut p, reliable(100));
+    let tf = tf_sub(&mut p, reliable(100));
     // a teleop device publishes best effort
-    let pub_ = publisher::<PoseStamped>(
-        &mut p,
-        ("/adaptive_sph/tools/stylus", "pose"),
-        ("geometry_msgs", "PoseStamped"),
-        qos(false, 1),
-    );
+    let pub_ = publisher::<PoseStamped>(&mut p, STYLUS_POSE, POSE_TYPE, best_effort(1));
     wait_for(Duration::from_secs(20), || {
         pub_.publish(pose(0.45, 0.15, 0.3, UNIT, (0, 0))).unwrap();
         std::thread::sleep(Duration::from_millis(50));
@@ -537,122 +370,12 @@ fn pose_flood_at_10_khz_keeps_the_newest_and_bounded_memory() {
     );
 }
 
-type GetClient = Client<GetParametersRequest, GetParametersResponse>;
-type SetClient = Client<SetParametersRequest, SetParametersResponse>;
 type AtomicClient = Client<SetParametersRequest, SetParametersAtomicallyResponse>;
 
-fn client<Req: Message + Clone + 'static, Resp: Message + 'static>(
-    p: &mut Peer,
-    name: &str,
-    ty: &str,
-) -> Client<Req, Resp> {
-    let q = QosProfile::publisher_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-        .history(History::KeepLast { depth: 1 });
-    p.node
-        .create_client::<Req, Resp>(
-            ServiceMapping::Enhanced,
-            &Name::new("/adaptive_sph", name).unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", ty),
-            q.clone(),
-            q,
-        )
-        .unwrap()
-}
-
-fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
-    c: &Client<Req, Resp>,
-    req: Req,
-) -> Resp {
-    let end = Instant::now() + Duration::from_secs(20);
-    while Instant::now() < end {
-        if let Ok(id) = c.send_request(req.clone()) {
-            let got = wait_for(Duration::from_millis(700), || match c.receive_response() {
-                Ok(Some((rid, r))) if rid == id => Some(r),
-                _ => None,
-            });
-            if let Some(r) = got {
-                return r;
-            }
-        }
-    }
-    panic!("no service reply");
-}
-
-fn req(ps: &[(&str, ParameterValue)]) -> SetParametersRequest {
-    SetParametersRequest {
-        parameter: ps
-            .iter()
-            .map(|(n, v)| raw::Parameter {
-                name: n.to_string(),
-                value: v.clone().into(),
-            })
-            .collect(),
-    }
-}
-
-fn get(c: &GetClient, names: &[&str]) -> Vec<ParameterValue> {
-    call(
-        c,
-        GetParametersRequest {
-            names: names.iter().map(|s| s.to_string()).collect(),
-        },
-    )
-    .values
-    .into_iter()
-    .map(Into::into)
-    .collect()
-}
-
-/// Parameters of the wrong type, out of range, unknown, read-only, unset
-/// (NotSet would delete them), and atomic sets: each refused with its
-/// reason in the SetParameters result, the old value kept (get_parameters),
-/// refusals counted in /diagnostics; an atomic set is all or nothing, also
-/// when only a cross-field check fails. An undecodable request gets no
-/// reply and changes nothing. The fluid keeps running.
-#[test]
-#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
-fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
+/// Single sets the node refuses: (name, value, a part of the reason).
+fn refusals() -> Vec<(&'static str, ParameterValue, &'static str)> {
     use ParameterValue as V;
-    let _node = start_node(53, "params");
-    let mut p = peer(53);
-    let diag: ros2_client::Subscription<DiagnosticArray> = sub(
-        &mut p,
-        ("/", "diagnostics"),
-        ("diagnostic_msgs", "DiagnosticArray"),
-    );
-    let st_sub: ros2_client::Subscription<FluidState> =
-        sub(&mut p, ("/adaptive_sph", "state"), FLUID_STATE_TYPE);
-    let getc: GetClient = client(&mut p, "get_parameters", "GetParameters");
-    let setc: SetClient = client(&mut p, "set_parameters", "SetParameters");
-    let atomic: AtomicClient = client(
-        &mut p,
-        "set_parameters_atomically",
-        "SetParametersAtomically",
-    );
-    let names = [
-        "dt",
-        "stiffness",
-        "min_particles",
-        "max_particles",
-        "h_factor",
-        "seed",
-        "frame_id",
-        "gravity",
-        "use_sim_time",
-    ];
-    let before = get(&getc, &names);
-    assert_eq!(before[0], V::Double(0.001));
-    assert_eq!(
-        (before[2].clone(), before[3].clone()),
-        (V::Integer(100), V::Integer(0))
-    );
-    let d0 = diag_after_now(&diag);
-    let s0 = state(&st_sub);
-
-    let cases: Vec<(&str, V, &str)> = vec![
+    vec![
         ("dt", V::Integer(1), "dt must be a double, got an integer"),
         (
             "dt",
@@ -690,13 +413,62 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
             "frame_id must be a string, got not set",
         ),
         ("use_sim_time", V::Integer(1), "must be Boolean"),
+    ]
+}
+
+/// Parameters of the wrong type, out of range, unknown, read-only, unset
+/// (NotSet would delete them), and atomic sets: each refused with its
+/// reason in the SetParameters result, the old value kept (get_parameters),
+/// refusals counted in /diagnostics; an atomic set is all or nothing, also
+/// when only a cross-field check fails. An undecodable request gets no
+/// reply and changes nothing. The fluid keeps running.
+// Long: one node through every kind of refusal in turn; each step checks
+// that the ones before left every value as it was, and the last check
+// counts them all.
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
+    use ParameterValue as V;
+    let _node = start_node(53, "params");
+    let mut p = peer(53);
+    let diag = diag_sub(&mut p, reliable(100));
+    let st_sub = state_sub(&mut p, reliable(100));
+    let getc: GetClient = get_client(&mut p);
+    let setc: SetClient = set_client(&mut p);
+    let atomic: AtomicClient = param_client(
+        &mut p,
+        "set_parameters_atomically",
+        "SetParametersAtomically",
+    );
+    let names = [
+        "dt",
+        "stiffness",
+        "min_particles",
+        "max_particles",
+        "h_factor",
+        "seed",
+        "frame_id",
+        "gravity",
+        "use_sim_time",
     ];
+    let before = get_params(&getc, &names);
+    assert_eq!(before[0], V::Double(0.001));
+    assert_eq!(
+        (before[2].clone(), before[3].clone()),
+        (V::Integer(100), V::Integer(0))
+    );
+    let d0 = diag_after_now(&diag);
+    let s0 = state(&st_sub);
+
+    let cases = refusals();
     let r = call(
         &setc,
-        req(&cases
-            .iter()
-            .map(|(n, v, _)| (*n, v.clone()))
-            .collect::<Vec<_>>()),
+        set_request(
+            &cases
+                .iter()
+                .map(|(n, v, _)| (*n, v.clone()))
+                .collect::<Vec<_>>(),
+        ),
     );
     assert_eq!(r.results.len(), cases.len());
     for ((n, v, why), res) in cases.iter().zip(&r.results) {
@@ -705,7 +477,7 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
             "{n} = {v:?}: {res:?}"
         );
     }
-    assert_eq!(get(&getc, &names), before, "every old value kept");
+    assert_eq!(get_params(&getc, &names), before, "every old value kept");
     for ((n, v, _), res) in cases.iter().zip(&r.results) {
         eprintln!("{n} = {v:?}: {}", res.reason);
     }
@@ -713,7 +485,7 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
     // atomic: a bad member refuses the whole set
     let a = call(
         &atomic,
-        req(&[("stiffness", V::Double(60_000.0)), ("dt", V::Integer(1))]),
+        set_request(&[("stiffness", V::Double(60_000.0)), ("dt", V::Integer(1))]),
     );
     assert!(
         !a.result.successful && a.result.reason.contains("dt must be a double"),
@@ -724,7 +496,7 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
     // max 300 >= min 100) but together min > max; it used to apply min 400
     let a = call(
         &atomic,
-        req(&[
+        set_request(&[
             ("min_particles", V::Integer(400)),
             ("max_particles", V::Integer(300)),
         ]),
@@ -735,14 +507,14 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
         a.result
     );
     assert_eq!(
-        get(&getc, &names),
+        get_params(&getc, &names),
         before,
         "nothing of a refused atomic set applied"
     );
     // atomic sets are checked as a whole, not member by member: a dt that
     // needs too many CFL sub-steps at the current stiffness is accepted
     // together with a lower stiffness (found with the node's own rules)
-    let scene = adaptive_sph::Scene::from_yaml(SCENE, "bad_input").unwrap();
+    let scene = adaptive_sph::Scene::from_yaml(&scene_text(), "bad_input").unwrap();
     let np = adaptive_sph::ros::params::NodeParams::from_scene(&scene, "bad_input");
     let beta0 = np.solver.stiffness;
     let beta1 = beta0 / 100.0;
@@ -756,7 +528,7 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
                     .is_ok()
         })
         .expect("a dt valid only with the lower stiffness");
-    let r = call(&setc, req(&[("dt", V::Double(dt1))]));
+    let r = call(&setc, set_request(&[("dt", V::Double(dt1))]));
     assert!(
         !r.results[0].successful && r.results[0].reason.contains("sub-steps"),
         "{:?}",
@@ -764,20 +536,20 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
     );
     let a = call(
         &atomic,
-        req(&[("dt", V::Double(dt1)), ("stiffness", V::Double(beta1))]),
+        set_request(&[("dt", V::Double(dt1)), ("stiffness", V::Double(beta1))]),
     );
     assert!(a.result.successful, "{:?}", a.result);
     assert_eq!(
-        get(&getc, &["dt", "stiffness"]),
+        get_params(&getc, &["dt", "stiffness"]),
         [V::Double(dt1), V::Double(beta1)]
     );
     // and back, again in the order that fails member by member
     let a = call(
         &atomic,
-        req(&[("stiffness", V::Double(beta0)), ("dt", V::Double(0.001))]),
+        set_request(&[("stiffness", V::Double(beta0)), ("dt", V::Double(0.001))]),
     );
     assert!(a.result.successful, "{:?}", a.result);
-    assert_eq!(get(&getc, &names), before);
+    assert_eq!(get_params(&getc, &names), before);
 
     // an undecodable request (4 bytes for a sequence of parameters): no
     // reply, nothing changed, and the next valid request is served
@@ -787,7 +559,7 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
     }
     impl Message for Garbage {}
     let junk: Client<Garbage, SetParametersResponse> =
-        client(&mut p, "set_parameters", "SetParameters");
+        param_client(&mut p, "set_parameters", "SetParameters");
     std::thread::sleep(Duration::from_millis(500)); // discovery of the new client
     let id = junk.send_request(Garbage { count: 1_000_000 }).unwrap();
     let reply = wait_for(Duration::from_secs(2), || match junk.receive_response() {
@@ -797,13 +569,13 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
     assert!(reply.is_none(), "an undecodable request got a reply");
     let r = call(
         &setc,
-        req(&[
+        set_request(&[
             ("max_particles", V::Integer(0)),
             ("min_particles", V::Integer(100)),
         ]),
     );
     assert!(r.results.iter().all(|x| x.successful), "{:?}", r.results);
-    assert_eq!(get(&getc, &names), before);
+    assert_eq!(get_params(&getc, &names), before);
 
     let d1 = diag_after_now(&diag);
     let s1 = state(&st_sub);
@@ -848,7 +620,7 @@ fn malformed_params_file_and_scene_refuse_to_start() {
         std::fs::write(&p, text).unwrap();
         p.to_string_lossy().into_owned()
     };
-    let good_scene = file("good.yaml", SCENE);
+    let good_scene = file("good.yaml", &scene_text());
     let params_cases = [
         (
             "indent.yaml",
@@ -895,22 +667,22 @@ fn malformed_params_file_and_scene_refuse_to_start() {
     let scene_cases = [
         (
             "syntax.yaml",
-            SCENE.replace("max: [0.3, 0.3, 0.15]}", "max: [0.3, 0.3, 0.15]"),
+            scene_text().replace("max: [0.3, 0.3, 0.15]}", "max: [0.3, 0.3, 0.15]"),
             &["line", "did not find expected"][..],
         ),
         (
             "spacing.yaml",
-            SCENE.replace("spacing: 0.03", "spacing: -0.03"),
+            scene_text().replace("spacing: 0.03", "spacing: -0.03"),
             &["fluid.spacing", "must be a finite number > 0"][..],
         ),
         (
             "dt.yaml",
-            SCENE.replace("dt: 0.001", "dt: banana"),
+            scene_text().replace("dt: 0.001", "dt: banana"),
             &["solver.dt", "invalid type", "line 7"][..],
         ),
         (
             "radius.yaml",
-            SCENE.replace("radius: 0.05", "radius: 0"),
+            scene_text().replace("radius: 0.05", "radius: 0"),
             &["tools[0].shape.radius"][..],
         ),
     ];
