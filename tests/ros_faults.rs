@@ -8,47 +8,33 @@
 //! `subscriber_that_vanishes_and_comes_back` also needs the Cyclone DDS venv
 //! (SPH_VENV, default ~/.cache/adaptive_sph/venv; scripts/ros_tests.sh makes it).
 
+mod common;
+
 use std::io::{BufRead, BufReader};
-use std::net::Ipv4Addr;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use adaptive_sph::ros::msgs::{FluidState, FLUID_STATE_TYPE};
+use adaptive_sph::ros::msgs::FluidState;
 use adaptive_sph::ros::node::TfMessage;
-use adaptive_sph::Scene;
-use ros2_client::parameters::raw;
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::rcl_interfaces::{SetParametersRequest, SetParametersResponse};
-use ros2_client::{
-    Client, Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
-    ServiceMapping, ServiceTypeName,
+use common::{
+    diag_sub, drain, peer, pose, pose_pub, reliable, set_client, set_request, state_sub, tf_sub,
+    try_call, wait_for, SetClient, UNIT,
 };
-use ros2_interfaces_jazzy_serde::builtin_interfaces::msg::Time;
 use ros2_interfaces_jazzy_serde::diagnostic_msgs::msg::DiagnosticArray;
-use ros2_interfaces_jazzy_serde::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
-use ros2_interfaces_jazzy_serde::std_msgs::msg::Header;
-use rustdds::DomainParticipantBuilder;
+use ros2_interfaces_jazzy_serde::geometry_msgs::msg::PoseStamped;
 
 // ---------------------------------------------------------------- helpers
 
 /// The 500-particle test tank (as tests/ros_node.rs) with a sphere tool
 /// above the fluid; `max_tool_speed` [m/s] as given.
 fn scene_file(tag: &str, max_tool_speed: f64) -> String {
-    let text = format!(
-        "name: faults_{tag}\ncontainer: {{min: [0.0, 0.0, 0.0], max: [0.6, 0.3, 0.4]}}\n\
-         fluid:\n  spacing: 0.03\n  blocks:\n    - {{min: [0.0, 0.0, 0.0], max: [0.3, 0.3, 0.15]}}\n\
-         solver: {{dt: 0.001, viscosity: 0.05, max_tool_speed: {max_tool_speed}}}\n\
-         tools:\n  - name: stylus\n    shape: {{type: sphere, radius: 0.05}}\n    position: [0.45, 0.15, 0.3]\n\
-         adaptation: {{enabled: false, min_particles: 100, transition_time: 2.0}}\nseed: 1\n"
+    let text = common::tank_yaml(
+        &format!("faults_{tag}"),
+        &format!(", max_tool_speed: {max_tool_speed}"),
+        "adaptation: {enabled: false, min_particles: 100, transition_time: 2.0}\n",
     );
-    Scene::from_yaml(&text, "faults").expect("test scene parses");
-    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!(
-        "adaptive_sph_faults_{tag}_{}.yaml",
-        std::process::id()
-    ));
-    std::fs::write(&path, text).unwrap();
-    path.to_string_lossy().into_owned()
+    common::write_scene(&format!("adaptive_sph_faults_{tag}"), &text)
 }
 
 /// The node binary as a child process; killed (SIGKILL) if a test fails
@@ -206,170 +192,18 @@ impl Drop for Hog {
     }
 }
 
-struct Peer {
-    node: Node,
-    _context: Context,
-}
-
-fn peer(domain: u16, name: &str) -> Peer {
-    let dp = DomainParticipantBuilder::new(domain)
-        .with_only_networks([Ipv4Addr::LOCALHOST])
-        .build()
-        .unwrap();
-    let context = Context::from_domain_participant(dp).unwrap();
-    let node = context
-        .new_node(
-            NodeName::new("/", name).unwrap(),
-            NodeOptions::new().enable_rosout(false),
-        )
-        .unwrap();
-    Peer {
-        node,
-        _context: context,
-    }
-}
-
-fn reliable() -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 })
-}
-
-fn sub<M: Message + 'static>(
-    p: &mut Peer,
-    (dir, base): (&str, &str),
-    (pkg, ty): (&str, &str),
-) -> ros2_client::Subscription<M> {
-    let qos = reliable();
-    let t = p
-        .node
-        .create_topic(
-            &Name::new(dir, base).unwrap(),
-            MessageTypeName::new(pkg, ty),
-            &qos,
-        )
-        .unwrap();
-    p.node.create_subscription::<M>(&t, Some(qos)).unwrap()
-}
-
-fn state_sub(p: &mut Peer) -> ros2_client::Subscription<FluidState> {
-    sub(p, ("/adaptive_sph", "state"), FLUID_STATE_TYPE)
-}
-
-fn diag_sub(p: &mut Peer) -> ros2_client::Subscription<DiagnosticArray> {
-    sub(
-        p,
-        ("/", "diagnostics"),
-        ("diagnostic_msgs", "DiagnosticArray"),
-    )
-}
-
-fn pose_pub(p: &mut Peer) -> ros2_client::Publisher<PoseStamped> {
-    let qos = reliable();
-    let t = p
-        .node
-        .create_topic(
-            &Name::new("/adaptive_sph/tools/stylus", "pose").unwrap(),
-            MessageTypeName::new("geometry_msgs", "PoseStamped"),
-            &qos,
-        )
-        .unwrap();
-    p.node.create_publisher(&t, Some(qos)).unwrap()
-}
-
+/// An unstamped pose of the stylus (never stale, whatever the order of peers).
 fn pose_msg(x: [f64; 3]) -> PoseStamped {
-    PoseStamped {
-        // unstamped: never stale, whatever the order of peers
-        header: Header {
-            stamp: Time { sec: 0, nanosec: 0 },
-            frame_id: "world".into(),
-        },
-        pose: Pose {
-            position: Point {
-                x: x[0],
-                y: x[1],
-                z: x[2],
-            },
-            orientation: Quaternion {
-                x: 0.0,
-                y: 0.0,
-                z: 0.0,
-                w: 1.0,
-            },
-        },
-    }
-}
-
-fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if let Some(v) = f() {
-            return Some(v);
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    None
-}
-
-fn drain<M: Message + 'static>(s: &ros2_client::Subscription<M>) -> Vec<M> {
-    let mut v = Vec::new();
-    while let Ok(Some((m, _))) = s.take() {
-        v.push(m);
-    }
-    v
-}
-
-type SetClient = Client<SetParametersRequest, SetParametersResponse>;
-
-fn set_client(p: &mut Peer) -> SetClient {
-    let q = QosProfile::publisher_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-        .history(History::KeepLast { depth: 1 });
-    p.node
-        .create_client::<SetParametersRequest, SetParametersResponse>(
-            ServiceMapping::Enhanced,
-            &Name::new("/adaptive_sph", "set_parameters").unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
-            q.clone(),
-            q,
-        )
-        .unwrap()
+    pose(x[0], x[1], x[2], UNIT, (0, 0))
 }
 
 /// Sets parameters; panics unless every one is accepted.
 fn set_params(set: &SetClient, ps: &[(&str, ros2_client::ParameterValue)]) {
-    let req = SetParametersRequest {
-        parameter: ps
-            .iter()
-            .map(|(n, v)| raw::Parameter {
-                name: n.to_string(),
-                value: v.clone().into(),
-            })
-            .collect(),
-    };
-    let end = Instant::now() + Duration::from_secs(20);
-    while Instant::now() < end {
-        if let Ok(id) = set.send_request(req.clone()) {
-            let got = wait_for(Duration::from_millis(700), || {
-                match set.receive_response() {
-                    Ok(Some((rid, r))) if rid == id => Some(r),
-                    _ => None,
-                }
-            });
-            if let Some(r) = got {
-                for (x, (n, _)) in r.results.iter().zip(ps) {
-                    assert!(x.successful, "{n}: {}", x.reason);
-                }
-                return;
-            }
-        }
+    let r = try_call(set, set_request(ps), Duration::from_secs(20))
+        .unwrap_or_else(|| panic!("no set_parameters reply"));
+    for (x, (n, _)) in r.results.iter().zip(ps) {
+        assert!(x.successful, "{n}: {}", x.reason);
     }
-    panic!("no set_parameters reply");
 }
 
 /// The value of key `k` in the node's latest diagnostics status.
@@ -404,7 +238,7 @@ fn sigterm_during_transition_exits_cleanly() {
     let scene = scene_file("sigterm", 5.0);
     let mut node = spawn_node(51, &scene, &["-p", "transition_time:=30.0"], Sched::Plain);
     let mut p = peer(51, "faults_sigterm_peer");
-    let states = state_sub(&mut p);
+    let states = state_sub(&mut p, reliable(10));
     let set = set_client(&mut p);
     let s0 = wait_for(Duration::from_secs(20), || drain(&states).pop()).expect("a state");
     assert_eq!((s0.count, s0.transition_progress), (500, 1.0), "{s0:?}");
@@ -464,9 +298,8 @@ fn pose_publisher_that_dies_leaves_the_tool_held() {
     let scene = scene_file("deadman", 0.2);
     let node = spawn_node(52, &scene, &["-p", "pose_timeout:=0.3"], Sched::Plain);
     let mut mon = peer(52, "faults_deadman_monitor");
-    let tf: ros2_client::Subscription<TfMessage> =
-        sub(&mut mon, ("/", "tf"), ("tf2_msgs", "TFMessage"));
-    let diags = diag_sub(&mut mon);
+    let tf = tf_sub(&mut mon, reliable(10));
+    let diags = diag_sub(&mut mon, reliable(10));
     let set = set_client(&mut mon);
     let start = wait_for(Duration::from_secs(20), || tool_position(&tf)).expect("tool on /tf");
     assert!((start - nalgebra::Vector3::new(0.45, 0.15, 0.3)).norm() < 1e-6);
@@ -475,7 +308,7 @@ fn pose_publisher_that_dies_leaves_the_tool_held() {
     // is dropped); returns the tool position when it died.
     let publish_then_die = |target: [f64; 3], tag: &str| {
         let mut a = peer(52, tag);
-        let w = pose_pub(&mut a);
+        let w = pose_pub(&mut a, reliable(10));
         let end = Instant::now() + Duration::from_secs(10);
         // the first pose reaches the node only after discovery: publish until
         // the tool moves, then for 0.2 s more
@@ -521,7 +354,7 @@ fn pose_publisher_that_dies_leaves_the_tool_held() {
 
     // 2. a new publisher releases it: the tool reaches a pose it commands
     let mut c = peer(52, "faults_new_pub");
-    let w = pose_pub(&mut c);
+    let w = pose_pub(&mut c, reliable(10));
     let near = nalgebra::Vector3::new(0.3, 0.15, 0.3);
     // publish until the tool is there and diagnostics show no hold (the
     // stream must go on: 0.3 s after it stops the tool is held again)
@@ -642,24 +475,7 @@ fn subscriber_that_vanishes_and_comes_back() {
     // depth 100 (3 s at 30 Hz): the monitor may be descheduled for a while
     // on the loaded machine without losing states; the rate is binned by
     // the node's own stamps, so it measures the node's publishing
-    let deep = QosProfile::publisher_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 100 });
-    let topic = mon
-        .node
-        .create_topic(
-            &Name::new("/adaptive_sph", "state").unwrap(),
-            MessageTypeName::new(FLUID_STATE_TYPE.0, FLUID_STATE_TYPE.1),
-            &deep,
-        )
-        .unwrap();
-    let states = mon
-        .node
-        .create_subscription::<FluidState>(&topic, Some(deep))
-        .unwrap();
+    let states = state_sub(&mut mon, reliable(100));
     wait_for(Duration::from_secs(20), || drain(&states).pop()).expect("a state");
     let first = SubPeer::start(53);
     first
@@ -810,6 +626,8 @@ impl Recorder {
 /// time, plus the time to notice.
 /// At T_b = 2 s that is 3.7–4.0 s (docs/reliability.md), at the bound; at
 /// T_b = 4 s, 6.1–6.7 s against 8.
+// Long: settle, hog and hog off are one recording of one node; each phase
+// starts from the state and samples the one before left.
 #[test]
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
@@ -849,7 +667,7 @@ fn cpu_hog_lowers_the_count_and_real_time_is_regained() {
     let mut mon = peer(54, "faults_hog_monitor");
     let set = set_client(&mut mon);
     let mut rec = Recorder {
-        sub: state_sub(&mut mon),
+        sub: state_sub(&mut mon, reliable(10)),
         samples: Vec::new(),
     };
     wait_for(Duration::from_secs(20), || {
