@@ -12,36 +12,24 @@
 //! every topic's submessages (the payload inside them).
 #![cfg(feature = "security")]
 
-use std::net::Ipv4Addr;
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, OnceLock};
-use std::thread::JoinHandle;
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use adaptive_sph::ros::args::{parse_args, DiscoveryRange};
-use adaptive_sph::ros::msgs::PointCloud2Fast;
 use adaptive_sph::ros::node::{run_with_security, TfMessage};
 use adaptive_sph::ros::security::{enclave_dir, secure_builder, Security, Strategy};
-use adaptive_sph::ros::NodeConfig;
-use adaptive_sph::Scene;
-use ros2_client::parameters::raw;
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::rcl_interfaces::{
-    GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
+use common::{
+    latest, loopback, node_config, peer_on, pose, reliable, set_request, tf_sub, try_call,
+    try_cloud_sub, try_get_client, try_pose_pub, try_set_client, try_subscribe, wait_for,
+    GetClient, Peer, Running, Sub, TOOL_START, UNIT,
 };
-use ros2_client::{
-    Client, Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
-    QosProfile, ServiceMapping, ServiceTypeName,
-};
-use ros2_interfaces_jazzy_serde::builtin_interfaces::msg::Time;
-use ros2_interfaces_jazzy_serde::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
-use ros2_interfaces_jazzy_serde::std_msgs::msg::{Header, UInt32};
-use rustdds::DomainParticipantBuilder;
-
-/// Where the test scene puts the tool (its TF translation until a pose moves it).
-const TOOL_START: [f64; 3] = [0.45, 0.15, 0.3];
+use ros2_client::rcl_interfaces::GetParametersRequest;
+use ros2_client::ParameterValue;
+use ros2_interfaces_jazzy_serde::geometry_msgs::msg::PoseStamped;
+use ros2_interfaces_jazzy_serde::std_msgs::msg::UInt32;
 
 /// The keystores, made once per test process.
 struct Keystores {
@@ -83,228 +71,38 @@ fn keystores() -> &'static Keystores {
     })
 }
 
-/// The small scene of tests/ros_node.rs (500 particles, one sphere tool).
+/// The test tank of tests/common (500 particles, one sphere tool).
 fn scene_file() -> String {
-    let text = format!(
-        "name: ros_test\ncontainer: {{min: [0.0, 0.0, 0.0], max: [0.6, 0.3, 0.4]}}\n\
-         fluid:\n  spacing: 0.03\n  blocks:\n    - {{min: [0.0, 0.0, 0.0], max: [0.3, 0.3, 0.15]}}\n\
-         solver: {{dt: 0.001, viscosity: 0.05}}\n\
-         tools:\n  - name: stylus\n    shape: {{type: sphere, radius: 0.05}}\n    position: [{}, {}, {}]\nseed: 1\n",
-        TOOL_START[0], TOOL_START[1], TOOL_START[2]
-    );
-    Scene::from_yaml(&text, "ros_test").expect("test scene parses");
-    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("sph_sec_scene_{}.yaml", std::process::id()));
-    std::fs::write(&path, text).unwrap();
-    path.to_string_lossy().into_owned()
-}
-
-struct Running {
-    stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<anyhow::Result<()>>>,
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(h) = self.handle.take() {
-            let r = h.join();
-            if !std::thread::panicking() {
-                r.unwrap().unwrap();
-            }
-        }
-    }
+    common::write_scene("sph_sec_scene", &common::tank_yaml("ros_test", "", ""))
 }
 
 /// The node with security enforced, enclave `/adaptive_sph` of our keystore.
 fn start_secure_node(domain: u16) -> Running {
-    std::env::set_var("ROS_DISTRO", "jazzy");
     let scene = scene_file();
-    let cfg = NodeConfig {
-        cli: parse_args(&["--scene", scene.as_str()]).unwrap(),
-        domain_id: domain,
-        discovery: DiscoveryRange::Localhost,
-        status_line: false,
-    };
+    let cfg = node_config(domain, &["--scene", scene.as_str()]);
     let sec = Security::On {
         strategy: Strategy::Enforce,
         keystore: Some(keystores().ours.clone()),
         enclave: "/adaptive_sph".into(),
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    let s = stop.clone();
-    let handle = std::thread::spawn(move || run_with_security(cfg, &sec, s));
-    Running {
-        stop,
-        handle: Some(handle),
-    }
-}
-
-struct Peer {
-    node: Node,
-    _context: Context,
+    Running::spawn(move |stop| run_with_security(cfg, &sec, stop))
 }
 
 /// A loopback peer; secured with the enclave directory `enclave` if given.
 fn peer(domain: u16, enclave: Option<PathBuf>, name: &str) -> Peer {
-    let mut b = DomainParticipantBuilder::new(domain).with_only_networks([Ipv4Addr::LOCALHOST]);
+    let mut b = loopback(domain);
     if let Some(dir) = &enclave {
         b = secure_builder(b, dir);
     }
-    let dp = b.build().expect("peer participant");
-    let context = Context::from_domain_participant(dp).unwrap();
-    let node = context
-        .new_node(
-            NodeName::new("/", name).unwrap(),
-            NodeOptions::new().enable_rosout(false),
-        )
-        .unwrap();
-    Peer {
-        node,
-        _context: context,
-    }
+    peer_on(b, name)
 }
 
 fn ours(enclave: &str) -> Option<PathBuf> {
     Some(enclave_dir(&keystores().ours, enclave))
 }
 
-fn reliable(depth: usize) -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        })
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth })
-}
-
-fn best_effort(depth: usize) -> QosProfile {
-    QosProfile::subscription_default()
-        .reliability(Reliability::BestEffort)
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth })
-}
-
-fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if let Some(v) = f() {
-            return Some(v);
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    None
-}
-
-fn latest<M: Message + 'static>(s: &ros2_client::Subscription<M>, timeout: Duration) -> Option<M> {
-    wait_for(timeout, || {
-        let mut last = None;
-        while let Ok(Some((m, _))) = s.take() {
-            last = Some(m);
-        }
-        last
-    })
-}
-
-type Sub<M> = ros2_client::Subscription<M>;
-
-fn subscribe<M: Message + 'static>(
-    p: &mut Peer,
-    (dir, base): (&str, &str),
-    (pkg, ty): (&str, &str),
-    qos: QosProfile,
-) -> Result<Sub<M>, String> {
-    let t = p
-        .node
-        .create_topic(
-            &Name::new(dir, base).unwrap(),
-            MessageTypeName::new(pkg, ty),
-            &qos,
-        )
-        .map_err(|e| format!("{e:?}"))?;
-    p.node
-        .create_subscription::<M>(&t, Some(qos))
-        .map_err(|e| format!("{e:?}"))
-}
-
-fn cloud_sub(p: &mut Peer) -> Result<Sub<PointCloud2Fast>, String> {
-    subscribe(
-        p,
-        ("/adaptive_sph", "particles"),
-        ("sensor_msgs", "PointCloud2"),
-        best_effort(1),
-    )
-}
-
-fn tf_sub(p: &mut Peer) -> Sub<TfMessage> {
-    subscribe(p, ("/", "tf"), ("tf2_msgs", "TFMessage"), reliable(100)).unwrap()
-}
-
-fn pose_pub(p: &mut Peer) -> Result<ros2_client::Publisher<PoseStamped>, String> {
-    let qos = reliable(10);
-    let t = p
-        .node
-        .create_topic(
-            &Name::new("/adaptive_sph/tools/stylus", "pose").unwrap(),
-            MessageTypeName::new("geometry_msgs", "PoseStamped"),
-            &qos,
-        )
-        .map_err(|e| format!("{e:?}"))?;
-    p.node
-        .create_publisher::<PoseStamped>(&t, Some(qos))
-        .map_err(|e| format!("{e:?}"))
-}
-
-type GetClient = Client<GetParametersRequest, GetParametersResponse>;
-type SetClient = Client<SetParametersRequest, SetParametersResponse>;
-
-fn get_client(p: &mut Peer) -> Result<GetClient, String> {
-    p.node
-        .create_client(
-            ServiceMapping::Enhanced,
-            &Name::new("/adaptive_sph", "get_parameters").unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
-            reliable(1),
-            reliable(1),
-        )
-        .map_err(|e| format!("{e:?}"))
-}
-
-fn set_client(p: &mut Peer) -> Result<SetClient, String> {
-    p.node
-        .create_client(
-            ServiceMapping::Enhanced,
-            &Name::new("/adaptive_sph", "set_parameters").unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
-            reliable(1),
-            reliable(1),
-        )
-        .map_err(|e| format!("{e:?}"))
-}
-
-/// Sends `req` (again every 0.7 s) until a reply comes or `timeout` passes.
-fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
-    c: &Client<Req, Resp>,
-    req: Req,
-    timeout: Duration,
-) -> Option<Resp> {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if let Ok(id) = c.send_request(req.clone()) {
-            let got = wait_for(Duration::from_millis(700), || match c.receive_response() {
-                Ok(Some((rid, r))) if rid == id => Some(r),
-                _ => None,
-            });
-            if got.is_some() {
-                return got;
-            }
-        }
-    }
-    None
-}
-
 fn get_param(c: &GetClient, name: &str) -> ParameterValue {
-    let r = call(
+    let r = try_call(
         c,
         GetParametersRequest {
             names: vec![name.into()],
@@ -315,41 +113,18 @@ fn get_param(c: &GetClient, name: &str) -> ParameterValue {
     r.values[0].clone().into()
 }
 
-fn set_request(name: &str, v: f64) -> SetParametersRequest {
-    SetParametersRequest {
-        parameter: vec![raw::Parameter {
-            name: name.into(),
-            value: ParameterValue::Double(v).into(),
-        }],
-    }
-}
-
+/// A pose of the stylus stamped now.
 fn pose_at(p: [f64; 3]) -> PoseStamped {
     let d = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap();
-    PoseStamped {
-        header: Header {
-            stamp: Time {
-                sec: d.as_secs() as i32,
-                nanosec: d.subsec_nanos(),
-            },
-            frame_id: "world".into(),
-        },
-        pose: Pose {
-            position: Point {
-                x: p[0],
-                y: p[1],
-                z: p[2],
-            },
-            orientation: Quaternion {
-                x: 0.0,
-                y: 0.0,
-                z: 0.0,
-                w: 1.0,
-            },
-        },
-    }
+    pose(
+        p[0],
+        p[1],
+        p[2],
+        UNIT,
+        (d.as_secs() as i32, d.subsec_nanos()),
+    )
 }
 
 /// The tool's translation on /tf, as an authorised client sees it.
@@ -363,9 +138,9 @@ fn tool_position(tf: &Sub<TfMessage>) -> [f64; 3] {
 /// publish a tool pose for `span`. Returns (clouds received, replies
 /// received); endpoints it may not create locally are skipped.
 fn intrude(p: &mut Peer, span: Duration) -> (usize, usize) {
-    let cloud = cloud_sub(p).ok();
-    let set = set_client(p).ok();
-    let pose = pose_pub(p).ok();
+    let cloud = try_cloud_sub(p).ok();
+    let set = try_set_client(p).ok();
+    let pose = try_pose_pub(p, reliable(10)).ok();
     let (mut clouds, mut replies) = (0, 0);
     let end = Instant::now() + span;
     while Instant::now() < end {
@@ -375,7 +150,10 @@ fn intrude(p: &mut Peer, span: Duration) -> (usize, usize) {
             }
         }
         if let Some(c) = &set {
-            let _ = c.send_request(set_request("pose_margin", 0.123));
+            let _ = c.send_request(set_request(&[(
+                "pose_margin",
+                ParameterValue::Double(0.123),
+            )]));
             while let Ok(Some(_)) = c.receive_response() {
                 replies += 1;
             }
@@ -400,27 +178,27 @@ const INTRUSION: Duration = Duration::from_secs(6);
 fn authorised_client_receives_cloud_sets_parameter_and_moves_tool() {
     let _node = start_secure_node(60);
     let mut p = peer(60, ours("/teleop"), "teleop");
-    let cloud = cloud_sub(&mut p).unwrap();
+    let cloud = try_cloud_sub(&mut p).unwrap();
     let c = latest(&cloud, Duration::from_secs(30)).expect("encrypted cloud received");
     assert_eq!(c.width, 500);
     assert_eq!(c.data.len(), 500 * c.point_step as usize);
-    let get = get_client(&mut p).unwrap();
-    let set = set_client(&mut p).unwrap();
+    let get = try_get_client(&mut p).unwrap();
+    let set = try_set_client(&mut p).unwrap();
     assert_eq!(
         get_param(&get, "pose_margin"),
         ParameterValue::Double(POSE_MARGIN)
     );
-    let r = call(
+    let r = try_call(
         &set,
-        set_request("pose_margin", 0.25),
+        set_request(&[("pose_margin", ParameterValue::Double(0.25))]),
         Duration::from_secs(20),
     )
     .expect("set_parameters reply");
     assert!(r.results[0].successful, "{:?}", r.results[0].reason);
     assert_eq!(get_param(&get, "pose_margin"), ParameterValue::Double(0.25));
     // the tool follows this client's poses
-    let tf = tf_sub(&mut p);
-    let w = pose_pub(&mut p).unwrap();
+    let tf = tf_sub(&mut p, reliable(100));
+    let w = try_pose_pub(&mut p, reliable(10)).unwrap();
     let target = [0.3, 0.15, 0.3];
     let moved = wait_for(Duration::from_secs(20), || {
         let _ = w.publish(pose_at(target));
@@ -436,9 +214,9 @@ fn authorised_client_receives_cloud_sets_parameter_and_moves_tool() {
 fn participant_without_credentials_gets_nothing_and_changes_nothing() {
     let _node = start_secure_node(61);
     let mut good = peer(61, ours("/teleop"), "teleop");
-    let good_cloud = cloud_sub(&mut good).unwrap();
-    let tf = tf_sub(&mut good);
-    let get = get_client(&mut good).unwrap();
+    let good_cloud = try_cloud_sub(&mut good).unwrap();
+    let tf = tf_sub(&mut good, reliable(100));
+    let get = try_get_client(&mut good).unwrap();
     // the node is up and serving authorised clients
     assert!(latest(&good_cloud, Duration::from_secs(30)).is_some());
     let mut plain = peer(61, None, "intruder");
@@ -469,7 +247,7 @@ fn client_without_grant_cannot_use_the_topic() {
     let _node = start_secure_node(62);
     let mut viewer = peer(62, ours("/viewer"), "viewer");
     // granted: the state topics reach it (encrypted)
-    let count = subscribe::<UInt32>(
+    let count = try_subscribe::<UInt32>(
         &mut viewer,
         ("/adaptive_sph", "particle_count"),
         ("std_msgs", "UInt32"),
@@ -479,13 +257,17 @@ fn client_without_grant_cannot_use_the_topic() {
     let n = latest(&count, Duration::from_secs(30)).expect("granted topic received");
     assert_eq!(n.data, 500);
     // not granted: its own participant refuses the endpoints
-    let e = cloud_sub(&mut viewer).err().expect("cloud reader refused");
+    let e = try_cloud_sub(&mut viewer)
+        .err()
+        .expect("cloud reader refused");
     assert!(e.contains("not allowed by security"), "{e}");
-    let e = set_client(&mut viewer)
+    let e = try_set_client(&mut viewer)
         .err()
         .expect("set_parameters refused");
     assert!(e.contains("not allowed by security"), "{e}");
-    let e = pose_pub(&mut viewer).err().expect("pose writer refused");
+    let e = try_pose_pub(&mut viewer, reliable(10))
+        .err()
+        .expect("pose writer refused");
     assert!(e.contains("not allowed by security"), "{e}");
 }
 
@@ -494,9 +276,9 @@ fn client_without_grant_cannot_use_the_topic() {
 fn participant_from_another_ca_gets_nothing_and_changes_nothing() {
     let _node = start_secure_node(63);
     let mut good = peer(63, ours("/teleop"), "teleop");
-    let good_cloud = cloud_sub(&mut good).unwrap();
-    let tf = tf_sub(&mut good);
-    let get = get_client(&mut good).unwrap();
+    let good_cloud = try_cloud_sub(&mut good).unwrap();
+    let tf = tf_sub(&mut good, reliable(100));
+    let get = try_get_client(&mut good).unwrap();
     assert!(latest(&good_cloud, Duration::from_secs(30)).is_some());
     // valid credentials, and permissions for everything, from a CA the node
     // does not trust: its own plugins allow every endpoint
