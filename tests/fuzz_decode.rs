@@ -19,9 +19,9 @@
 use std::sync::Mutex;
 
 use adaptive_sph::live::params::{NodeParams, ParamGate};
+use adaptive_sph::live::sim_thread::build_engine;
 use adaptive_sph::ros::node::cdr_le;
 use adaptive_sph::ros::pose::{PoseCounters, PoseIntake};
-use adaptive_sph::ros::sim_thread::build_engine;
 use adaptive_sph::Scene;
 use proptest::prelude::*;
 use ros2_client::parameters::raw;
@@ -81,7 +81,7 @@ fn scene() -> Scene {
 /// simulation (shared by all cases; each case steps it once).
 struct Receiver {
     scene: Scene,
-    engine: adaptive_sph::ros::engine::Engine,
+    engine: adaptive_sph::live::engine::Engine,
     intake: PoseIntake,
     counts: PoseCounters,
     gate: ParamGate,

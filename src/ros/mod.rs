@@ -1,11 +1,14 @@
 //! The ROS 2 node `adaptive_sph_node` (ros2-client 0.12 + rustdds).
 //!
-//! Everything that touches DDS is in [`node`] (endpoints, conversion,
-//! scheduling of I/O). The simulation runs on its own thread ([`sim_thread`])
-//! on a wall-clock schedule. The pure pieces — command-line and params-file
-//! parsing ([`args`]), name resolution and remapping ([`names`]), parameter
-//! validation ([`params`]), pose checks ([`pose`]), cloud packing ([`cloud`]),
-//! diagnostics levels ([`diag`]) — are plain functions tested without DDS.
+//! Everything that touches DDS is here, behind the cargo feature `ros`:
+//! [`node`] (set-up, the `Endpoints`, the I/O loop, publishing frames and
+//! diagnostics, shutdown) and [`param_dds`] (parameter values on the wire).
+//! The simulation thread it drives and the parameter declaration are in
+//! `crate::live`, shared with `sph realtime`. The pure pieces here are plain
+//! functions tested without DDS: ROS arguments and params files ([`args`]),
+//! name resolution and remapping ([`names`]), pose checks ([`pose`]), the
+//! dead-man ([`deadman`]), cloud packing ([`cloud`]), diagnostics levels
+//! ([`diag`]).
 //! docs/node.md is the user-facing description.
 
 pub mod args;
@@ -19,6 +22,4 @@ pub mod param_dds;
 pub mod pose;
 pub mod security;
 
-// The node's pure parts that the live loop shares, under their old paths.
-pub use crate::live::{engine, params, sim_thread};
 pub use node::{run, NodeConfig};
