@@ -27,7 +27,7 @@ JOBS="${CARGO_BUILD_JOBS:-2}"
 export ROS_DISTRO=jazzy
 
 # python peer dependencies (network access for pip happens here, outside the namespace)
-if ! "$VENV/bin/python" -c 'import cyclonedds, rosbags, numpy; assert cyclonedds.__version__ == "11.0.1"' 2>/dev/null; then
+if ! "$VENV/bin/python" -c 'import importlib.metadata as m, cyclonedds, rosbags, numpy; assert m.version("cyclonedds") == "11.0.1"' 2>/dev/null; then
   python3 -m venv "$VENV"
   "$VENV/bin/pip" install --quiet "cyclonedds==11.0.1" rosbags numpy
 fi
