@@ -1,7 +1,7 @@
 //! Scene files (YAML, serde): container, fluid blocks, solver parameters,
 //! which terms are on, tools, seed. Embedded scenes ship in config/scenes/.
 
-use crate::adapt::AdaptParams;
+use crate::params::AdaptParams;
 use crate::params::{ParamError, SolverParams, Terms};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};

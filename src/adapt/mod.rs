@@ -9,9 +9,7 @@
 //! `calibrate` and `threads`. The solver computes the compensation term
 //! and imports nothing from here.
 
-use crate::params::ParamError;
-use compensation::CompensationMode;
-use serde::{Deserialize, Serialize};
+pub use crate::params::{AdaptParams, ControllerKind, Ramp, Selection};
 
 pub mod calibrate;
 pub mod compensation;
@@ -19,194 +17,7 @@ pub mod planner;
 pub mod simulation;
 pub mod threads;
 
-/// Which controller turns the measured compute time into a target count.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, Hash)]
-#[serde(rename_all = "snake_case")]
-pub enum ControllerKind {
-    /// The paper's eq (6), n_new = n·budget·dt/dt_c, on a filtered compute
-    /// time with a fixed dead band (`hysteresis`): for the reproduction.
-    Paper,
-    /// A cost model fitted online (count, sub-steps, a fixed part,
-    /// transitions) that plans the count for the motion seen, with a dwell
-    /// and a dead band from the measured noise ([`planner`]).
-    #[default]
-    Model,
-}
-
-impl ControllerKind {
-    pub const ALL: [ControllerKind; 2] = [ControllerKind::Paper, ControllerKind::Model];
-
-    pub fn name(&self) -> &'static str {
-        match self {
-            ControllerKind::Paper => "paper",
-            ControllerKind::Model => "model",
-        }
-    }
-
-    /// The controller of this name (`paper`, `model`).
-    pub fn parse(s: &str) -> Option<ControllerKind> {
-        ControllerKind::ALL.into_iter().find(|c| c.name() == s)
-    }
-}
-
-/// Shape of the ramp s ↦ r(s) that moves masses, h and β from their old
-/// (r = 0) to their new (r = 1) values over s = t/T_b ∈ [0, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, Hash)]
-#[serde(rename_all = "snake_case")]
-pub enum Ramp {
-    /// r = s (the paper).
-    Linear,
-    /// r = 3s² − 2s³: zero rate at both ends.
-    #[default]
-    Smoothstep,
-    /// r = 6s⁵ − 15s⁴ + 10s³: zero rate and zero second derivative at both ends.
-    Smootherstep,
-}
-
-/// Which particles vanish when the count decreases.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, Hash)]
-#[serde(rename_all = "snake_case")]
-pub enum Selection {
-    /// Uniformly at random (the paper), from the seeded generator.
-    Random,
-    /// Spatially even: error diffusion along a Morton (Z-order) curve of the
-    /// positions, with a seeded phase, so every neighbourhood loses about the
-    /// same fraction.
-    #[default]
-    Even,
-}
-
-/// Adaptation parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct AdaptParams {
-    /// Let the controller change the particle count. Default false.
-    pub enabled: bool,
-    /// Smallest particle count n_min. Default 100.
-    pub min_particles: usize,
-    /// Largest particle count n_max; 0 = the scene's initial count. Default 0.
-    pub max_particles: usize,
-    /// Transition time T_b [s]. Default 2.
-    pub transition_time: f64,
-    /// Mass-change compensation mode. Default `paper_viscous`.
-    pub compensation: CompensationMode,
-    /// Ramp shape. Default `smoothstep`.
-    pub ramp: Ramp,
-    /// Which particles vanish. Default `even`.
-    pub selection: Selection,
-    /// Fraction of dt the compute time per step may use [-]. Default 0.7:
-    /// on a shared 2-core machine the step cost wanders by ±25 %, and at 0.8
-    /// about 1–2 % of the steps of a 100 Hz tick ran late (docs/realtime.md).
-    pub budget: f64,
-    /// Time between controller decisions [s of wall-clock compute]. Default 1.
-    pub decision_period: f64,
-    /// Time constant of the exponential filter on dt_c [s of simulated
-    /// time]: the filter averages over the steps of about this much
-    /// simulated time, each step weighing the same. Default 0.5.
-    pub filter_time: f64,
-    /// Dead band of the `paper` controller: no change while |n_n/n − 1| is
-    /// below this [-]. Default 0.1. (The `model` controller sizes its band
-    /// from the measured noise of the cost, at least 3 %.)
-    pub hysteresis: f64,
-    /// Largest relative change of the count per transition [-]; the model
-    /// controller cuts further when real time is lost. Default 0.5.
-    pub max_change: f64,
-    /// Artificial-viscosity α added while a transition runs [-]. Default 0.
-    pub transition_viscosity: f64,
-    /// Which controller decides: `model` (the cost model) or `paper` (eq 6).
-    /// Default `model`.
-    pub controller: ControllerKind,
-    /// Wall time after a transition ends before the model controller
-    /// decides again [s] (a cut when real time is lost does not wait).
-    /// Default 2.
-    pub dwell: f64,
-    /// Calibrate at start-up: time the scene on this machine and build the
-    /// fluid at the count the budget holds (used by the node and `sph
-    /// realtime` when `enabled`). Default true.
-    pub calibrate: bool,
-}
-
-impl Default for AdaptParams {
-    fn default() -> Self {
-        AdaptParams {
-            enabled: false,
-            min_particles: 100,
-            max_particles: 0,
-            transition_time: 2.0,
-            compensation: CompensationMode::PaperViscous,
-            ramp: Ramp::Smoothstep,
-            selection: Selection::Even,
-            budget: 0.7,
-            decision_period: 1.0,
-            filter_time: 0.5,
-            hysteresis: 0.1,
-            max_change: 0.5,
-            transition_viscosity: 0.0,
-            controller: ControllerKind::Model,
-            dwell: 2.0,
-            calibrate: true,
-        }
-    }
-}
-
 impl AdaptParams {
-    /// Checks every field against the scene's initial count `n0`.
-    pub fn validate(&self, n0: usize) -> Result<(), ParamError> {
-        let e = |f: &str, r: String| ParamError::new(f, r);
-        if self.min_particles == 0 {
-            return Err(e("min_particles", "must be >= 1".into()));
-        }
-        let nmax = self.max_particles_for(n0);
-        if nmax < self.min_particles {
-            return Err(e(
-                "max_particles",
-                format!(
-                    "must be >= min_particles ({}), got {nmax}",
-                    self.min_particles
-                ),
-            ));
-        }
-        let t = self.transition_time;
-        if !t.is_finite() || !(0.0..=600.0).contains(&t) {
-            return Err(e(
-                "transition_time",
-                format!("must be in [0, 600] s, got {t}"),
-            ));
-        }
-        if !self.budget.is_finite() || !(0.05..=1.0).contains(&self.budget) {
-            return Err(e(
-                "budget",
-                format!("must be in [0.05, 1], got {}", self.budget),
-            ));
-        }
-        for (name, v) in [
-            ("decision_period", self.decision_period),
-            ("filter_time", self.filter_time),
-            ("transition_viscosity", self.transition_viscosity),
-            ("dwell", self.dwell),
-        ] {
-            if !v.is_finite() || v < 0.0 {
-                return Err(e(name, format!("must be a finite number >= 0, got {v}")));
-            }
-        }
-        if !self.hysteresis.is_finite() || !(0.0..1.0).contains(&self.hysteresis) {
-            return Err(e(
-                "hysteresis",
-                format!("must be in [0, 1), got {}", self.hysteresis),
-            ));
-        }
-        if !self.max_change.is_finite()
-            || !(0.0..=0.9).contains(&self.max_change)
-            || self.max_change == 0.0
-        {
-            return Err(e(
-                "max_change",
-                format!("must be in (0, 0.9], got {}", self.max_change),
-            ));
-        }
-        Ok(())
-    }
-
     /// The model controller's tunables for a scene that starts with `n0`.
     pub fn plan_params(&self, n0: usize) -> planner::PlanParams {
         planner::PlanParams {
@@ -217,15 +28,6 @@ impl AdaptParams {
             dwell: self.dwell,
             min_particles: self.min_particles,
             max_particles: self.max_particles_for(n0),
-        }
-    }
-
-    /// n_max for a scene that starts with `n0` particles.
-    pub fn max_particles_for(&self, n0: usize) -> usize {
-        if self.max_particles == 0 {
-            n0
-        } else {
-            self.max_particles
         }
     }
 }
