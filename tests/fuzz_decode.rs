@@ -16,6 +16,8 @@
 //!
 //! Run: `cargo test --release --test fuzz_decode` (a few seconds).
 
+mod common;
+
 use std::sync::Mutex;
 
 use adaptive_sph::live::params::{NodeParams, ParamGate};
@@ -65,16 +67,9 @@ fn decode_request<R: DeserializeOwned>(wire: &[u8]) -> Option<R> {
         .map(|(r, _)| r)
 }
 
-/// The 500-particle tank of tests/ros_node.rs with its sphere tool.
+/// The 500-particle tank of the DDS tests with its sphere tool.
 fn scene() -> Scene {
-    Scene::from_yaml(
-        "name: fuzz\ncontainer: {min: [0.0, 0.0, 0.0], max: [0.6, 0.3, 0.4]}\n\
-         fluid:\n  spacing: 0.03\n  blocks:\n    - {min: [0.0, 0.0, 0.0], max: [0.3, 0.3, 0.15]}\n\
-         solver: {dt: 0.001, viscosity: 0.05}\n\
-         tools:\n  - name: stylus\n    shape: {type: sphere, radius: 0.05}\n    position: [0.45, 0.15, 0.3]\nseed: 1\n",
-        "fuzz",
-    )
-    .expect("fuzz scene")
+    Scene::from_yaml(&common::tank_yaml("fuzz", "", ""), "fuzz").expect("fuzz scene")
 }
 
 /// The node's receiving side: pose intake and parameter gate, feeding one

@@ -70,7 +70,7 @@ pub fn kernel_integral() -> Check {
 pub fn kernel_gradient() -> Check {
     let h: f64 = 0.1;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-    let scale = 45.0 / (PI * h.powi(4));
+    let scale = -crate::kernel::dw_coefficient(h);
     let mut worst: f64 = 0.0;
     for _ in 0..2000 {
         let d = Vector3::new(
