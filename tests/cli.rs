@@ -173,3 +173,44 @@ fn readme_scene_examples_load() {
     }
     assert!(found >= 1, "no scene example found in the README");
 }
+
+/// `sph run --out` writes a frame at the start and every `--every` steps:
+/// 50 steps of `paper_box` every 10 steps are 6 frames, each listed in
+/// `run.pvd` with its tool file (none: `paper_box` has no tool); `--every 0`
+/// is refused with the reason and writes nothing. The files' contents are
+/// checked by independent readers in scripts/export_check.sh.
+#[test]
+fn run_out_writes_a_time_series_and_refuses_every_zero() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("export_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap();
+    let base = ["run", "--scene", "paper_box", "--duration", "0.05"];
+    let out = sph()
+        .args(base)
+        .args(["--out", d, "--every", "10", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let pvd = std::fs::read_to_string(dir.join("run.pvd")).unwrap();
+    assert_eq!(pvd.matches("<DataSet ").count(), 6, "{pvd}");
+    for k in 0..6 {
+        assert!(dir.join(format!("fluid_{k:06}.vtp")).exists());
+    }
+    assert!(!dir.join("fluid_000006.vtp").exists());
+    let bad = dir.join("every_zero");
+    let out = sph()
+        .args(base)
+        .args(["--out", bad.to_str().unwrap(), "--every", "0"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--every must be at least 1"), "{err}");
+    assert!(!bad.exists(), "nothing written for a refused --every");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -2,7 +2,7 @@
 
 use adaptive_sph::compensation::CompensationMode;
 use adaptive_sph::experiments::run::{run_solver, RunSummary};
-use adaptive_sph::experiments::{reproduce, snapshot, validate};
+use adaptive_sph::experiments::{export, reproduce, snapshot, validate};
 use adaptive_sph::{Scene, Solver};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -20,26 +20,41 @@ struct Cli {
     cmd: Cmd,
 }
 
+/// `sph run`'s options.
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Built-in scene name or path to a scene YAML file.
+    #[arg(long, default_value = "default")]
+    scene: String,
+    /// Simulated duration [s].
+    #[arg(long, default_value_t = 1.0)]
+    duration: f64,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Print one JSON object on one line.
+    #[arg(long)]
+    json: bool,
+    /// Draw the particles at the end into this SVG file.
+    #[arg(long)]
+    snapshot: Option<PathBuf>,
+    /// Write a time series of the run into this directory (ParaView: open
+    /// `run.pvd`; see --format).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Steps between two frames of --out [default: the steps in 1/30 s of
+    /// simulated time, a 30 frames-per-second movie].
+    #[arg(long)]
+    every: Option<u64>,
+    /// File format of --out: VTK PolyData with a .pvd collection, or PLY.
+    #[arg(long, value_enum, default_value = "vtp")]
+    format: export::Format,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Headless run of a scene; prints a summary.
-    Run {
-        /// Built-in scene name or path to a scene YAML file.
-        #[arg(long, default_value = "default")]
-        scene: String,
-        /// Simulated duration [s].
-        #[arg(long, default_value_t = 1.0)]
-        duration: f64,
-        /// Worker threads (0 = all cores).
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
-        /// Print one JSON object on one line.
-        #[arg(long)]
-        json: bool,
-        /// Draw the particles at the end into this SVG file.
-        #[arg(long)]
-        snapshot: Option<PathBuf>,
-    },
+    Run(RunArgs),
     /// Runs the validation cases; exits non-zero on a failure.
     Validate {
         /// Simulated seconds for the "every shipped scene runs" rows.
@@ -219,13 +234,17 @@ fn print_summary(r: &RunSummary) {
 }
 
 /// `sph run`: a headless run of a scene, its summary, optionally a snapshot.
-fn cmd_run(
-    scene: String,
-    duration: f64,
-    threads: usize,
-    json: bool,
-    snap: Option<PathBuf>,
-) -> anyhow::Result<()> {
+fn cmd_run(a: RunArgs) -> anyhow::Result<()> {
+    let RunArgs {
+        scene,
+        duration,
+        threads,
+        json,
+        snapshot: snap,
+        out,
+        every,
+        format,
+    } = a;
     if !duration.is_finite() || duration < 0.0 {
         anyhow::bail!("--duration must be a finite number >= 0, got {duration}");
     }
@@ -234,7 +253,20 @@ fn cmd_run(
     let mut solver = Solver::new(&sc)?;
     let steps = (duration / sc.solver.dt).round() as u64;
     let pb = if json { None } else { progress(steps) };
-    let r = run_solver(&mut solver, &sc.name, duration, |_, rep| {
+    let mut exporter = match &out {
+        Some(dir) => {
+            let every = every.unwrap_or(((1.0 / 30.0) / sc.solver.dt).round().max(1.0) as u64);
+            let mut e = export::Exporter::new(dir, format, every)?;
+            e.frame(&solver)?;
+            Some(e)
+        }
+        None => None,
+    };
+    let mut export_error = None;
+    let r = run_solver(&mut solver, &sc.name, duration, |s, rep| {
+        if let (Some(e), None) = (exporter.as_mut(), export_error.as_ref()) {
+            export_error = e.after_step(s).err();
+        }
         if let Some(pb) = &pb {
             pb.inc(1);
             if rep.time.fract() < sc.solver.dt {
@@ -245,10 +277,18 @@ fn cmd_run(
     if let Some(pb) = pb {
         pb.finish_and_clear();
     }
+    if let Some(e) = export_error {
+        return Err(e);
+    }
+    let frames = exporter.as_ref().map_or(0, |e| e.frames().count());
+    let exported = exporter.map(|e| e.finish()).transpose()?;
     if json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
         print_summary(&r);
+        if let Some(dir) = &exported {
+            println!("frames              {frames} in {}", dir.display());
+        }
     }
     if let Some(path) = snap {
         let title = format!(
@@ -438,13 +478,7 @@ fn cmd_capacity(
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Run {
-            scene,
-            duration,
-            threads,
-            json,
-            snapshot: snap,
-        } => cmd_run(scene, duration, threads, json, snap)?,
+        Cmd::Run(a) => cmd_run(a)?,
         Cmd::Validate {
             scene_seconds,
             json,

@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod capacity;
+pub mod export;
 pub mod realtime;
 pub mod reproduce;
 pub mod run;

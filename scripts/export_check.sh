@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The time series of `sph run --out` read back by independent readers (VTK's
+# XML reader and plyfile, tests/python/export_check.py). No DDS. Installs vtk
+# and plyfile into the test venv if missing.
+# Env: CARGO_TARGET_DIR (default target), SPH_VENV (default ~/.cache/adaptive_sph/venv).
+set -euo pipefail
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$ROOT"
+TARGET="${CARGO_TARGET_DIR:-$ROOT/target}"
+VENV="${SPH_VENV:-$HOME/.cache/adaptive_sph/venv}"
+if ! "$VENV/bin/python" -c 'import vtkmodules.vtkIOXML, plyfile, numpy' 2>/dev/null; then
+  [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
+  "$VENV/bin/pip" install --quiet vtk plyfile numpy
+fi
+cargo build --release -j"${CARGO_BUILD_JOBS:-2}" --bin sph
+OUT="$(mktemp -d)"
+trap 'rm -rf "$OUT"' EXIT
+SPH="$TARGET/release/sph"
+# the default scene: its sphere tool `stylus` (radius 0.06 m) at [0.9, 0.3, 0.45]
+"$SPH" run --scene default --duration 0.1 --every 20 --out "$OUT/vtp" --json > "$OUT/summary.json"
+"$SPH" run --scene default --duration 0.1 --every 20 --out "$OUT/ply" --format ply --threads 1 --json > /dev/null
+"$VENV/bin/python" tests/python/export_check.py "$OUT/vtp" "$OUT/ply" "$OUT/summary.json" 20 0.9 0.3 0.45 0.06
