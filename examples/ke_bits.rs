@@ -57,17 +57,7 @@ fn adaptive(name: &str, scene: &Scene, kind: ControllerKind) -> anyhow::Result<(
     scene.adaptation.filter_time = 0.01;
     scene.adaptation.dwell = 0.1;
     let cost = Arc::new(AtomicU64::new(0));
-    let (c, now) = (cost.clone(), Arc::new(AtomicU64::new(0)));
-    let mut phase = false;
-    let clock: adaptive_sph::sim::Clock = Box::new(move || {
-        let add = if phase {
-            c.load(Ordering::SeqCst)
-        } else {
-            1_000
-        };
-        phase = !phase;
-        (now.fetch_add(add, Ordering::SeqCst) + add) as f64 * 1e-9
-    });
+    let clock = adaptive_sph::sim::synthetic_clock(&cost);
     let mut sim = Simulation::with_clock(&scene, clock)?;
     let per = 2.5e3 * scene.solver.dt / 1e-3;
     let (mut ke, mut changes) = (0.0, 0);

@@ -7,22 +7,7 @@ use adaptive_sph::{Scene, Simulation};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-/// A clock for `Simulation::with_clock` that a step reads twice: before it
-/// (the clock advances by 1 µs) and after it (by `cost` ns, set by the
-/// test). A step's measured compute time is then exactly `cost`.
-fn synthetic_clock(cost: &Arc<AtomicU64>) -> adaptive_sph::sim::Clock {
-    let (c, now) = (cost.clone(), Arc::new(AtomicU64::new(0)));
-    let mut phase = false;
-    Box::new(move || {
-        let add = if phase {
-            c.load(Ordering::SeqCst)
-        } else {
-            1_000
-        };
-        phase = !phase;
-        (now.fetch_add(add, Ordering::SeqCst) + add) as f64 * 1e-9
-    })
-}
+use adaptive_sph::sim::synthetic_clock;
 
 fn paper_box(tb: f64) -> Scene {
     let mut s = Scene::builtin("paper_box").unwrap();

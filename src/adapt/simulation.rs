@@ -25,6 +25,8 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 type V3 = Vector3<f64>;
@@ -42,6 +44,23 @@ pub type Clock = Box<dyn FnMut() -> f64 + Send>;
 pub fn wall_clock() -> Clock {
     let t0 = Instant::now();
     Box::new(move || t0.elapsed().as_secs_f64())
+}
+
+/// A clock for tests and offline measurements that a step reads twice:
+/// before it (the clock advances by 1 µs) and after it (by `cost_ns`, which
+/// the caller sets). A step's measured compute time is then exactly that.
+pub fn synthetic_clock(cost_ns: &Arc<AtomicU64>) -> Clock {
+    let (c, now) = (cost_ns.clone(), Arc::new(AtomicU64::new(0)));
+    let mut phase = false;
+    Box::new(move || {
+        let add = if phase {
+            c.load(Ordering::SeqCst)
+        } else {
+            1_000
+        };
+        phase = !phase;
+        (now.fetch_add(add, Ordering::SeqCst) + add) as f64 * 1e-9
+    })
 }
 
 /// A running change of the particle count.
@@ -332,13 +351,19 @@ impl Simulation {
         s.set_terms(*self.solver.terms());
         self.solver = s;
         self.m_max = self.solver.total_mass();
+        self.restart_control();
+        Ok(())
+    }
+
+    /// After the fluid was replaced: no transition, nothing queued, and the
+    /// controllers measure afresh from now.
+    fn restart_control(&mut self) {
         self.transition = None;
         self.queued = None;
         let now = (self.clock)();
         self.last_time = now;
         self.controller.reset(now);
         self.planner.restart(now);
-        Ok(())
     }
 
     /// A copy of the fluid state (no transition may be running).
@@ -361,12 +386,7 @@ impl Simulation {
         self.solver
             .restore_state(&c.fluid, c.h, c.stiffness, c.time);
         self.m_max = c.m_max;
-        self.transition = None;
-        self.queued = None;
-        let now = (self.clock)();
-        self.last_time = now;
-        self.controller.reset(now);
-        self.planner.restart(now);
+        self.restart_control();
     }
 
     /// Asks for `n` particles: starts a transition now, or queues it when
