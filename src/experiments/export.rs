@@ -19,7 +19,6 @@
 use crate::solver::Solver;
 use anyhow::{bail, Context};
 use std::fmt::Write as _;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The file format of a time series.
@@ -220,9 +219,9 @@ fn fluid_ply(solver: &Solver) -> Vec<u8> {
             f.pressure[i],
             f.mass[i],
         ] {
-            let _ = out.write_all(&x.to_le_bytes());
+            out.extend_from_slice(&x.to_le_bytes());
         }
-        let _ = out.write_all(&f.id[i].to_le_bytes());
+        out.extend_from_slice(&f.id[i].to_le_bytes());
     }
     out
 }

@@ -2,7 +2,7 @@
 //! and the ROS environment variables. Pure: no DDS.
 
 use crate::live::params::ParamValue;
-pub use crate::live::params::{parse_param_value, yaml_to_param};
+use crate::live::params::{parse_param_value, yaml_to_param};
 use serde_yaml::Value;
 
 /// One remapping rule `[node:]from:=to`.

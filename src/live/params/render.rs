@@ -16,7 +16,7 @@ fn defaults() -> NodeParams {
     NodeParams::from_scene(&Scene::default_scene(), "default")
 }
 
-/// A value as YAML flow text that `args::yaml_to_param` reads back as the
+/// A value as YAML flow text that `yaml_to_param` reads back as the
 /// same value (doubles keep their `.0`, strings are quoted when needed).
 pub fn yaml_value(v: &ParamValue) -> String {
     fn list<T>(a: &[T], f: impl Fn(&T) -> String) -> String {
