@@ -214,3 +214,140 @@ fn run_out_writes_a_time_series_and_refuses_every_zero() {
     assert!(!bad.exists(), "nothing written for a refused --every");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Progress-bar bytes: a carriage return or an ANSI escape.
+fn has_bar_bytes(b: &[u8]) -> bool {
+    b.iter().any(|&c| c == b'\r' || c == 0x1b)
+}
+
+/// With `--json`, stdout is one JSON document and nothing else, and the
+/// piped stderr carries no progress bar.
+#[test]
+fn json_stdout_is_only_json() {
+    let cmds: [&[&str]; 3] = [
+        &[
+            "run",
+            "--scene",
+            "paper_box",
+            "--duration",
+            "0.05",
+            "--json",
+        ],
+        &[
+            "bench",
+            "--scene",
+            "paper_box",
+            "--steps",
+            "5",
+            "--warmup",
+            "1",
+            "--repeats",
+            "1",
+            "--json",
+        ],
+        &[
+            "realtime",
+            "--scene",
+            "paper_box",
+            "--duration",
+            "0.4",
+            "--json",
+        ],
+    ];
+    for args in cmds {
+        let out = sph().args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8(out.stdout).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .unwrap_or_else(|e| panic!("{args:?}: stdout is not one JSON value ({e}): {text}"));
+        assert!(v.is_object(), "{args:?}: {text}");
+        assert!(!has_bar_bytes(&out.stderr), "{args:?}: {:?}", out.stderr);
+    }
+}
+
+/// `--quiet` is global (before or after the subcommand): a successful run
+/// leaves stderr empty, while stdout keeps the result. Without it the
+/// informational line (what was written where) goes to stderr, not stdout.
+#[test]
+fn quiet_leaves_stderr_empty() {
+    let run = ["run", "--scene", "paper_box", "--duration", "0.05"];
+    let a = sph().arg("--quiet").args(run).output().unwrap();
+    let b = sph().args(run).arg("-q").output().unwrap();
+    for out in [&a, &b] {
+        assert!(out.status.success());
+        assert!(out.stderr.is_empty(), "{:?}", out.stderr);
+        assert!(String::from_utf8_lossy(&out.stdout).contains("particles           800"));
+    }
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("sph-quiet-{}", std::process::id()));
+    let d = dir.to_str().unwrap();
+    let loud = sph()
+        .args(["reproduce", "one-dof", "--out", d])
+        .output()
+        .unwrap();
+    let quiet = sph()
+        .args(["reproduce", "one-dof", "--out", d, "--quiet"])
+        .output()
+        .unwrap();
+    assert!(loud.status.success() && quiet.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&loud.stderr),
+        format!("wrote {d}\n")
+    );
+    assert!(quiet.stderr.is_empty(), "{:?}", quiet.stderr);
+    assert_eq!(loud.stdout, quiet.stdout);
+    assert!(!String::from_utf8_lossy(&loud.stdout).contains("wrote"));
+    // Errors are still reported under --quiet, with a non-zero exit.
+    let bad = sph()
+        .args(["--quiet", "run", "--scene", "no_such_scene"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown scene"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The progress bar is drawn only on a terminal: with stderr piped a run
+/// writes nothing there; under a pseudo-terminal (`script`, util-linux) the
+/// same run draws its bar, which `--quiet` silences.
+#[test]
+fn progress_bar_only_on_a_terminal() {
+    let args = ["run", "--scene", "paper_box", "--duration", "0.3"];
+    let out = sph().args(args).output().unwrap();
+    assert!(out.status.success());
+    assert!(out.stderr.is_empty(), "{:?}", out.stderr);
+    assert!(!has_bar_bytes(&out.stdout));
+    let on_tty = |extra: &str| {
+        let cmd = format!("'{}' {} {extra}", env!("CARGO_BIN_EXE_sph"), args.join(" "));
+        Command::new("script")
+            .args(["-qec", &cmd, "/dev/null"])
+            .env("TERM", "xterm")
+            .stdin(std::process::Stdio::null())
+            .output()
+    };
+    match on_tty("") {
+        Err(e) => eprintln!("no `script` to make a terminal ({e}): the bar itself not checked"),
+        Ok(tty) => {
+            assert!(tty.status.success());
+            let text = String::from_utf8_lossy(&tty.stdout);
+            // (The terminal turns each newline into \r\n: look for the
+            // bar's own text and its erase-line escape.)
+            assert!(
+                text.contains("/300 steps") && text.contains('\x1b'),
+                "{text}"
+            );
+            let quiet = on_tty("--quiet").unwrap();
+            assert!(quiet.status.success());
+            let text = String::from_utf8_lossy(&quiet.stdout);
+            assert!(
+                !text.contains("/300 steps") && !text.contains('\x1b'),
+                "{text}"
+            );
+            assert!(text.contains("particles           800"), "{text}");
+        }
+    }
+}

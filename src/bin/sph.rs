@@ -1,14 +1,17 @@
 //! `sph`: offline work with the solver — run, validate, reproduce, bench.
 
 use adaptive_sph::compensation::CompensationMode;
+use adaptive_sph::experiments::progress::Progress;
 use adaptive_sph::experiments::run::{run_solver, RunSummary};
 use adaptive_sph::experiments::{export, reproduce, snapshot, validate};
 use adaptive_sph::{Scene, Solver};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
+use std::sync::Mutex;
+use std::time::Duration;
 
 #[derive(Parser)]
 #[command(
@@ -16,6 +19,10 @@ use std::path::PathBuf;
     about = "adaptive_sph offline tools: run, validate, reproduce, bench"
 )]
 struct Cli {
+    /// No progress bars and no informational lines on stderr (errors are
+    /// still reported there, with a non-zero exit).
+    #[arg(long, short, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -191,18 +198,95 @@ enum Reproduce {
     },
 }
 
-fn progress(steps: u64) -> Option<ProgressBar> {
-    if !std::io::stdout().is_terminal() || steps < 200 {
-        return None;
+/// What the user asked of the terminal: progress and informational lines on
+/// stderr unless `--quiet`; results alone on stdout.
+struct Ui {
+    quiet: bool,
+}
+
+impl Ui {
+    /// An informational line (what was written where) on stderr.
+    fn info(&self, msg: &str) {
+        if !self.quiet {
+            eprintln!("{msg}");
+        }
     }
-    let pb = ProgressBar::new(steps);
-    pb.set_style(
-        ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} steps {elapsed_precise} eta {eta} {msg}",
-        )
-        .ok()?,
-    );
-    Some(pb)
+
+    /// The progress bar of a long command: drawn only when stderr is a
+    /// terminal and not `--quiet`; otherwise every call is a no-op.
+    fn bar(&self) -> Bar {
+        Bar {
+            on: !self.quiet && std::io::stderr().is_terminal(),
+            pb: Mutex::new(None),
+        }
+    }
+}
+
+/// [`Progress`] on stderr through indicatif: one bar per stage, cleared
+/// when the next stage begins and when the command ends.
+struct Bar {
+    on: bool,
+    pb: Mutex<Option<ProgressBar>>,
+}
+
+impl Bar {
+    fn with<R>(&self, f: impl FnOnce(&ProgressBar) -> R) -> Option<R> {
+        let guard = self.pb.lock().unwrap_or_else(|e| e.into_inner());
+        guard.as_ref().map(f)
+    }
+
+    /// Clears the bar (the command's output follows it).
+    fn clear(&self) {
+        let mut guard = self.pb.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(pb) = guard.take() {
+            pb.finish_and_clear();
+        }
+    }
+}
+
+impl Drop for Bar {
+    fn drop(&mut self) {
+        self.clear();
+    }
+}
+
+impl Progress for Bar {
+    fn stage(&self, name: &str, total: u64, unit: &str) {
+        self.clear();
+        if !self.on {
+            return;
+        }
+        // Explicitly stderr; indicatif hides this target by itself too when
+        // stderr is not a terminal (or TERM=dumb).
+        let target = ProgressDrawTarget::stderr();
+        let (pb, template) = if total > 0 {
+            (
+                ProgressBar::with_draw_target(Some(total), target),
+                format!("{{prefix:>11}} {{bar:24}} {{pos}}/{{len}} {unit} {{elapsed}} eta {{eta}} {{wide_msg}}"),
+            )
+        } else {
+            (
+                ProgressBar::with_draw_target(None, target),
+                format!("{{prefix:>11}} {{spinner}} {{pos}} {unit} {{elapsed}} {{wide_msg}}"),
+            )
+        };
+        if let Ok(style) = ProgressStyle::with_template(&template) {
+            pb.set_style(style);
+        }
+        pb.set_prefix(name.to_string());
+        // Redraw between events too: a case or probe can take seconds, and
+        // the clock and the spinner should move meanwhile.
+        pb.enable_steady_tick(Duration::from_millis(200));
+        *self.pb.lock().unwrap_or_else(|e| e.into_inner()) = Some(pb);
+    }
+
+    fn advance(&self, n: u64) {
+        self.with(|pb| pb.inc(n));
+    }
+
+    fn note(&self, msg: &str) {
+        self.with(|pb| pb.set_message(msg.to_string()));
+    }
 }
 
 fn print_summary(r: &RunSummary) {
@@ -234,7 +318,7 @@ fn print_summary(r: &RunSummary) {
 }
 
 /// `sph run`: a headless run of a scene, its summary, optionally a snapshot.
-fn cmd_run(a: RunArgs) -> anyhow::Result<()> {
+fn cmd_run(a: RunArgs, ui: &Ui) -> anyhow::Result<()> {
     let RunArgs {
         scene,
         duration,
@@ -252,7 +336,8 @@ fn cmd_run(a: RunArgs) -> anyhow::Result<()> {
     sc.solver.threads = threads;
     let mut solver = Solver::new(&sc)?;
     let steps = (duration / sc.solver.dt).round() as u64;
-    let pb = if json { None } else { progress(steps) };
+    let bar = ui.bar();
+    bar.stage("run", steps, "steps");
     let mut exporter = match &out {
         Some(dir) => {
             let every = every.unwrap_or(((1.0 / 30.0) / sc.solver.dt).round().max(1.0) as u64);
@@ -263,20 +348,21 @@ fn cmd_run(a: RunArgs) -> anyhow::Result<()> {
         None => None,
     };
     let mut export_error = None;
+    let mut done = 0u64;
     let r = run_solver(&mut solver, &sc.name, duration, |s, rep| {
         if let (Some(e), None) = (exporter.as_mut(), export_error.as_ref()) {
             export_error = e.after_step(s).err();
         }
-        if let Some(pb) = &pb {
-            pb.inc(1);
-            if rep.time.fract() < sc.solver.dt {
-                pb.set_message(format!("KE {:.3e} J", rep.kinetic_energy));
-            }
+        bar.advance(1);
+        done += 1;
+        if done % 10 == 1 || done == steps {
+            bar.note(&format!(
+                "t = {:.2}/{duration} s, KE {:.2e} J",
+                rep.time, rep.kinetic_energy
+            ));
         }
     })?;
-    if let Some(pb) = pb {
-        pb.finish_and_clear();
-    }
+    bar.clear();
     if let Some(e) = export_error {
         return Err(e);
     }
@@ -307,8 +393,10 @@ fn cmd_run(a: RunArgs) -> anyhow::Result<()> {
 }
 
 /// `sph validate`: every case as a table or JSON; exits 1 on a failure.
-fn cmd_validate(scene_seconds: f64, json: bool) -> anyhow::Result<()> {
-    let rows = validate::all(scene_seconds);
+fn cmd_validate(scene_seconds: f64, json: bool, ui: &Ui) -> anyhow::Result<()> {
+    let bar = ui.bar();
+    let rows = validate::all(scene_seconds, &bar);
+    bar.clear();
     if json {
         println!("{}", serde_json::to_string(&rows)?);
     } else {
@@ -348,6 +436,7 @@ fn cmd_realtime(
     set: Vec<String>,
     json: bool,
     out: Option<PathBuf>,
+    ui: &Ui,
 ) -> anyhow::Result<()> {
     anyhow::ensure!(
         duration.is_finite() && duration > 0.0,
@@ -384,9 +473,12 @@ fn cmd_realtime(
         stir: !no_stir,
         overrides,
     };
-    let (rep, samples) = adaptive_sph::experiments::realtime::run(&opt)?;
+    let bar = ui.bar();
+    let (rep, samples) = adaptive_sph::experiments::realtime::run(&opt, &bar)?;
+    bar.clear();
     if let Some(dir) = &out {
         adaptive_sph::experiments::realtime::write_outputs(dir, &rep, &samples)?;
+        ui.info(&format!("wrote {}", dir.display()));
     }
     if json {
         println!("{}", serde_json::to_string(&rep)?);
@@ -397,7 +489,7 @@ fn cmd_realtime(
 }
 
 /// `sph reproduce`: the paper's 1-DOF model or its §4 experiment.
-fn cmd_reproduce(what: Reproduce) -> anyhow::Result<()> {
+fn cmd_reproduce(what: Reproduce, ui: &Ui) -> anyhow::Result<()> {
     match what {
         Reproduce::OneDof { out } => {
             let rows = reproduce::reproduce_one_dof(&out)?;
@@ -414,7 +506,7 @@ fn cmd_reproduce(what: Reproduce) -> anyhow::Result<()> {
                     }
                 );
             }
-            println!("wrote {}", out.display());
+            ui.info(&format!("wrote {}", out.display()));
         }
         Reproduce::Paper { out, modes } => {
             let modes: Vec<CompensationMode> = match modes {
@@ -430,15 +522,18 @@ fn cmd_reproduce(what: Reproduce) -> anyhow::Result<()> {
             if !modes.contains(&CompensationMode::Off) {
                 anyhow::bail!("--modes must include `off` (ratios are taken to it)");
             }
-            reproduce::reproduce_paper(&out, &modes)?;
+            let bar = ui.bar();
+            reproduce::reproduce_paper(&out, &modes, &bar)?;
+            bar.clear();
             print!("{}", std::fs::read_to_string(out.join("table1.md"))?);
-            println!("wrote {}", out.display());
+            ui.info(&format!("wrote {}", out.display()));
         }
     }
     Ok(())
 }
 
 /// `sph capacity`: the largest count that holds real time at the error bound.
+#[allow(clippy::too_many_arguments)] // one argument per command-line option
 fn cmd_capacity(
     scene: String,
     threads: String,
@@ -447,6 +542,7 @@ fn cmd_capacity(
     duration: f64,
     repeats: usize,
     json: bool,
+    ui: &Ui,
 ) -> anyhow::Result<()> {
     let sc = Scene::load(&scene)?;
     let opt = adaptive_sph::experiments::capacity::Options {
@@ -460,7 +556,9 @@ fn cmd_capacity(
         duration > 0.0 && max_error > 0.0,
         "--duration and --max-error must be > 0"
     );
-    let (pts, caps) = adaptive_sph::experiments::capacity::run(&sc, &opt)?;
+    let bar = ui.bar();
+    let (pts, caps) = adaptive_sph::experiments::capacity::run(&sc, &opt, &bar)?;
+    bar.clear();
     if json {
         println!(
             "{}",
@@ -477,21 +575,24 @@ fn cmd_capacity(
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    let ui = Ui { quiet: cli.quiet };
     match cli.cmd {
-        Cmd::Run(a) => cmd_run(a)?,
+        Cmd::Run(a) => cmd_run(a, &ui)?,
         Cmd::Validate {
             scene_seconds,
             json,
-        } => cmd_validate(scene_seconds, json)?,
-        Cmd::Reproduce { what } => cmd_reproduce(what)?,
+        } => cmd_validate(scene_seconds, json, &ui)?,
+        Cmd::Reproduce { what } => cmd_reproduce(what, &ui)?,
         Cmd::Tradeoff {
             out,
             threads,
             repeats,
         } => {
-            let pts = adaptive_sph::experiments::tradeoff::run(&out, threads, repeats)?;
+            let bar = ui.bar();
+            let pts = adaptive_sph::experiments::tradeoff::run(&out, threads, repeats, &bar)?;
+            bar.clear();
             print!("{}", adaptive_sph::experiments::tradeoff::table(&pts));
-            println!("wrote {}", out.display());
+            ui.info(&format!("wrote {}", out.display()));
         }
         Cmd::Realtime {
             scene,
@@ -502,7 +603,7 @@ fn main() -> anyhow::Result<()> {
             set,
             json,
             out,
-        } => cmd_realtime(scene, duration, threads, hog, no_stir, set, json, out)?,
+        } => cmd_realtime(scene, duration, threads, hog, no_stir, set, json, out, &ui)?,
         Cmd::Capacity {
             scene,
             threads,
@@ -519,6 +620,7 @@ fn main() -> anyhow::Result<()> {
             duration,
             repeats,
             json,
+            &ui,
         )?,
         Cmd::Bench {
             scene,

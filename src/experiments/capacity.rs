@@ -17,6 +17,7 @@
 //! the largest count that holds among the β whose mean density error at
 //! that count is within the bound.
 
+use super::progress::Progress;
 use super::validate::RunStats;
 use crate::scene::Scene;
 use crate::solver::Solver;
@@ -132,26 +133,41 @@ fn measure(sc: &Scene, opt: &Options, may_cut: bool) -> anyhow::Result<Point> {
 }
 
 /// Measures the capacity for each thread count; returns every point run
-/// and the capacities.
-pub fn run(base: &Scene, opt: &Options) -> anyhow::Result<(Vec<Point>, Vec<Capacity>)> {
+/// and the capacities. `progress` sees two stages: the dt factor of each β
+/// ("calibrate", a known count of runs), then the bisection of every thread
+/// count ("bisect", probes not known in advance), each probe noted with its
+/// result.
+pub fn run(
+    base: &Scene,
+    opt: &Options,
+    progress: &dyn Progress,
+) -> anyhow::Result<(Vec<Point>, Vec<Capacity>)> {
     let mut pts = Vec::new();
     let mut caps = Vec::new();
     let n0 = base.particle_count();
     // The dt factor of each β: fewest sub-steps per simulated second over a
     // whole run at the scene's resolution (counts do not depend on threads).
     let mut ks = Vec::new();
+    progress.stage(
+        "calibrate",
+        (opt.stiffness_factors.len() * DT_FACTORS.len()) as u64,
+        "runs",
+    );
     for &f in &opt.stiffness_factors {
         let beta = base.solver.stiffness * f;
         let mut k = DT_FACTORS[0];
         let mut fewest = f64::INFINITY;
         for kk in DT_FACTORS {
+            progress.note(&format!("β ×{f}, dt ×{kk}"));
             let p = measure(&variant(base, n0, beta, kk, 0), opt, false)?;
+            progress.advance(1);
             if p.substeps_per_s < fewest {
                 (fewest, k) = (p.substeps_per_s, kk);
             }
         }
         ks.push(k);
     }
+    progress.stage("bisect", 0, "probes");
     for &threads in &opt.threads {
         let mut best: Option<Point> = None;
         for (&f, &k) in opt.stiffness_factors.iter().zip(&ks) {
@@ -161,6 +177,11 @@ pub fn run(base: &Scene, opt: &Options) -> anyhow::Result<(Vec<Point>, Vec<Capac
             loop {
                 let sc = variant(base, n, beta, k, threads);
                 let p = measure(&sc, opt, true)?;
+                progress.advance(1);
+                progress.note(&format!(
+                    "{threads} threads, β ×{f}: {} particles cost {:.2} s/s",
+                    p.particles, p.cost_s_per_s
+                ));
                 let holds = p.cost_s_per_s <= 1.0;
                 let within = p.density_error_mean_pct <= opt.max_error_pct;
                 pts.push(p.clone());

@@ -3,6 +3,7 @@
 //! stirring on a scripted path and an optional CPU-burning thread over a
 //! time window. Reports how the count settles and how real time holds.
 
+use super::progress::Progress;
 use crate::live::params::NodeParams;
 use crate::live::sim_thread::{build_engine, spawn, Command, Shared, Status};
 use crate::Scene;
@@ -119,8 +120,12 @@ pub fn stir_pose(t: f64) -> Isometry3<f64> {
     )
 }
 
-/// Runs it.
-pub fn run(o: &RealtimeOptions) -> anyhow::Result<(RealtimeReport, Vec<Sample>)> {
+/// Runs it; `progress` sees one stage, "realtime", in milliseconds of wall
+/// time, with the real-time factor and the count noted at each sample.
+pub fn run(
+    o: &RealtimeOptions,
+    progress: &dyn Progress,
+) -> anyhow::Result<(RealtimeReport, Vec<Sample>)> {
     let scene = Scene::load(&o.scene)?;
     let mut p = NodeParams::from_scene(&scene, &o.scene);
     for (k, v) in &o.overrides {
@@ -153,8 +158,18 @@ pub fn run(o: &RealtimeOptions) -> anyhow::Result<(RealtimeReport, Vec<Sample>)>
     let mut next = 0.0;
     let mut decisions = Vec::new();
     let mut seen = 0;
+    let total_ms = (o.duration * 1e3).round() as u64;
+    let mut shown_ms = 0;
+    progress.stage("realtime", total_ms, "ms");
     loop {
         let t = t0.elapsed().as_secs_f64();
+        let ms = if t >= o.duration {
+            total_ms
+        } else {
+            ((t * 1e3) as u64).min(total_ms)
+        };
+        progress.advance(ms - shown_ms);
+        shown_ms = ms;
         if t >= o.duration {
             break;
         }
@@ -194,6 +209,10 @@ pub fn run(o: &RealtimeOptions) -> anyhow::Result<(RealtimeReport, Vec<Sample>)>
             win.push((t, st.sim_time));
             let rtf = window_rtf(&win, t);
             let r = &st.report;
+            progress.note(&format!(
+                "real-time factor {rtf:.2}, {} particles",
+                r.step.particles
+            ));
             samples.push(Sample {
                 t,
                 count: r.step.particles,
@@ -553,4 +572,34 @@ pub fn write_outputs(dir: &Path, rep: &RealtimeReport, s: &[Sample]) -> anyhow::
     ))?;
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiments::progress::{Event, Recorder};
+
+    /// The observer sees one stage in milliseconds of wall time, advanced
+    /// exactly to its total, and one note per sample.
+    #[test]
+    fn progress_follows_the_wall_clock() {
+        let o = RealtimeOptions {
+            scene: "paper_box".into(),
+            duration: 0.3,
+            threads: Some(1),
+            hog: None,
+            stir: false,
+            overrides: Vec::new(),
+        };
+        let rec = Recorder::new();
+        let (_, samples) = run(&o, &rec).unwrap();
+        assert_eq!(rec.stages(), vec![("realtime".to_string(), 300, 300)]);
+        let notes = rec
+            .events()
+            .iter()
+            .filter(|e| matches!(e, Event::Note(_)))
+            .count();
+        assert!(!samples.is_empty());
+        assert_eq!(notes, samples.len());
+    }
 }

@@ -1,6 +1,7 @@
 //! `sph reproduce`: the paper's 1-DOF model (method.md §3) and its §4
 //! experiment, with every compensation mode of this project.
 
+use super::progress::Progress;
 use crate::compensation::CompensationMode;
 use crate::scene::Scene;
 use crate::sim::{Checkpoint, Simulation};
@@ -336,34 +337,50 @@ pub const SETTLE: Settle = Settle {
     quiet_s: 1.0,
 };
 
-fn settle(sim: &mut Simulation, s: &Settle) -> anyhow::Result<()> {
+/// Steps of one [`settle`] at time step `dt`.
+fn settle_steps(s: &Settle, dt: f64) -> (usize, usize) {
+    (
+        (s.damped_s / dt).round() as usize,
+        (s.quiet_s / dt).round() as usize,
+    )
+}
+
+fn settle(sim: &mut Simulation, s: &Settle, progress: &dyn Progress) -> anyhow::Result<()> {
     let mut p = sim.solver().params().clone();
     let alpha = p.viscosity;
     p.viscosity = s.damped_alpha;
     sim.solver_mut().set_params(p.clone())?;
-    let dt = p.dt;
-    for _ in 0..(s.damped_s / dt).round() as usize {
+    let (damped, quiet) = settle_steps(s, p.dt);
+    for _ in 0..damped {
         sim.step()?;
+        progress.advance(1);
     }
     p.viscosity = alpha;
     sim.solver_mut().set_params(p)?;
-    for _ in 0..(s.quiet_s / dt).round() as usize {
+    for _ in 0..quiet {
         sim.step()?;
+        progress.advance(1);
     }
     Ok(())
 }
 
-/// The settled 800- and 600-particle states of `paper_box`.
-pub fn settled_states(threads: usize) -> anyhow::Result<(Scene, Checkpoint, Checkpoint)> {
+/// The settled 800- and 600-particle states of `paper_box`; `progress`
+/// sees them as one stage, "settle", in steps.
+pub fn settled_states(
+    threads: usize,
+    progress: &dyn Progress,
+) -> anyhow::Result<(Scene, Checkpoint, Checkpoint)> {
     let mut scene = Scene::builtin("paper_box").expect("built-in");
     scene.solver.threads = threads;
     scene.adaptation.enabled = false;
     scene.adaptation.transition_time = 0.0;
     let mut sim = Simulation::new(&scene)?;
-    settle(&mut sim, &SETTLE)?;
+    let (damped, quiet) = settle_steps(&SETTLE, sim.solver().params().dt);
+    progress.stage("settle", 2 * (damped + quiet) as u64, "steps");
+    settle(&mut sim, &SETTLE, progress)?;
     let s800 = sim.checkpoint().expect("no transition");
     sim.request_count(600)?; // T_b = 0: instant
-    settle(&mut sim, &SETTLE)?;
+    settle(&mut sim, &SETTLE, progress)?;
     let s600 = sim.checkpoint().expect("no transition");
     Ok((scene, s800, s600))
 }
@@ -391,6 +408,11 @@ pub struct Arm {
 /// Window after the transition's end over which Σ|v|² is integrated [s].
 pub const WINDOW_AFTER_S: f64 = 4.0;
 
+/// Steps of an arm with transition time `tb` at time step `dt`.
+fn arm_steps(tb: f64, dt: f64) -> usize {
+    ((tb + WINDOW_AFTER_S) / dt).round() as usize
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run_arm(
     scene: &Scene,
@@ -400,6 +422,7 @@ fn run_arm(
     mode: CompensationMode,
     direction: &str,
     baseline_mean: Option<f64>,
+    progress: &dyn Progress,
 ) -> Arm {
     let mut sc = scene.clone();
     sc.adaptation.transition_time = tb;
@@ -412,14 +435,17 @@ fn run_arm(
         sim.request_count(n).expect("in range");
     }
     let dt = sc.solver.dt;
-    let steps = ((tb + WINDOW_AFTER_S) / dt).round() as usize;
+    let steps = arm_steps(tb, dt);
     let mut series = Vec::with_capacity(steps / 10 + 1);
     let mut integral = 0.0;
     let mut peak: f64 = 0.0;
     let mut err: f64 = 0.0;
     let mut last_above = None;
     let mut diverged = false;
+    let mut done = 0;
     for k in 0..steps {
+        done += 1;
+        progress.advance(1);
         match sim.step() {
             Ok(r) => {
                 let sv = r.step.sum_v2;
@@ -445,6 +471,8 @@ fn run_arm(
             }
         }
     }
+    // A diverged arm's remaining steps count as done.
+    progress.advance((steps - done) as u64);
     let some = |v: f64| if diverged { None } else { Some(v) };
     Arm {
         direction: direction.into(),
@@ -470,9 +498,20 @@ pub const TB: [f64; 4] = [1.0, 2.0, 4.0, 8.0];
 /// `sph reproduce paper --out DIR`. Long (about 140 lines): the settle,
 /// the arms from one checkpoint, the table and the plots are one
 /// experiment, written in the order docs/reproduction.md describes it.
-pub fn reproduce_paper(out: &Path, modes: &[CompensationMode]) -> anyhow::Result<Vec<Arm>> {
+///
+/// `progress` sees three stages, in steps: "settle", "baselines" (the runs
+/// without a transition) and "transitions" (one arm per direction, T_b and
+/// mode); the arms run in parallel and advance it from their threads.
+pub fn reproduce_paper(
+    out: &Path,
+    modes: &[CompensationMode],
+    progress: &dyn Progress,
+) -> anyhow::Result<Vec<Arm>> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let (scene, s800, s600) = settled_states(1)?;
+    let (scene, s800, s600) = settled_states(1, progress)?;
+    let dt = scene.solver.dt;
+    let tb_steps: usize = TB.iter().map(|&tb| arm_steps(tb, dt)).sum();
+    progress.stage("baselines", 2 * tb_steps as u64, "steps");
     // Baselines: no transition, same windows (for the settle criterion and
     // to show the floor the integrals sit on).
     let base: Vec<(String, f64, Arm)> = ["decrease", "increase"]
@@ -480,7 +519,16 @@ pub fn reproduce_paper(out: &Path, modes: &[CompensationMode]) -> anyhow::Result
         .flat_map(|d| TB.par_iter().map(move |&tb| (d.to_string(), tb)))
         .map(|(d, tb)| {
             let start = if d == "decrease" { &s800 } else { &s600 };
-            let a = run_arm(&scene, start, None, tb, CompensationMode::Off, &d, None);
+            let a = run_arm(
+                &scene,
+                start,
+                None,
+                tb,
+                CompensationMode::Off,
+                &d,
+                None,
+                progress,
+            );
             (d, tb, a)
         })
         .collect();
@@ -492,6 +540,7 @@ pub fn reproduce_paper(out: &Path, modes: &[CompensationMode]) -> anyhow::Result
             }
         }
     }
+    progress.stage("transitions", (2 * modes.len() * tb_steps) as u64, "steps");
     let mut arms: Vec<Arm> = jobs
         .par_iter()
         .map(|&(d, tb, m)| {
@@ -505,7 +554,9 @@ pub fn reproduce_paper(out: &Path, modes: &[CompensationMode]) -> anyhow::Result
                 .find(|b| b.0 == d && b.1 == tb)
                 .and_then(|b| b.2.integral)
                 .map(|i| i / (tb + WINDOW_AFTER_S));
-            run_arm(&scene, start, Some(target), tb, m, d, b)
+            let a = run_arm(&scene, start, Some(target), tb, m, d, b, progress);
+            progress.note(&format!("{d} T_b = {tb} s {} done", m.name()));
+            a
         })
         .collect();
     for k in 0..arms.len() {

@@ -5,6 +5,7 @@
 //! hydrostatic pressure error or dam-break front error, mechanical energy
 //! change).
 
+use super::progress::Progress;
 use super::validate::{self, RunStats};
 use crate::scene::Scene;
 use anyhow::Context;
@@ -96,27 +97,68 @@ fn point(
     }
 }
 
-/// Runs the sweep (threads as the scenes say: all cores).
-pub fn sweep(threads: usize) -> Vec<Point> {
-    let mut pts = Vec::new();
+/// One case of the sweep: a variant of `hydrostatic` or `dam_break_tall`.
+struct Case {
+    variant: String,
+    scene: Scene,
+    hydrostatic: bool,
+}
+
+/// The sweep's cases, in order (threads as given: 0 = all cores).
+fn cases(threads: usize) -> Vec<Case> {
+    let mut out = Vec::new();
     let mut hydro = Scene::builtin("hydrostatic").expect("built-in");
     hydro.solver.threads = threads;
-    for (name, sc) in variants(&hydro, [2.0, 1.25]) {
-        let r = validate::hydrostatic_run_scene(&sc);
-        pts.push(point(&sc, &name, &r.stats, Some(100.0 * r.worst_rel), None));
+    for (variant, scene) in variants(&hydro, [2.0, 1.25]) {
+        out.push(Case {
+            variant,
+            scene,
+            hydrostatic: true,
+        });
     }
     let mut tall = Scene::builtin("dam_break_tall").expect("built-in");
     tall.solver.threads = threads;
-    for (name, mut sc) in variants(&tall, [2.0, 4.0 / 3.0]) {
+    for (variant, mut scene) in variants(&tall, [2.0, 4.0 / 3.0]) {
         // Keep the slice at least two particles deep.
-        let d = sc.fluid.spacing * 2.0;
-        if sc.container.max[1] < d {
-            sc.container.max[1] = d;
-            sc.fluid.blocks[0].max[1] = d;
+        let d = scene.fluid.spacing * 2.0;
+        if scene.container.max[1] < d {
+            scene.container.max[1] = d;
+            scene.fluid.blocks[0].max[1] = d;
         }
-        let (curve, stats) = validate::dam_break_front_stats(&sc, 3.0);
+        out.push(Case {
+            variant,
+            scene,
+            hydrostatic: false,
+        });
+    }
+    out
+}
+
+fn measure(c: &Case) -> Point {
+    if c.hydrostatic {
+        let r = validate::hydrostatic_run_scene(&c.scene);
+        point(
+            &c.scene,
+            &c.variant,
+            &r.stats,
+            Some(100.0 * r.worst_rel),
+            None,
+        )
+    } else {
+        let (curve, stats) = validate::dam_break_front_stats(&c.scene, 3.0);
         let (worst, _) = validate::front_error(&curve, 3.0);
-        pts.push(point(&sc, &name, &stats, None, Some(100.0 * worst)));
+        point(&c.scene, &c.variant, &stats, None, Some(100.0 * worst))
+    }
+}
+
+/// Runs the sweep once (threads as given: 0 = all cores), advancing
+/// `progress` by one per case (the caller declares the stage).
+pub fn sweep(threads: usize, progress: &dyn Progress) -> Vec<Point> {
+    let mut pts = Vec::new();
+    for c in cases(threads) {
+        progress.note(&format!("{}: {}", c.scene.name, c.variant));
+        pts.push(measure(&c));
+        progress.advance(1);
     }
     mark_pareto(&mut pts);
     pts
@@ -229,8 +271,10 @@ fn plot(pts: &[Point], path: &Path) -> anyhow::Result<()> {
 
 /// The sweep `repeats` times: accuracy is deterministic (bitwise), the cost
 /// of each point is the median over the repeats.
-pub fn sweep_repeated(threads: usize, repeats: usize) -> Vec<Point> {
-    let runs: Vec<Vec<Point>> = (0..repeats.max(1)).map(|_| sweep(threads)).collect();
+pub fn sweep_repeated(threads: usize, repeats: usize, progress: &dyn Progress) -> Vec<Point> {
+    let repeats = repeats.max(1);
+    progress.stage("tradeoff", (repeats * cases(threads).len()) as u64, "cases");
+    let runs: Vec<Vec<Point>> = (0..repeats).map(|_| sweep(threads, progress)).collect();
     let mut pts = runs[0].clone();
     for (k, p) in pts.iter_mut().enumerate() {
         let mut c: Vec<f64> = runs.iter().map(|r| r[k].cost_s_per_s).collect();
@@ -243,9 +287,14 @@ pub fn sweep_repeated(threads: usize, repeats: usize) -> Vec<Point> {
 }
 
 /// `sph tradeoff --out DIR`: tradeoff.csv, tradeoff.json, tradeoff.md, tradeoff.svg.
-pub fn run(out: &Path, threads: usize, repeats: usize) -> anyhow::Result<Vec<Point>> {
+pub fn run(
+    out: &Path,
+    threads: usize,
+    repeats: usize,
+    progress: &dyn Progress,
+) -> anyhow::Result<Vec<Point>> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let pts = sweep_repeated(threads, repeats);
+    let pts = sweep_repeated(threads, repeats, progress);
     let mut csv = String::from(
         "scene,variant,particles,spacing_m,stiffness_pa,dt_s,substeps_max,cost_s_per_s,realtime_capacity,density_error_mean_pct,density_error_max_pct,hydrostatic_error_pct,front_error_pct,energy_change_rel,pareto\n",
     );

@@ -1,6 +1,7 @@
 //! Validation cases (issue 2): each measures something against a reference
 //! and a tolerance. `sph validate` prints them; the tests assert them.
 
+use super::progress::Progress;
 use super::run;
 use crate::kernel;
 use crate::scene::Scene;
@@ -504,19 +505,42 @@ pub fn scene_survives(name: &str, duration: f64) -> Check {
     }
 }
 
-/// Every validation case, in order.
-pub fn all(scene_seconds: f64) -> Vec<Check> {
-    let mut v = vec![
-        kernel_integral(),
-        kernel_gradient(),
-        kernel_support(),
-        resting_lattice(),
-        hydrostatic(),
+/// Every validation case, in order; `progress` is told of each case.
+pub fn all(scene_seconds: f64, progress: &dyn Progress) -> Vec<Check> {
+    type Case = Box<dyn Fn() -> Vec<Check>>;
+    let mut cases: Vec<(String, Case)> = vec![
+        (
+            "kernel integral".into(),
+            Box::new(|| vec![kernel_integral()]),
+        ),
+        (
+            "kernel gradient".into(),
+            Box::new(|| vec![kernel_gradient()]),
+        ),
+        ("kernel support".into(), Box::new(|| vec![kernel_support()])),
+        (
+            "resting lattice".into(),
+            Box::new(|| vec![resting_lattice()]),
+        ),
+        (
+            "hydrostatic column".into(),
+            Box::new(|| vec![hydrostatic()]),
+        ),
+        ("dam break".into(), Box::new(|| vec![dam_break().0])),
+        ("conservation".into(), Box::new(conservation)),
     ];
-    v.push(dam_break().0);
-    v.extend(conservation());
     for (name, _) in crate::scene::BUILTIN_SCENES {
-        v.push(scene_survives(name, scene_seconds));
+        cases.push((
+            format!("scene {name}"),
+            Box::new(move || vec![scene_survives(name, scene_seconds)]),
+        ));
+    }
+    progress.stage("validate", cases.len() as u64, "cases");
+    let mut v = Vec::new();
+    for (name, case) in cases {
+        progress.note(&name);
+        v.extend(case());
+        progress.advance(1);
     }
     v
 }
