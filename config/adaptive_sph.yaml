@@ -1,6 +1,6 @@
 # adaptive_sph_node: every parameter at its default (embedded `default` scene).
 # Use with: adaptive_sph_node --ros-args --params-file config/adaptive_sph.yaml
-# Read-only at run time: scene, calibrate, h_factor, cloud_reliable, seed.
+# Read-only at run time: scene, calibrate, h_factor, cloud_reliable, seed, wrench_reliable.
 # Generated from the declaration in src/live/params.rs; regenerate with
 #   cargo run --example print_params -- write
 /**:
@@ -30,7 +30,7 @@
     h_factor: 2.0             # kernel support radius in particle spacings; [1, 5]
     gravity: [0.0, 0.0, -9.81] # gravity vector [m/s^2]; finite
     threads: 0                # solver worker threads; 0 = auto; [0, 1024]
-    tick_rate: 100.0          # simulation thread ticks per second of wall time [Hz]; [1, 2000]
+    tick_rate: 0.0            # simulation thread wake-ups per second; 0 = one per step, paced at dt [Hz]; [0, 2000]
     max_lag: 0.25             # largest simulated-time debt kept; beyond it time is dropped [s]; [0, 10]
     publish_rate: 30.0        # rate of the cloud and the scalar topics [Hz]; [0.1, 200]
     frame_id: world           # frame of the cloud, the wrenches and the state; not empty
@@ -38,4 +38,9 @@
     cloud_reliable: false     # publish ~/particles reliable instead of best effort
     seed: 1                   # seed of every random choice; >= 0
     pose_margin: 0.5          # tool poses farther than this outside the container are dropped [m]; [0, 1000]
+    wrench_every: 1           # publish each tool's wrench and state every k-th step; [1, 1000000]
+    wrench_filter_tau: 0.005  # time constant of the low-pass on each tool's wrench_filtered; 0 = none [s]; [0, 1]
+    max_force: 0.0            # saturation of the published tool force norm; 0 = none [N]; >= 0
+    max_torque: 0.0           # saturation of the published tool torque norm; 0 = none [N*m]; >= 0
+    wrench_reliable: false    # publish the wrenches and tool states reliable instead of best effort
     pose_timeout: 0.5         # dead-man: a tool with no accepted pose for this long holds still; 0 = never [s]; [0, 3600]

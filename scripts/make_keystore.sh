@@ -18,7 +18,8 @@
 #                           state       subscribe ~/particle_count,
 #                                       ~/kernel_radius, ~/stiffness,
 #                                       ~/kinetic_energy, ~/state,
-#                                       ~/tools/*/wrench, /tf, /diagnostics,
+#                                       ~/tools/*/wrench, ~/tools/*/state,
+#                                       /tf, /diagnostics,
 #                                       /rosout, /parameter_events
 #                           tools       publish ~/tools/*/pose
 #                           params      call get/list/describe/get_parameter_types
@@ -157,7 +158,7 @@ grants_for() { # capability -> lines pub:T / sub:T
   case "$1" in
     cloud) echo "sub:rt/$F/particles" ;;
     state)
-      for t in particle_count kernel_radius stiffness kinetic_energy state 'tools/*/wrench'; do
+      for t in particle_count kernel_radius stiffness kinetic_energy state 'tools/*/wrench' 'tools/*/state'; do
         echo "sub:rt/$F/$t"; done
       echo "sub:rt/tf"; echo "sub:rt/diagnostics"; echo "sub:rt/rosout"; echo "sub:rt/parameter_events" ;;
     tools) echo "pub:rt/$F/tools/*/pose" ;;
@@ -174,7 +175,7 @@ grants_for() { # capability -> lines pub:T / sub:T
 BASE=(pub:ros_discovery_info sub:ros_discovery_info pub:rt/rosout pub:rt/parameter_events sub:rt/clock)
 node_grants() {
   printf '%s\n' "${BASE[@]}"
-  for t in particles particle_count kernel_radius stiffness kinetic_energy state 'tools/*/wrench'; do
+  for t in particles particle_count kernel_radius stiffness kinetic_energy state 'tools/*/wrench' 'tools/*/state'; do
     echo "pub:rt/$F/$t"; done
   echo "pub:rt/tf"; echo "pub:rt/diagnostics"; echo "sub:rt/$F/tools/*/pose"
   for s in get_parameters get_parameter_types list_parameters describe_parameters \

@@ -8,7 +8,8 @@
 #   3. the DDS Security tests (tests/ros_security.rs, feature `security`) and
 #      the wire check (tests/python/wire_check.py: the cloud's bytes appear
 #      in plain on lo without security, never with it);
-#   4. the independent Cyclone DDS python peer against the node binary;
+#   4. the independent Cyclone DDS python peer against the node binary,
+#      and the haptic loop from it (tests/python/haptic_peer.py --check);
 #   5. faults and load against the node binary (tests/ros_faults.rs: a
 #      vanishing subscriber, a dying pose publisher, SIGTERM during a
 #      transition; the CPU-hog case runs by hand, see below; #[ignore]d in
@@ -74,6 +75,16 @@ wait $NODE; NRC=$?
 MS=$(( ($(date +%s%N) - T0) / 1000000 ))
 echo "node exited with $NRC ${MS} ms after SIGTERM"
 if [ $NRC -ne 0 ] || [ $MS -gt 1000 ]; then echo "node did not shut down cleanly"; tail -20 "$2"; exit 1; fi
+[ $RC -eq 0 ] || { tail -20 "$2"; exit 1; }
+' _ "$TARGET" "$LOG" "$VENV"
+echo "== the haptic loop from the Cyclone DDS peer: poses at 1 kHz, a state and wrench every step (unshare -n)"
+unshare -n bash -c '
+set -u
+ip link set lo up
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "$1/release/adaptive_sph_node" --scene default > "$2" 2>&1 &
+NODE=$!
+cd tests/python && "$3/bin/python" haptic_peer.py --seconds 4 --check; RC=$?
+kill -TERM $NODE; wait $NODE
 [ $RC -eq 0 ] || { tail -20 "$2"; exit 1; }
 ' _ "$TARGET" "$LOG" "$VENV"
 echo "== faults and load against the node binary (unshare -n)"

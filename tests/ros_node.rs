@@ -10,8 +10,9 @@ use std::time::{Duration, Instant};
 use adaptive_sph::ros::cloud::read_field;
 use adaptive_sph::ros::msgs::PointCloud2Fast;
 use common::{
-    call, cloud_sub, get_client, get_params, latest, node_config, pose, pose_pub, reliable,
-    set_client, set_request, subscribe, wait_for, GetClient, Peer, Running, SetClient, UNIT,
+    best_effort, call, cloud_sub, get_client, get_params, latest, node_config, pose, pose_pub,
+    reliable, set_client, set_request, subscribe, wait_for, GetClient, Peer, Running, SetClient,
+    UNIT,
 };
 use ros2_interfaces_jazzy_serde::geometry_msgs::msg::WrenchStamped;
 use ros2_interfaces_jazzy_serde::std_msgs::msg::UInt32;
@@ -147,7 +148,9 @@ fn tool_pose_displaces_fluid_and_wrench_opposes_motion() {
         &mut p,
         ("/adaptive_sph/tools/stylus", "wrench"),
         ("geometry_msgs", "WrenchStamped"),
-        reliable(10),
+        // the wrench is best effort (the sensor-data convention): a
+        // reliable subscriber would not match
+        best_effort(10),
     );
     let pose_pub = pose_pub(&mut p, reliable(10));
 

@@ -246,3 +246,40 @@ fn non_finite_tool_pose_refused() {
     );
     assert!(s.set_tool_target(0, bad).is_err());
 }
+
+/// Regression: with CFL sub-steps a tool reached its target in the first
+/// sub-step and stood still in the others, so its velocity (and the
+/// fluid's push on it) alternated between n·v and 0 within a step. It now
+/// moves an equal share in every sub-step: at the end of the step it is at
+/// the target and its velocity is the step's displacement over dt.
+#[test]
+fn tool_moves_evenly_across_substeps() {
+    let text = "name: tool\ncontainer: {min: [-2,-2,-2], max: [2,2,2]}\nfluid:\n  spacing: 0.04\n  blocks:\n    - {min: [0,0,0], max: [0.4,0.4,0.4]}\nterms: {gravity: false}\nsolver: {dt: 0.004, max_substeps: 16}\ntools:\n  - {name: probe, shape: {type: sphere, radius: 0.08}, position: [0.2, 0.2, 0.55]}\n";
+    let sc = Scene::from_yaml(text, "tool").unwrap();
+    let mut s = Solver::new(&sc).unwrap();
+    let dt = s.params().dt;
+    // 1 mm in one 4-ms step: 0.25 m/s, below max_tool_speed
+    let target = Isometry3::from_parts(
+        Translation3::new(0.2, 0.2, 0.549),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, 0.01),
+    );
+    s.set_tool_target(0, target).unwrap();
+    let r = s.step().unwrap();
+    assert!(
+        r.substeps >= 2,
+        "the scene's dt needs sub-steps: {}",
+        r.substeps
+    );
+    let t = &s.tools()[0];
+    // round-off of n shares summing to the whole way
+    assert!((t.pose.translation.vector - target.translation.vector).norm() < 1e-12);
+    assert!(t.pose.rotation.angle_to(&target.rotation) < 1e-12);
+    let want = -0.001 / dt;
+    assert!(
+        (t.velocity.z - want).abs() < 1e-9 * want.abs(),
+        "velocity {} m/s after {} sub-steps, want {want}",
+        t.velocity.z,
+        r.substeps
+    );
+    assert!((t.angular_velocity.z - 0.01 / dt).abs() < 1e-6 * (0.01 / dt));
+}

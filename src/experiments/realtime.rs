@@ -83,6 +83,11 @@ pub struct RealtimeReport {
     /// Deadline misses per tick (the loop's older measure).
     pub tick_misses: u64,
     pub ticks: u64,
+    /// Paced steps (`tick_rate` 0) that started on schedule: lateness of
+    /// their start against the ideal schedule, p50 / p99 / max [ms].
+    pub start_late_p50_ms: f64,
+    pub start_late_p99_ms: f64,
+    pub start_late_max_ms: f64,
     /// Real-time factor over the 1-s windows after the first settle.
     pub rtf_p5: f64,
     pub rtf_p50: f64,
@@ -374,6 +379,9 @@ fn report(
         miss_fraction_settled: settled_misses,
         tick_misses: st.deadline_misses,
         ticks: st.ticks,
+        start_late_p50_ms: st.jitter.quantile(0.5) * 1e3,
+        start_late_p99_ms: st.jitter.quantile(0.99) * 1e3,
+        start_late_max_ms: st.jitter.max_s * 1e3,
         rtf_p5,
         rtf_p50,
         rtf_min: if rtf_min.is_finite() {
@@ -428,6 +436,12 @@ impl RealtimeReport {
             self.tick_misses,
             self.ticks
         );
+        if self.start_late_max_ms > 0.0 {
+            out += &format!(
+                "step start after its due time (on-schedule steps): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms\n",
+                self.start_late_p50_ms, self.start_late_p99_ms, self.start_late_max_ms
+            );
+        }
         out += &format!(
             "real-time factor after settling, {} 1-s windows: p5 {:.3}, median {:.3}, min {:.3}; {:.1} % at >= 0.98\n",
             self.windows,

@@ -6,5 +6,6 @@
 //! [`params`] declares every node parameter once.
 
 pub mod engine;
+pub mod haptics;
 pub mod params;
 pub mod sim_thread;

@@ -23,6 +23,11 @@ pub const CLOUD_FIELD_NAMES: [&str; 2] = ["speed", "density"];
 /// stream, long enough that a few late or lost samples do not trigger it.
 pub const DEFAULT_POSE_TIMEOUT: f64 = 0.5;
 
+/// Default low-pass time constant of the filtered wrench [s]: five 1-ms
+/// steps, which averages the step-to-step pressure noise of the fluid and
+/// adds about 5 ms of delay (README, "Haptics").
+pub const DEFAULT_WRENCH_FILTER_TAU: f64 = 0.005;
+
 /// Largest particle count a count parameter takes: far above what fits in
 /// memory, and it keeps the conversion from i64 to usize exact.
 const MAX_COUNT: i64 = 100_000_000;
@@ -695,12 +700,16 @@ pub const PARAMS: &[ParamInfo] = &[
         "tick_rate",
         "Hz",
         Source::Node,
-        "simulation thread ticks per second of wall time",
+        "simulation thread wake-ups per second; 0 = one per step, paced at dt",
         Access::Double {
-            range: Range::closed(1.0, 2000.0),
+            range: Range::closed(0.0, 2000.0),
             get: |p| p.tick_rate,
             set: |p, x| p.tick_rate = x,
         },
+    )
+    .note(
+        "0 (paced): each step starts when its dt of wall time is due, with the newest poses; \
+         > 0: the owed steps run in bursts, tick_rate times a second",
     ),
     ParamInfo::new(
         "max_lag",
@@ -783,6 +792,63 @@ pub const PARAMS: &[ParamInfo] = &[
         },
     ),
     ParamInfo::new(
+        "wrench_every",
+        "-",
+        Source::Node,
+        "publish each tool's wrench and state every k-th step",
+        Access::Integer {
+            lo: 1,
+            hi: 1_000_000,
+            get: |p| p.wrench_every as i64,
+            set: |p, i| p.wrench_every = i as u64,
+        },
+    ),
+    ParamInfo::new(
+        "wrench_filter_tau",
+        "s",
+        Source::Node,
+        "time constant of the low-pass on each tool's wrench_filtered; 0 = none",
+        Access::Double {
+            range: Range::closed(0.0, 1.0),
+            get: |p| p.wrench_filter_tau,
+            set: |p, x| p.wrench_filter_tau = x,
+        },
+    )
+    .note("it delays the force by about its value"),
+    ParamInfo::new(
+        "max_force",
+        "N",
+        Source::Node,
+        "saturation of the published tool force norm; 0 = none",
+        Access::Double {
+            range: Range::at_least(0.0),
+            get: |p| p.max_force,
+            set: |p, x| p.max_force = x,
+        },
+    ),
+    ParamInfo::new(
+        "max_torque",
+        "N*m",
+        Source::Node,
+        "saturation of the published tool torque norm; 0 = none",
+        Access::Double {
+            range: Range::at_least(0.0),
+            get: |p| p.max_torque,
+            set: |p, x| p.max_torque = x,
+        },
+    ),
+    ParamInfo::new(
+        "wrench_reliable",
+        "-",
+        Source::Node,
+        "publish the wrenches and tool states reliable instead of best effort",
+        Access::Bool {
+            get: |p| p.wrench_reliable,
+            set: |p, b| p.wrench_reliable = b,
+        },
+    )
+    .startup_only("QoS is fixed when the publisher is created; set it at start-up"),
+    ParamInfo::new(
         "pose_timeout",
         "s",
         Source::Node,
@@ -818,6 +884,16 @@ pub struct NodeParams {
     pub pose_margin: f64,
     /// Dead-man timeout [s]: a tool whose poses stop holds still; 0 = never.
     pub pose_timeout: f64,
+    /// Publish the tools' wrench and state every k-th step (≥ 1).
+    pub wrench_every: u64,
+    /// Low-pass time constant of `wrench_filtered` [s]; 0 = none.
+    pub wrench_filter_tau: f64,
+    /// Saturation of the published force norm [N]; 0 = none.
+    pub max_force: f64,
+    /// Saturation of the published torque norm [N·m]; 0 = none.
+    pub max_torque: f64,
+    /// Wrench and tool-state QoS reliable (default best effort, keep last 1).
+    pub wrench_reliable: bool,
     /// The scene's initial particle count.
     pub n0: usize,
     /// The scene's initial particle spacing [m].
@@ -842,7 +918,7 @@ impl NodeParams {
             target_particles: 0,
             solver: scene.solver.clone(),
             gravity: scene.gravity,
-            tick_rate: 100.0,
+            tick_rate: 0.0,
             max_lag: 0.25,
             publish_rate: 30.0,
             frame_id: "world".into(),
@@ -851,6 +927,11 @@ impl NodeParams {
             seed: scene.seed,
             pose_margin: 0.5,
             pose_timeout: DEFAULT_POSE_TIMEOUT,
+            wrench_every: 1,
+            wrench_filter_tau: DEFAULT_WRENCH_FILTER_TAU,
+            max_force: 0.0,
+            max_torque: 0.0,
+            wrench_reliable: false,
             n0: scene.particle_count(),
             spacing: scene.fluid.spacing,
         }
@@ -1247,6 +1328,41 @@ mod tests {
             probed += 1;
         }
         assert!(probed >= 15, "{probed}");
+    }
+
+    /// `wrench_every`: an integer ≥ 1; 0, negative, a double (even 2.0 at
+    /// run time) or a string are refused with a reason, the old value kept.
+    #[test]
+    fn wrench_every_is_a_positive_integer() {
+        let d = defaults();
+        assert_eq!(d.wrench_every, 1);
+        let n = d.with_change("wrench_every", &V::Integer(4)).unwrap();
+        assert_eq!(n.wrench_every, 4);
+        for bad in [
+            V::Integer(0),
+            V::Integer(-3),
+            V::Double(1.5),
+            V::Double(2.0),
+            V::String("2".into()),
+        ] {
+            let e = n.with_change("wrench_every", &bad).unwrap_err();
+            assert!(e.contains("wrench_every"), "{bad:?}: {e}");
+        }
+        assert_eq!(n.wrench_every, 4);
+        for (name, bad) in [
+            ("wrench_filter_tau", -0.001),
+            ("wrench_filter_tau", 2.0),
+            ("max_force", -1.0),
+            ("max_torque", f64::NAN),
+            ("tick_rate", -1.0),
+        ] {
+            let e = d.with_change(name, &V::Double(bad)).unwrap_err();
+            assert!(e.contains(name), "{name} = {bad}: {e}");
+        }
+        let e = d
+            .with_change("wrench_reliable", &V::Boolean(true))
+            .unwrap_err();
+        assert!(e.contains("read-only"), "{e}");
     }
 
     /// The controller's finer knobs and the dead-man timeout: accepted in

@@ -5,9 +5,13 @@
 //! simulated time and pays it in steps of dt, for at most one tick period of
 //! compute. A tick that ends with a debt of at least dt is a deadline miss;
 //! debt beyond `max_lag` is dropped (simulated time then falls behind).
+//! With `tick_rate` 0 (the default) a tick is one step: it wakes when the
+//! step is due, applies the newest pose of every tool, steps, and hands each
+//! tool's wrench to the haptic sink at once. After an overrun the owed steps
+//! run back to back (each counted late) until the schedule is met again.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::Receiver;
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -15,11 +19,12 @@ use std::time::{Duration, Instant};
 use nalgebra::{Isometry3, Vector3};
 
 use super::engine::{Engine, EngineReport};
+use super::haptics::{saturate, ForceModel, LocalModel, ToolMotion, WrenchFilter};
 use super::params::NodeParams;
 use crate::adapt::calibrate::Calibration;
 use crate::adapt::AdaptParams;
 use crate::sim::{wall_clock, Simulation};
-use crate::solver::Wrench;
+use crate::solver::{Wrench, MAX_TOOL_ANGULAR_SPEED};
 use crate::Scene;
 
 /// What the ROS thread asks of the simulation.
@@ -27,13 +32,110 @@ use crate::Scene;
 pub enum Command {
     /// New parameter set (already validated), applied between steps.
     Params(Box<NodeParams>),
-    /// Commanded pose of tool `idx`.
+    /// Commanded pose of tool `idx`, applied as it is.
     ToolTarget(usize, Isometry3<f64>),
+    /// A pose of a tool's stream: the tool follows the stream's motion
+    /// (velocity from the stamps, [`ToolMotion`]).
+    ToolPose(usize, PoseSample),
     /// Restart the scene from its initial state.
     Reset,
     /// Dead-man: tool `idx` stops where it is (its commanded pose becomes
     /// its current pose).
     HoldTool(usize),
+}
+
+/// One accepted pose of a tool's stream.
+#[derive(Debug, Clone, Copy)]
+pub struct PoseSample {
+    pub pose: Isometry3<f64>,
+    /// The message's stamp (sec, nanosec); (0, 0) = unstamped.
+    pub stamp: (i32, u32),
+    /// Wall time it was taken from the subscription [s since the epoch].
+    pub arrival: f64,
+}
+
+/// Wall-clock time now [s since the Unix epoch] (the axis of ROS stamps).
+pub fn wall_seconds() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+/// One tool after one step, for a haptic client.
+#[derive(Debug, Clone, Copy)]
+pub struct ToolSample {
+    pub pose: Isometry3<f64>,
+    pub velocity: Vector3<f64>,
+    pub angular_velocity: Vector3<f64>,
+    /// The fluid's wrench on the tool (world frame, torque about the tool
+    /// origin), saturated at `max_force` / `max_torque`.
+    pub wrench: Wrench,
+    /// Low-passed over `wrench_filter_tau`, saturated the same way.
+    pub filtered: Wrench,
+    pub saturated: bool,
+    pub model: ForceModel,
+    /// Stamp of the newest pose applied before this step ((0, 0): none).
+    pub pose_stamp: (i32, u32),
+}
+
+/// Every tool after one step (every `wrench_every`-th step).
+#[derive(Debug, Clone)]
+pub struct HapticSample {
+    pub step: u64,
+    pub sim_time: f64,
+    /// Wall time at the end of the step [s since the epoch].
+    pub wall_time: f64,
+    pub tools: Vec<ToolSample>,
+}
+
+/// Per tool: the pose stream's motion, the wrench filter and local model.
+#[derive(Debug, Clone, Default)]
+struct HapticTool {
+    motion: ToolMotion,
+    filter: WrenchFilter,
+    model: LocalModel,
+    pose_stamp: (i32, u32),
+}
+
+/// Start-time lateness of steps against their schedule, in 10-µs bins.
+#[derive(Debug, Clone, Default)]
+pub struct Jitter {
+    bins: Vec<u64>,
+    pub count: u64,
+    pub max_s: f64,
+}
+
+impl Jitter {
+    const BIN_S: f64 = 1e-5;
+    const BINS: usize = 2000;
+
+    pub fn add(&mut self, late_s: f64) {
+        if self.bins.is_empty() {
+            self.bins = vec![0; Self::BINS + 1];
+        }
+        let late = late_s.max(0.0);
+        let k = ((late / Self::BIN_S) as usize).min(Self::BINS);
+        self.bins[k] += 1;
+        self.count += 1;
+        self.max_s = self.max_s.max(late);
+    }
+
+    /// The q-quantile [s] (to a bin: 10 µs; the last bin holds ≥ 20 ms).
+    pub fn quantile(&self, q: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let want = (q * self.count as f64).ceil().max(1.0) as u64;
+        let mut acc = 0;
+        for (k, n) in self.bins.iter().enumerate() {
+            acc += n;
+            if acc >= want {
+                return (k as f64 + 1.0) * Self::BIN_S;
+            }
+        }
+        self.max_s
+    }
 }
 
 /// A tool's state after the last step.
@@ -70,6 +172,12 @@ pub struct Status {
     pub warnings: Vec<String>,
     /// The start-up calibration's one-line summary, if it ran.
     pub calibration: Option<String>,
+    /// Poses of a tool's stream overtaken by a newer one before a step.
+    pub poses_superseded: u64,
+    /// Haptic samples the sink could not take (its queue was full).
+    pub haptic_dropped: u64,
+    /// Paced steps (`tick_rate` 0) that started on schedule: how late.
+    pub jitter: Jitter,
     /// The model controller's decisions so far and the last one.
     pub decisions: usize,
     pub last_decision: Option<crate::adapt::planner::Decision>,
@@ -91,6 +199,10 @@ pub struct Shared {
     pub frame: Mutex<Option<Frame>>,
     pub want_frame: AtomicBool,
     pub stop: AtomicBool,
+    /// Where each `wrench_every`-th step's tools go (the node's wrench
+    /// publisher); taken by the thread when it starts. Never blocks it: a
+    /// full queue drops the sample (counted).
+    pub haptic: Mutex<Option<SyncSender<HapticSample>>>,
 }
 
 /// Simulated-time debt bookkeeping (pure).
@@ -200,7 +312,10 @@ fn sim_loop(
         adapt: engine.adapt_params().clone(),
         ..Default::default()
     };
+    let haptic_tx = shared.haptic.lock().unwrap().take();
     let mut l = Loop {
+        haptic: vec![HapticTool::default(); engine.solver().tools().len()],
+        haptic_tx,
         scene,
         params,
         engine,
@@ -250,6 +365,13 @@ struct Loop {
     win_wall: f64,
     win_sim: f64,
     st: Status,
+    /// One per tool, in the solver's order.
+    haptic: Vec<HapticTool>,
+    haptic_tx: Option<SyncSender<HapticSample>>,
+}
+
+fn stamp_seconds(s: (i32, u32)) -> Option<f64> {
+    (s != (0, 0)).then_some(s.0 as f64 + s.1 as f64 * 1e-9)
 }
 
 impl Loop {
@@ -257,6 +379,7 @@ impl Loop {
     fn commands(&mut self) {
         let st = &mut self.st;
         let engine = &mut self.engine;
+        let mut poses = vec![0u64; self.haptic.len()];
         for cmd in self.commands.try_iter() {
             match cmd {
                 Command::Params(p) => {
@@ -271,7 +394,17 @@ impl Loop {
                         st.last_error = Some(e.to_string());
                     }
                 }
+                Command::ToolPose(i, p) => {
+                    if let Some(h) = self.haptic.get_mut(i) {
+                        h.motion.offer(stamp_seconds(p.stamp), p.arrival, p.pose);
+                        h.pose_stamp = p.stamp;
+                        poses[i] += 1;
+                    }
+                }
                 Command::HoldTool(i) => {
+                    if let Some(h) = self.haptic.get_mut(i) {
+                        h.motion.clear();
+                    }
                     if let Some(pose) = engine.solver().tools().get(i).map(|t| t.pose) {
                         if let Err(e) = engine.solver_mut().set_tool_target(i, pose) {
                             st.last_error = Some(e.to_string());
@@ -291,10 +424,79 @@ impl Loop {
                         st.sim_time = 0.0;
                         st.step_error = None;
                         st.report = engine.report();
+                        for h in &mut self.haptic {
+                            *h = HapticTool::default();
+                        }
                     }
                     Err(e) => st.last_error = Some(format!("reset failed: {e}")),
                 },
             }
+        }
+        st.poses_superseded += poses.iter().map(|n| n.saturating_sub(1)).sum::<u64>();
+    }
+
+    /// Each streamed tool's target for a step starting now.
+    fn tool_targets(&mut self) {
+        let now = wall_seconds();
+        let vmax = self.engine.solver().params().max_tool_speed;
+        for (i, h) in self.haptic.iter().enumerate() {
+            if let Some(t) = h.motion.target_at(now, vmax, MAX_TOOL_ANGULAR_SPEED) {
+                if let Err(e) = self.engine.solver_mut().set_tool_target(i, t) {
+                    self.st.last_error = Some(e.to_string());
+                }
+            }
+        }
+    }
+
+    /// After a step: each tool's filter and model, and every
+    /// `wrench_every`-th step the sample to the sink.
+    fn haptic_step(&mut self, dt: f64) {
+        if self.haptic.is_empty() {
+            return;
+        }
+        let p = &self.params;
+        let due = self.haptic_tx.is_some() && self.st.steps.is_multiple_of(p.wrench_every.max(1));
+        let mut tools = Vec::new();
+        for (h, t) in self.haptic.iter_mut().zip(self.engine.solver().tools()) {
+            let (wrench, cut_raw) = saturate(t.wrench, p.max_force, p.max_torque);
+            let filtered = h.filter.update(t.wrench, dt, p.wrench_filter_tau);
+            let (filtered, cut_filtered) = saturate(filtered, p.max_force, p.max_torque);
+            h.model
+                .push(t.pose.translation.vector, t.velocity, t.wrench.force);
+            if due {
+                tools.push(ToolSample {
+                    pose: t.pose,
+                    velocity: t.velocity,
+                    angular_velocity: t.angular_velocity,
+                    wrench,
+                    filtered,
+                    saturated: cut_raw || cut_filtered,
+                    model: h.model.fit(),
+                    pose_stamp: h.pose_stamp,
+                });
+            }
+        }
+        if let (true, Some(tx)) = (due, &self.haptic_tx) {
+            let sample = HapticSample {
+                step: self.st.steps,
+                sim_time: self.st.sim_time,
+                wall_time: wall_seconds(),
+                tools,
+            };
+            match tx.try_send(sample) {
+                Ok(()) => {}
+                Err(TrySendError::Full(_)) => self.st.haptic_dropped += 1,
+                Err(TrySendError::Disconnected(_)) => self.haptic_tx = None,
+            }
+        }
+    }
+
+    /// The tick's period: one step (`tick_rate` 0) or 1/`tick_rate`.
+    fn period(&self, dt: f64) -> Duration {
+        if self.params.tick_rate > 0.0 {
+            Duration::from_secs_f64(1.0 / self.params.tick_rate)
+        } else {
+            Duration::from_secs_f64(dt)
         }
     }
 
@@ -304,27 +506,33 @@ impl Loop {
         if self.shared.stop.load(Ordering::SeqCst) {
             return false;
         }
-        self.commands();
-        let (engine, st, debt) = (&mut self.engine, &mut self.st, &mut self.debt);
         let now = Instant::now();
+        let paced = self.params.tick_rate <= 0.0;
+        if paced && self.late_pending == 0 && now >= self.next_tick {
+            // a step on schedule: how late it starts
+            self.st.jitter.add((now - self.next_tick).as_secs_f64());
+        }
+        self.commands();
+        let dt = self.engine.solver().params().dt;
         let elapsed = (now - self.last).as_secs_f64();
         self.last = now;
-        let dt = engine.solver().params().dt;
-        let dropped = debt.add(elapsed, self.params.max_lag, dt);
+        let dropped = self.debt.add(elapsed, self.params.max_lag, dt);
         if dropped > 0.0 {
             // Dropped steps never run: each is a miss. The ones owed since
             // an earlier tick are among them first.
             let n = (dropped / dt).round() as u64;
-            st.late_steps += n;
+            self.st.late_steps += n;
             self.late_pending = self.late_pending.saturating_sub(n);
         }
-        let period = Duration::from_secs_f64(1.0 / self.params.tick_rate);
+        let period = self.period(dt);
         let tick_end = now + period;
-        let sim_before = st.sim_time;
-        while debt.due(dt) {
-            match engine.step() {
+        let sim_before = self.st.sim_time;
+        while self.debt.due(dt) {
+            self.tool_targets();
+            match self.engine.step() {
                 Ok(r) => {
-                    debt.pay(dt);
+                    let st = &mut self.st;
+                    self.debt.pay(dt);
                     if self.late_pending > 0 {
                         self.late_pending -= 1;
                         st.late_steps += 1;
@@ -334,11 +542,12 @@ impl Loop {
                     st.quarantined_total += r.step.quarantined as u64;
                     st.report = r;
                     st.step_error = None;
+                    self.haptic_step(dt);
                 }
                 Err(e) => {
-                    st.step_error = Some(e.to_string());
-                    *debt = Debt {
-                        dropped: debt.dropped + debt.debt,
+                    self.st.step_error = Some(e.to_string());
+                    self.debt = Debt {
+                        dropped: self.debt.dropped + self.debt.debt,
                         debt: 0.0,
                     };
                     break;
@@ -347,7 +556,12 @@ impl Loop {
             if Instant::now() >= tick_end {
                 break;
             }
+            if paced {
+                // the poses that came during the step, for the next one
+                self.commands();
+            }
         }
+        let (engine, st, debt) = (&mut self.engine, &mut self.st, &mut self.debt);
         st.ticks += 1;
         if debt.due(dt) {
             st.deadline_misses += 1;
@@ -380,6 +594,8 @@ impl Loop {
         self.next_tick += period;
         let now = Instant::now();
         if self.next_tick < now {
+            // behind: the owed steps run at once, and the schedule restarts
+            // from now (their lateness is counted as late steps, not jitter)
             self.next_tick = now;
         }
         while !self.shared.stop.load(Ordering::SeqCst) {
@@ -443,5 +659,61 @@ mod tests {
             .unwrap()
             .as_ref()
             .is_some_and(|f| !f.pos.is_empty()));
+    }
+
+    /// Every `wrench_every`-th step reaches the haptic sink once, in step
+    /// order, and the tool follows the pose stream to its last pose,
+    /// answering its stamp.
+    #[test]
+    fn haptic_samples_every_kth_step_answer_the_newest_pose() {
+        let scene = Scene::default_scene();
+        let mut p = NodeParams::from_scene(&scene, "default");
+        p.adapt.enabled = false;
+        p.adapt.calibrate = false;
+        p.wrench_every = 3;
+        let engine = build_engine(&scene, &p).unwrap();
+        let start = engine.solver().tools()[0].pose;
+        let shared = Arc::new(Shared::default());
+        let (htx, hrx) = std::sync::mpsc::sync_channel(100_000);
+        *shared.haptic.lock().unwrap() = Some(htx);
+        let (tx, rx) = std::sync::mpsc::channel();
+        let h = spawn(scene, p, engine, shared.clone(), rx).unwrap();
+        // 100 poses 1 ms apart in stamp time, 10 µm apart: 0.01 m/s
+        for k in 1..=100u32 {
+            let mut pose = start;
+            pose.translation.vector.x += k as f64 * 1e-5;
+            tx.send(Command::ToolPose(
+                0,
+                PoseSample {
+                    pose,
+                    stamp: (100, k * 1_000_000),
+                    arrival: wall_seconds(),
+                },
+            ))
+            .unwrap();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        std::thread::sleep(Duration::from_millis(150));
+        shared.stop.store(true, Ordering::SeqCst);
+        h.join().unwrap();
+        let st = shared.status.lock().unwrap().clone();
+        let got: Vec<HapticSample> = hrx.try_iter().collect();
+        assert_eq!(st.haptic_dropped, 0);
+        assert!(st.steps >= 30, "{} steps", st.steps);
+        assert_eq!(got.len() as u64, st.steps / 3);
+        for (i, s) in got.iter().enumerate() {
+            assert_eq!(s.step, 3 * (i as u64 + 1));
+            assert!((s.sim_time - s.step as f64 * 1e-3).abs() < 1e-9);
+            assert_eq!(s.tools.len(), 1);
+        }
+        let last = got.last().unwrap().tools[0];
+        assert_eq!(last.pose_stamp, (100, 100_000_000));
+        // the last pose, plus at most MAX_EXTRAPOLATION at 0.01 m/s
+        let want = start.translation.vector.x + 1e-3;
+        let x = st.tools[0].pose.translation.vector.x;
+        assert!(
+            x >= want - 1e-12 && x <= want + 0.01 * 0.01 + 1e-12,
+            "tool at x = {x}, last pose {want}"
+        );
     }
 }

@@ -1,6 +1,9 @@
 //! Message types the interface crate does not provide: the fast
-//! PointCloud2 twin and `adaptive_sph/msg/FluidState` (msg/FluidState.msg).
+//! PointCloud2 twin, `adaptive_sph/msg/FluidState` (msg/FluidState.msg) and
+//! `adaptive_sph/msg/ToolState` (msg/ToolState.msg).
 
+use ros2_interfaces_jazzy_serde::builtin_interfaces::msg::Time;
+use ros2_interfaces_jazzy_serde::geometry_msgs::msg::{Pose, Twist, Vector3, Wrench};
 use ros2_interfaces_jazzy_serde::sensor_msgs::msg::PointField;
 use ros2_interfaces_jazzy_serde::std_msgs::msg::Header;
 use serde::{Deserialize, Serialize};
@@ -55,5 +58,27 @@ pub struct FluidState {
 }
 impl ros2_client::Message for FluidState {}
 
+/// adaptive_sph/msg/ToolState; field order = msg/ToolState.msg.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct ToolState {
+    pub header: Header,
+    pub step: u64,
+    pub sim_time: f64,
+    pub pose_stamp: Time,
+    pub pose: Pose,
+    pub twist: Twist,
+    pub wrench: Wrench,
+    pub wrench_filtered: Wrench,
+    pub saturated: bool,
+    pub model_force: Vector3,
+    /// Row-major 3×3 [N/m].
+    pub stiffness: [f64; 9],
+    /// Row-major 3×3 [N·s/m].
+    pub damping: [f64; 9],
+    pub model_valid: bool,
+}
+impl ros2_client::Message for ToolState {}
+
 /// DDS type names (`pkg`, `Type`).
 pub const FLUID_STATE_TYPE: (&str, &str) = ("adaptive_sph", "FluidState");
+pub const TOOL_STATE_TYPE: (&str, &str) = ("adaptive_sph", "ToolState");

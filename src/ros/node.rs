@@ -18,13 +18,13 @@ use serde::Serialize;
 
 use m::builtin_interfaces::msg::Time;
 use m::diagnostic_msgs::msg::{DiagnosticArray, DiagnosticStatus, KeyValue};
-use m::geometry_msgs::msg::{Vector3, Wrench, WrenchStamped};
+use m::geometry_msgs::msg::{Point, Pose, Quaternion, Twist, Vector3, Wrench, WrenchStamped};
 use m::std_msgs::msg::{Float64, Header, UInt32};
 use m::std_srvs::srv::TriggerResponse;
 
 use super::args::{self, CliArgs, DiscoveryRange};
 use super::cloud::{pack_cloud, CloudField};
-use super::msgs::FluidState;
+use super::msgs::{FluidState, ToolState};
 use super::names::NameResolver;
 use super::security;
 use crate::live::params::{self, NodeParams};
@@ -52,11 +52,13 @@ macro_rules! say {
 
 mod diagnostics;
 mod endpoints;
+mod haptic_io;
 mod io_loop;
 mod publish;
 
 use endpoints::Endpoints;
 pub use endpoints::{cloud_qos, TfMessage};
+use haptic_io::{PoseShared, PoseWiring};
 use io_loop::Wiring;
 
 /// Default node name.
@@ -240,6 +242,49 @@ pub fn dump_cdr(dir: &str) -> anyhow::Result<()> {
             },
         }),
     )?;
+    let v = |x: f64, y: f64, z: f64| Vector3 { x, y, z };
+    w(
+        "ToolState",
+        cdr_le(&ToolState {
+            header: hdr.clone(),
+            step: 12_345,
+            sim_time: 12.345,
+            pose_stamp: Time {
+                sec: 1_700_000_000,
+                nanosec: 100_000_000,
+            },
+            pose: Pose {
+                position: Point {
+                    x: 0.2,
+                    y: 0.2,
+                    z: 0.3,
+                },
+                orientation: Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                },
+            },
+            twist: Twist {
+                linear: v(0.1, 0.0, 0.0),
+                angular: v(0.0, 0.0, 0.5),
+            },
+            wrench: Wrench {
+                force: v(1.0, -2.0, 3.0),
+                torque: v(0.1, 0.2, -0.3),
+            },
+            wrench_filtered: Wrench {
+                force: v(0.9, -1.9, 2.9),
+                torque: v(0.1, 0.2, -0.3),
+            },
+            saturated: true,
+            model_force: v(0.95, -1.95, 2.95),
+            stiffness: [-100.0, 0.0, 0.0, 0.0, -100.0, 0.0, 0.0, 0.0, -250.0],
+            damping: [-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -2.5],
+            model_valid: true,
+        }),
+    )?;
     w(
         "Trigger_Response",
         cdr_le(&TriggerResponse {
@@ -295,14 +340,27 @@ pub fn run_with_security(
         .map_err(|e| anyhow!("node: {e:?}"))?;
 
     // ---- endpoints ----
-    let ep = Endpoints::new(&mut node, &resolver, &scene, params0.cloud_reliable)?;
+    let mut ep = Endpoints::new(
+        &mut node,
+        &resolver,
+        &scene,
+        params0.cloud_reliable,
+        params0.wrench_reliable,
+    )?;
 
     // ---- spinner (parameter services, discovery) ----
     let spinner = spawn_spinner(&mut node)?;
     hub.started.store(true, Ordering::SeqCst);
 
-    // ---- simulation thread ----
+    // ---- the haptic publisher, then the simulation thread ----
+    let haptic_stop = Arc::new(AtomicBool::new(false));
+    let (haptic_tx, wrench_thread) = haptic_io::spawn_publisher(
+        std::mem::take(&mut ep.tools_out),
+        hub.current.clone(),
+        haptic_stop.clone(),
+    )?;
     let shared = Arc::new(Shared::default());
+    *shared.haptic.lock().unwrap() = Some(haptic_tx);
     let sim = sim_thread::spawn(
         scene.clone(),
         params0.clone(),
@@ -325,6 +383,20 @@ pub fn run_with_security(
             "best effort"
         }
     );
+    // ---- pose threads ----
+    let poses = Arc::new(Mutex::new(PoseShared::default()));
+    let (hlog_tx, hlog_rx) = mpsc::channel();
+    let pose_threads = haptic_io::spawn_pose_threads(
+        std::mem::take(&mut ep.tools_in),
+        &PoseWiring {
+            cmd_tx: cmd_tx.clone(),
+            log_tx: hlog_tx,
+            shared: poses.clone(),
+            current: hub.current.clone(),
+            bounds: (scene.container.lo(), scene.container.hi()),
+            stop: haptic_stop.clone(),
+        },
+    )?;
     let mut up = Up {
         context,
         node,
@@ -332,6 +404,8 @@ pub fn run_with_security(
         spinner,
         shared,
         sim,
+        haptic_stop,
+        haptic_threads: pose_threads.into_iter().chain([wrench_thread]).collect(),
     };
 
     // ---- I/O loop ----
@@ -344,7 +418,8 @@ pub fn run_with_security(
         current: &hub.current,
         gate: &hub.gate,
         fqn: &fqn,
-        bounds: (scene.container.lo(), scene.container.hi()),
+        poses: &poses,
+        haptic_log: &hlog_rx,
         status_line: cfg.status_line,
     };
     io_loop::run(wiring, &stop);
@@ -467,16 +542,24 @@ struct Up {
     spinner: JoinHandle<()>,
     shared: Arc<Shared>,
     sim: JoinHandle<()>,
+    haptic_stop: Arc<AtomicBool>,
+    /// The pose threads and the wrench publisher.
+    haptic_threads: Vec<JoinHandle<()>>,
 }
 
 impl Up {
-    /// The simulation thread, the endpoints, the node (which stops the
-    /// spinner), the context: in this order.
+    /// The simulation thread, the haptic threads (with the tools'
+    /// endpoints), the other endpoints, the node (which stops the spinner),
+    /// the context: in this order.
     fn shutdown(self, fqn: &str) {
         let t0 = Instant::now();
         say!(self.node, Info, "{fqn} shutting down");
         self.shared.stop.store(true, Ordering::SeqCst);
         let _ = self.sim.join();
+        self.haptic_stop.store(true, Ordering::SeqCst);
+        for h in self.haptic_threads {
+            let _ = h.join();
+        }
         self.ep.close();
         drop(self.node);
         let _ = self.spinner.join();

@@ -153,23 +153,30 @@ impl Solver {
         self.bnd.volumes_h = h;
     }
 
-    /// Moves tools one sub-step of length `dt` toward their targets and
-    /// places their boundary particles; rebuilds the tool grid.
-    pub(super) fn update_tool_particles(&mut self, dt: f64) {
+    /// Moves tools one sub-step of length `dt` toward their targets, by
+    /// `share` of the remaining way (1/(sub-steps left in the step), so a
+    /// target set before the step is reached at its end at an even speed,
+    /// not in the first sub-step), and places their boundary particles.
+    pub(super) fn update_tool_particles(&mut self, dt: f64, share: f64) {
         if self.tools.is_empty() {
             return;
         }
         let vmax = self.params.max_tool_speed;
         for t in &mut self.tools {
             if dt > 0.0 {
-                let d = t.target.translation.vector - t.pose.translation.vector;
+                let d = (t.target.translation.vector - t.pose.translation.vector) * share;
                 let dist = d.norm();
                 let step = if dist > vmax * dt {
                     d * (vmax * dt / dist)
                 } else {
                     d
                 };
-                let rel: UnitQuaternion<f64> = t.target.rotation * t.pose.rotation.inverse();
+                let full: UnitQuaternion<f64> = t.target.rotation * t.pose.rotation.inverse();
+                let rel = if share < 1.0 {
+                    UnitQuaternion::identity().slerp(&full, share)
+                } else {
+                    full
+                };
                 let angle = rel.angle();
                 let max_a = MAX_TOOL_ANGULAR_SPEED * dt;
                 let rot = if angle > max_a {

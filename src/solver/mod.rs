@@ -211,7 +211,7 @@ impl Solver {
             next_id,
         };
         s.refresh_boundary_volumes();
-        s.update_tool_particles(0.0);
+        s.update_tool_particles(0.0, 1.0);
         s.compute_density_only();
         s.fluid.shrink_to_fit();
         Ok(s)
@@ -264,8 +264,9 @@ impl Solver {
         for t in &mut self.tools {
             t.wrench = Wrench::default();
         }
-        for _ in 0..n {
-            let (q, c) = self.substep(sub, 1.0 / n as f64, &mut phases);
+        for i in 0..n {
+            let share = 1.0 / (n - i) as f64;
+            let (q, c) = self.substep(sub, 1.0 / n as f64, share, &mut phases);
             quarantined += q;
             clamps += c;
         }
@@ -285,12 +286,18 @@ impl Solver {
     /// One sub-step of length `dt`: boundaries, lists, density, the tools'
     /// wrench (weighted by `wrench_weight`), forces and integration. Adds
     /// its phase times to `ph`; returns (quarantined, clamped).
-    fn substep(&mut self, dt: f64, wrench_weight: f64, ph: &mut PhaseTimes) -> (usize, usize) {
+    fn substep(
+        &mut self,
+        dt: f64,
+        wrench_weight: f64,
+        tool_share: f64,
+        ph: &mut PhaseTimes,
+    ) -> (usize, usize) {
         let t = Instant::now();
         if self.terms.boundaries && self.bnd.volumes_h != self.h {
             self.refresh_boundary_volumes();
         }
-        self.update_tool_particles(dt);
+        self.update_tool_particles(dt, tool_share);
         let t1 = Instant::now();
         ph.boundaries += (t1 - t).as_secs_f64() * 1e3;
         self.neighbour_search();

@@ -16,6 +16,7 @@ d = Path(sys.argv[1])
 ts = get_typestore(Stores.ROS2_JAZZY)
 # our interface, straight from msg/FluidState.msg
 ts.register(get_types_from_msg((root / "msg" / "FluidState.msg").read_text(), "adaptive_sph/msg/FluidState"))
+ts.register(get_types_from_msg((root / "msg" / "ToolState.msg").read_text(), "adaptive_sph/msg/ToolState"))
 # Jazzy's store has no services: register the reply half as a message
 ts.register(get_types_from_msg("bool success\nstring message", "std_srvs/msg/Trigger_Response"))
 
@@ -26,6 +27,7 @@ CASES = {
     "FluidState": ("adaptive_sph/msg/FluidState", T.FluidState),
     "DiagnosticArray": ("diagnostic_msgs/msg/DiagnosticArray", T.DiagnosticArray),
     "WrenchStamped": ("geometry_msgs/msg/WrenchStamped", T.WrenchStamped),
+    "ToolState": ("adaptive_sph/msg/ToolState", T.ToolState),
     "Trigger_Response": ("std_srvs/msg/Trigger_Response", T.Trigger_Response),
 }
 bad = []
@@ -41,6 +43,11 @@ for name, (rtype, idl) in CASES.items():
 st = ts.deserialize_cdr((d / "FluidState.cdr").read_bytes(), "adaptive_sph/msg/FluidState")
 if not (st.count == 4000 and st.target_count == 3000 and st.deadline_misses == 3 and st.transition_progress == 0.25):
     bad.append("FluidState values")
+ts_ = ts.deserialize_cdr((d / "ToolState.cdr").read_bytes(), "adaptive_sph/msg/ToolState")
+if not (ts_.step == 12345 and ts_.pose_stamp.nanosec == 100_000_000 and ts_.saturated and ts_.model_valid
+        and list(ts_.stiffness) == [-100.0, 0, 0, 0, -100.0, 0, 0, 0, -250.0] and ts_.damping[8] == -2.5
+        and ts_.wrench_filtered.force.z == 2.9 and ts_.twist.angular.z == 0.5):
+    bad.append("ToolState values")
 pc = ts.deserialize_cdr((d / "PointCloud2.cdr").read_bytes(), "sensor_msgs/msg/PointCloud2")
 if [f.name for f in pc.fields] != ["x", "y", "z", "speed", "density"] or pc.point_step != 20:
     bad.append("PointCloud2 fields")

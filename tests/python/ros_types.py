@@ -7,7 +7,7 @@ decoding nested structs.
 from dataclasses import dataclass, field
 
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import float64, int32, int64, sequence, uint8, uint32, uint64
+from cyclonedds.idl.types import array, float64, int32, int64, sequence, uint8, uint32, uint64
 
 
 def dds(pkg, kind, name):
@@ -91,6 +91,29 @@ class Wrench(IdlStruct, typename=dds("geometry_msgs", "msg", "Wrench")):
 class WrenchStamped(IdlStruct, typename=dds("geometry_msgs", "msg", "WrenchStamped")):
     header: Header = field(default_factory=Header)
     wrench: Wrench = field(default_factory=Wrench)
+
+
+@dataclass
+class Twist(IdlStruct, typename=dds("geometry_msgs", "msg", "Twist")):
+    linear: Vector3 = field(default_factory=Vector3)
+    angular: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+class ToolState(IdlStruct, typename=dds("adaptive_sph", "msg", "ToolState")):
+    header: Header = field(default_factory=Header)
+    step: uint64 = 0
+    sim_time: float64 = 0.0
+    pose_stamp: Time = field(default_factory=Time)
+    pose: Pose = field(default_factory=Pose)
+    twist: Twist = field(default_factory=Twist)
+    wrench: Wrench = field(default_factory=Wrench)
+    wrench_filtered: Wrench = field(default_factory=Wrench)
+    saturated: bool = False
+    model_force: Vector3 = field(default_factory=Vector3)
+    stiffness: array[float64, 9] = field(default_factory=lambda: [0.0] * 9)
+    damping: array[float64, 9] = field(default_factory=lambda: [0.0] * 9)
+    model_valid: bool = False
 
 
 @dataclass

@@ -139,6 +139,14 @@ pub(super) fn status(
             "parameter_sets_rejected_total",
             counts.parameter_sets_rejected.to_string(),
         ),
+        kv(
+            "haptic_samples_dropped_total",
+            st.haptic_dropped.to_string(),
+        ),
+        kv(
+            "step_start_late_p99_ms",
+            format!("{:.3}", st.jitter.quantile(0.99) * 1e3),
+        ),
         kv("quarantined_last_s", health.quarantined.to_string()),
         kv("quarantined_total", st.quarantined_total.to_string()),
         kv("resets", st.resets.to_string()),

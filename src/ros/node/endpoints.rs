@@ -16,7 +16,9 @@ use m::std_msgs::msg::{Float64, UInt32};
 use m::std_srvs::srv::{TriggerRequest, TriggerResponse};
 
 use super::super::deadman::DeadMan;
-use super::super::msgs::{FluidState, PointCloud2Fast, FLUID_STATE_TYPE};
+use super::super::msgs::{
+    FluidState, PointCloud2Fast, ToolState, FLUID_STATE_TYPE, TOOL_STATE_TYPE,
+};
 use super::super::names::{split_name, NameResolver};
 use super::super::pose::PoseIntake;
 use crate::Scene;
@@ -61,16 +63,28 @@ pub struct TfMessage {
 }
 impl ros2_client::Message for TfMessage {}
 
-/// One tool's pose input and wrench output, with the state that judges its
-/// poses (intake checks, dead-man).
-pub(super) struct ToolIo {
+/// One tool's pose input, with the state that judges its poses (intake
+/// checks, dead-man); served by its own thread (`haptic_io`).
+pub(super) struct ToolIn {
     pub name: String,
-    /// Its TF child frame and the frame of its wrench.
-    pub frame: String,
     pub pose_sub: Subscription<PoseStamped>,
-    pub wrench_pub: Publisher<WrenchStamped>,
     pub intake: PoseIntake,
     pub deadman: DeadMan,
+}
+
+/// One tool's per-step output: its wrench (tool frame) and state.
+pub(super) struct ToolOut {
+    /// Its TF child frame and the frame of its wrench.
+    pub frame: String,
+    pub wrench_pub: Publisher<WrenchStamped>,
+    pub state_pub: Publisher<ToolState>,
+}
+
+/// QoS of the wrenches and tool states: best effort keep-last-1 (the
+/// sensor-data convention; reliable subscribers do not match it), or
+/// reliable keep-last-1 that never blocks (a full queue drops the sample).
+pub fn wrench_qos(reliable: bool) -> QosProfile {
+    cloud_qos(reliable)
 }
 
 /// Every endpoint the node makes itself (the parameter services and rosout
@@ -84,8 +98,12 @@ pub(super) struct Endpoints {
     pub state: Publisher<FluidState>,
     pub diag: Publisher<DiagnosticArray>,
     pub tf: Publisher<TfMessage>,
-    /// One per scene tool, in the scene's order (the simulation's tool index).
-    pub tools: Vec<ToolIo>,
+    /// One per scene tool, in the scene's order (the simulation's tool
+    /// index); moved to the haptic threads when the node is up.
+    pub tools_in: Vec<ToolIn>,
+    pub tools_out: Vec<ToolOut>,
+    /// Each tool's TF child frame, in the same order.
+    pub tool_frames: Vec<String>,
     pub reset: Server<TriggerRequest, TriggerResponse>,
 }
 
@@ -115,13 +133,14 @@ fn publisher<M: Serialize>(
 
 impl Endpoints {
     /// Creates them in the order the node has always announced them:
-    /// the cloud, the scalars, state, diagnostics, TF, each tool's pose and
-    /// wrench, the reset service.
+    /// the cloud, the scalars, state, diagnostics, TF, each tool's pose,
+    /// wrench and state, the reset service.
     pub fn new(
         node: &mut Node,
         r: &NameResolver,
         scene: &Scene,
         reliable_cloud: bool,
+        reliable_wrench: bool,
     ) -> anyhow::Result<Endpoints> {
         let r10 = reliable(10);
         let cq = cloud_qos(reliable_cloud);
@@ -143,7 +162,8 @@ impl Endpoints {
             .reliability(Reliability::BestEffort)
             .durability(Durability::Volatile)
             .history(History::KeepLast { depth: 10 });
-        let mut tools = Vec::new();
+        let wq = wrench_qos(reliable_wrench);
+        let (mut tools_in, mut tools_out, mut tool_frames) = (Vec::new(), Vec::new(), Vec::new());
         for spec in &scene.tools {
             let pose_topic = topic(
                 node,
@@ -160,16 +180,28 @@ impl Endpoints {
                 r,
                 &format!("~/tools/{}/wrench", spec.name),
                 ("geometry_msgs", "WrenchStamped"),
-                &r10,
+                &wq,
             )?;
-            tools.push(ToolIo {
+            let state_pub = publisher(
+                node,
+                r,
+                &format!("~/tools/{}/state", spec.name),
+                TOOL_STATE_TYPE,
+                &wq,
+            )?;
+            let frame = format!("{}_{}", r.node_name(), spec.name);
+            tools_in.push(ToolIn {
                 name: spec.name.clone(),
-                frame: format!("{}_{}", r.node_name(), spec.name),
                 pose_sub,
-                wrench_pub,
                 intake: PoseIntake::default(),
                 deadman: DeadMan::default(),
             });
+            tools_out.push(ToolOut {
+                frame: frame.clone(),
+                wrench_pub,
+                state_pub,
+            });
+            tool_frames.push(frame);
         }
         let reset = node
             .create_server::<TriggerRequest, TriggerResponse>(
@@ -189,7 +221,9 @@ impl Endpoints {
             state,
             diag,
             tf,
-            tools,
+            tools_in,
+            tools_out,
+            tool_frames,
             reset,
         })
     }
@@ -197,7 +231,8 @@ impl Endpoints {
     /// Drops them in the node's shutdown order: the tools, the reset
     /// service, then the publishers in the order they were made.
     pub fn close(self) {
-        drop(self.tools);
+        drop(self.tools_in);
+        drop(self.tools_out);
         drop(self.reset);
         drop((
             self.cloud, self.count, self.h, self.beta, self.ke, self.state, self.diag, self.tf,

@@ -1,25 +1,21 @@
-//! The node's I/O loop: every 3 ms one pass serves reset requests, takes
-//! tool poses, forwards the simulation's warnings and errors to the log,
+//! The node's I/O loop: every 3 ms one pass serves reset requests,
+//! forwards the simulation's and the haptic threads' messages to the log,
 //! and publishes frames, diagnostics and the status line when they are due.
+//! (Poses and wrenches do not wait for it: `haptic_io`.)
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Mutex};
 use std::time::{Duration, Instant};
 
-use nalgebra::Vector3;
 use ros2_client::Node;
 use ros2_interfaces_jazzy_serde::std_srvs::srv::TriggerResponse;
 
 use super::super::pose::PoseCounters;
 use super::diagnostics::{self, LastSecond, NodeCounts};
 use super::endpoints::Endpoints;
+use super::haptic_io::{LogLine, PoseShared};
 use crate::live::params::{NodeParams, ParamGate};
 use crate::live::sim_thread::{Command, Shared, Status};
-
-/// Most pose samples taken from one tool's subscription in one I/O pass
-/// (the reader keeps at most its history depth; this bounds the pass even
-/// if samples keep arriving while it runs).
-const MAX_POSES_PER_PASS: usize = 1000;
 
 /// What the loop works with; all made by `run_with_security`.
 pub(super) struct Wiring<'a> {
@@ -32,8 +28,9 @@ pub(super) struct Wiring<'a> {
     pub current: &'a Mutex<NodeParams>,
     pub gate: &'a Mutex<ParamGate>,
     pub fqn: &'a str,
-    /// The scene's container (lo, hi), for the pose bounds check.
-    pub bounds: (Vector3<f64>, Vector3<f64>),
+    /// What the pose threads count and hold.
+    pub poses: &'a Mutex<PoseShared>,
+    pub haptic_log: &'a mpsc::Receiver<LogLine>,
     pub status_line: bool,
 }
 
@@ -53,9 +50,6 @@ struct IoLoop<'a> {
     next_status: Instant,
     /// A frame was asked of the simulation and has not come yet.
     frame_requested: bool,
-    /// The origin of the wall time the pose intake sees.
-    t_start: Instant,
-    pose_counts: PoseCounters,
     last_second: LastSecond,
     last_error_logged: Option<String>,
     warnings_logged: usize,
@@ -69,8 +63,6 @@ impl<'a> IoLoop<'a> {
             next_diag: Instant::now() + Duration::from_secs(1),
             next_status: Instant::now() + Duration::from_secs(1),
             frame_requested: false,
-            t_start: Instant::now(),
-            pose_counts: PoseCounters::default(),
             last_second: LastSecond::default(),
             last_error_logged: None,
             warnings_logged: 0,
@@ -82,15 +74,26 @@ impl<'a> IoLoop<'a> {
         for line in self.w.log_rx.try_iter() {
             say!(self.w.node, Info, "{line}");
         }
+        for (level, line) in self.w.haptic_log.try_iter() {
+            match level {
+                log::Level::Warn | log::Level::Error => say!(self.w.node, Warn, "{line}"),
+                _ => say!(self.w.node, Info, "{line}"),
+            }
+        }
         self.serve_resets(&p);
-        self.take_poses(&p);
-        let dropped_poses_total = self.pose_counts.dropped() + self.pose_counts.decode_errors;
-        self.hold_silent_tools(&p);
         let st: Status = self.w.shared.status.lock().unwrap().clone();
+        let (mut counts, held) = {
+            let ps = self.w.poses.lock().unwrap();
+            (ps.counts, ps.held.clone())
+        };
+        // poses a newer one overtook before a step, in the simulation
+        counts.coalesced += st.poses_superseded;
+        counts.applied = counts.applied.saturating_sub(st.poses_superseded);
+        let dropped_poses_total = counts.dropped() + counts.decode_errors;
         self.log_sim_messages(&st);
         let now = Instant::now();
         self.frame_when_due(now, &st, &p);
-        self.diagnostics_when_due(now, &st, &p, dropped_poses_total);
+        self.diagnostics_when_due(now, &st, &p, &counts, held, dropped_poses_total);
         self.status_line_when_due(now, &st, dropped_poses_total);
     }
 
@@ -119,64 +122,6 @@ impl<'a> IoLoop<'a> {
                     log::warn!("reset request: {e:?}");
                     break;
                 }
-            }
-        }
-    }
-
-    /// Every sample is checked and counted; only the newest accepted one of
-    /// this pass goes to the simulation (a flood is coalesced, and the
-    /// command queue holds at most one per tool per pass).
-    fn take_poses(&mut self, p: &NodeParams) {
-        let now_s = self.t_start.elapsed().as_secs_f64();
-        let (lo, hi) = self.w.bounds;
-        let counts = &mut self.pose_counts;
-        for (k, t) in self.w.ep.tools.iter_mut().enumerate() {
-            for _ in 0..MAX_POSES_PER_PASS {
-                match t.pose_sub.take() {
-                    Ok(Some((msg, _))) => {
-                        match t.intake.offer(&msg, now_s, lo, hi, p.pose_margin, counts) {
-                            Ok(()) => {
-                                if t.deadman.accepted(Instant::now()) {
-                                    say!(
-                                        self.w.node,
-                                        Info,
-                                        "tool {}: poses again, released",
-                                        t.name
-                                    );
-                                }
-                            }
-                            Err(why) => {
-                                log::debug!("tool {}: pose not used ({why:?})", t.name);
-                            }
-                        }
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        counts.received += 1;
-                        counts.decode_errors += 1;
-                        // rustdds consumes the sample that failed; go on
-                        log::debug!("tool {}: undecodable pose sample: {e:?}", t.name);
-                    }
-                }
-            }
-            if let Some(iso) = t.intake.take(counts) {
-                let _ = self.w.cmd_tx.send(Command::ToolTarget(k, iso));
-            }
-        }
-    }
-
-    /// The dead-man: a tool without poses for `pose_timeout` is held still.
-    fn hold_silent_tools(&mut self, p: &NodeParams) {
-        for (k, t) in self.w.ep.tools.iter_mut().enumerate() {
-            if t.deadman.expired(Instant::now(), p.pose_timeout) {
-                let _ = self.w.cmd_tx.send(Command::HoldTool(k));
-                say!(
-                    self.w.node,
-                    Warn,
-                    "tool {}: no pose for {} s (pose_timeout), holding still",
-                    t.name,
-                    p.pose_timeout
-                );
             }
         }
     }
@@ -221,23 +166,17 @@ impl<'a> IoLoop<'a> {
         now: Instant,
         st: &Status,
         p: &NodeParams,
+        poses: &PoseCounters,
+        tools_held: Vec<String>,
         dropped_poses_total: u64,
     ) {
         if now < self.next_diag {
             return;
         }
         self.next_diag += Duration::from_secs(1);
-        let tools_held = self
-            .w
-            .ep
-            .tools
-            .iter()
-            .filter(|t| t.deadman.held())
-            .map(|t| t.name.clone())
-            .collect();
         let health = self.last_second.health(st, dropped_poses_total, tools_held);
         let counts = NodeCounts {
-            poses: &self.pose_counts,
+            poses,
             dropped_poses_total,
             parameter_sets_rejected: self.w.gate.lock().unwrap().rejected,
         };

@@ -1,12 +1,10 @@
 //! One published frame: the simulation's frame and status as the cloud,
-//! the scalar topics, `~/state`, each tool's wrench, and TF.
+//! the scalar topics, `~/state`, and the tools' TF.
 
 use ros2_interfaces_jazzy_serde as m;
 
 use m::builtin_interfaces::msg::Time;
-use m::geometry_msgs::msg::{
-    Quaternion, Transform, TransformStamped, Vector3, Wrench, WrenchStamped,
-};
+use m::geometry_msgs::msg::{Quaternion, Transform, TransformStamped, Vector3};
 use m::std_msgs::msg::{Float64, Header, UInt32};
 
 use super::super::cloud::{pack_cloud, CloudField};
@@ -26,7 +24,7 @@ pub(super) fn stamp_now() -> Time {
     }
 }
 
-fn v3(v: &nalgebra::Vector3<f64>) -> Vector3 {
+pub(super) fn v3(v: &nalgebra::Vector3<f64>) -> Vector3 {
     Vector3 {
         x: v.x,
         y: v.y,
@@ -87,26 +85,15 @@ impl Endpoints {
         self.publish_tools(&header, st);
     }
 
-    /// Each tool's wrench, then one TF message with every tool's pose.
+    /// One TF message with every tool's pose (their wrenches go out every
+    /// step from the haptic publisher).
     fn publish_tools(&self, header: &Header, st: &Status) {
         let mut tfs = Vec::new();
-        for (t, ts) in self.tools.iter().zip(st.tools.iter()) {
-            // wrench in the tool frame, torque about the tool origin
-            let inv = ts.pose.rotation.inverse();
-            let _ = t.wrench_pub.publish(WrenchStamped {
-                header: Header {
-                    stamp: header.stamp.clone(),
-                    frame_id: t.frame.clone(),
-                },
-                wrench: Wrench {
-                    force: v3(&(inv * ts.wrench.force)),
-                    torque: v3(&(inv * ts.wrench.torque)),
-                },
-            });
+        for (frame, ts) in self.tool_frames.iter().zip(st.tools.iter()) {
             let q = ts.pose.rotation.quaternion();
             tfs.push(TransformStamped {
                 header: header.clone(),
-                child_frame_id: t.frame.clone(),
+                child_frame_id: frame.clone(),
                 transform: Transform {
                     translation: v3(&ts.pose.translation.vector),
                     rotation: Quaternion {
