@@ -81,6 +81,8 @@ def main():
     class StateL(Listener):
         def on_data_available(self, reader):
             now = time.time()
+            if reader is None:  # a callback during set-up or teardown
+                return
             for s in reader.take(N=1000):
                 if timing[0]:
                     with lock:
@@ -88,6 +90,8 @@ def main():
 
     class WrenchL(Listener):
         def on_data_available(self, reader):
+            if reader is None:
+                return
             n = len(reader.take(N=1000))
             if timing[0]:
                 with lock:
@@ -150,6 +154,7 @@ def main():
     lat = [first[ps] - sent[ps] for ps in first]
     steps = [s for _, _, s in st]
     span_steps = (max(steps) - min(steps) + 1) if steps else 0
+    gaps = [b - a - 1 for a, b in zip(steps, steps[1:]) if b - a > 1]
     out = {
         "seconds": a.seconds,
         "poses_sent": len(sent),
@@ -159,6 +164,9 @@ def main():
         "wrench_rate_hz": nw / a.seconds,
         "states_per_step": len(st) / span_steps if span_steps else 0.0,
         "poses_answered": len(first),
+        "missing_steps": sum(gaps),
+        "gaps": len(gaps),
+        "longest_gap": max(gaps, default=0),
         "latency_ms": {
             "p50": quantile(lat, 0.5) * 1e3,
             "p99": quantile(lat, 0.99) * 1e3,
