@@ -98,17 +98,18 @@ struct HapticTool {
     pose_stamp: (i32, u32),
 }
 
-/// Start-time lateness of steps against their schedule, in 10-µs bins.
+/// Start-time lateness of steps against their schedule, in 10-µs bins
+/// (copied into every status, so kept to 4 KB).
 #[derive(Debug, Clone, Default)]
 pub struct Jitter {
-    bins: Vec<u64>,
+    bins: Vec<u32>,
     pub count: u64,
     pub max_s: f64,
 }
 
 impl Jitter {
     const BIN_S: f64 = 1e-5;
-    const BINS: usize = 2000;
+    const BINS: usize = 1000;
 
     pub fn add(&mut self, late_s: f64) {
         if self.bins.is_empty() {
@@ -116,20 +117,20 @@ impl Jitter {
         }
         let late = late_s.max(0.0);
         let k = ((late / Self::BIN_S) as usize).min(Self::BINS);
-        self.bins[k] += 1;
+        self.bins[k] = self.bins[k].saturating_add(1);
         self.count += 1;
         self.max_s = self.max_s.max(late);
     }
 
-    /// The q-quantile [s] (to a bin: 10 µs; the last bin holds ≥ 20 ms).
+    /// The q-quantile [s] (to a bin: 10 µs; the last bin holds ≥ 10 ms).
     pub fn quantile(&self, q: f64) -> f64 {
         if self.count == 0 {
             return 0.0;
         }
         let want = (q * self.count as f64).ceil().max(1.0) as u64;
         let mut acc = 0;
-        for (k, n) in self.bins.iter().enumerate() {
-            acc += n;
+        for (k, &n) in self.bins.iter().enumerate() {
+            acc += n as u64;
             if acc >= want {
                 return (k as f64 + 1.0) * Self::BIN_S;
             }
@@ -631,6 +632,28 @@ mod tests {
         let mut d = Debt::default();
         d.add(0.5, 0.0, 0.01);
         assert!(d.due(0.01));
+    }
+
+    /// Quantiles to the 10-µs bin above the sample; beyond 10 ms the last
+    /// bin, with the exact maximum kept.
+    #[test]
+    fn jitter_quantiles() {
+        let mut j = Jitter::default();
+        assert_eq!(j.quantile(0.99), 0.0);
+        for k in 0..100 {
+            j.add(k as f64 * 1e-5 + 5e-6);
+        }
+        assert!(
+            (j.quantile(0.5) - 50e-5).abs() < 1e-12,
+            "{}",
+            j.quantile(0.5)
+        );
+        assert!((j.quantile(0.99) - 99e-5).abs() < 1e-12);
+        j.add(0.5);
+        j.add(-1.0);
+        assert_eq!(j.count, 102);
+        assert_eq!(j.max_s, 0.5);
+        assert!((j.quantile(1.0) - 1001e-5).abs() < 1e-12);
     }
 
     /// The thread keeps simulated time with wall time on a small scene and
