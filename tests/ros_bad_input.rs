@@ -342,12 +342,14 @@ fn pose_flood_at_10_khz_keeps_the_newest_and_bounded_memory() {
     assert!(received <= total as u64 && received > 0);
     assert_eq!(received, applied + coalesced, "all valid and in order");
     assert_eq!((k("dropped_poses_total"), k("stale_poses_total")), (0, 0));
-    // at most one pose per tool per I/O pass goes to the simulation: the
-    // node's loop sleeps 3 ms per pass, so at most one per 3 ms of wall time
-    let passes_max = ((wall + 2.5) / 0.003) as u64;
+    // at most one pose per tool per step reaches the solver (the rest are
+    // coalesced): steps between the two diagnostics = their simulated time
+    // over dt (1 ms; +1 for a step in flight at either end)
+    let sim = |d: &Diag| d.get("sim_time_s").parse::<f64>().expect("sim_time_s");
+    let steps_max = ((sim(&d1) - sim(&d0)) / 1e-3).ceil() as u64 + 1;
     assert!(
-        applied <= passes_max,
-        "applied {applied} > passes {passes_max}"
+        applied <= steps_max,
+        "applied {applied} > steps {steps_max}"
     );
     // it kept simulating: a stalled node would fall to ~0 simulated seconds
     // per wall second; half of real time leaves room for this shared 2-core

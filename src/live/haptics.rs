@@ -29,8 +29,11 @@ pub const MIN_VELOCITY_SPAN: f64 = 1e-4;
 
 /// The newest pose is carried forward along the estimated velocity by at
 /// most this long [s]: the time since it was due (arrival jitter, the wait
-/// for the step). Longer gaps hold the tool at the extrapolated pose; the
-/// dead-man (`pose_timeout`) holds it for good later.
+/// for the step). When no newer pose comes, the carried offset fades back
+/// to zero over the same time again, so a stream that stops leaves the tool
+/// on its last pose, not beyond it (a publisher that sends a goal and stops
+/// means the goal). Only a stream whose last two stamps are at most this
+/// far apart is extrapolated: slower senders get their poses as they are.
 pub const MAX_EXTRAPOLATION: f64 = 0.01;
 
 /// Span of each bucket of the delay-floor estimate [s]: the floor is the
@@ -45,6 +48,8 @@ pub struct ToolMotion {
     poses: VecDeque<(f64, Isometry3<f64>)>,
     velocity: V3,
     angular_velocity: V3,
+    /// Stamp interval of the last two poses [s] (infinite with one).
+    interval: f64,
     /// Smallest arrival − stamp seen in the current and previous bucket.
     floor_now: Option<f64>,
     floor_prev: Option<f64>,
@@ -73,6 +78,10 @@ impl ToolMotion {
         if self.poses.len() == MOTION_HISTORY {
             self.poses.pop_front();
         }
+        self.interval = self
+            .poses
+            .back()
+            .map_or(f64::INFINITY, |&(last, _)| s - last);
         self.poses.push_back((s, pose));
         self.estimate_velocity();
     }
@@ -135,7 +144,14 @@ impl ToolMotion {
             (Some(a), None) | (None, Some(a)) => a,
             (None, None) => 0.0,
         };
-        let tau = (now - (s + floor)).clamp(0.0, MAX_EXTRAPOLATION);
+        let since = (now - (s + floor)).max(0.0);
+        let tau = if self.interval > MAX_EXTRAPOLATION {
+            0.0
+        } else if since <= MAX_EXTRAPOLATION {
+            since
+        } else {
+            (2.0 * MAX_EXTRAPOLATION - since).max(0.0)
+        };
         let rot = UnitQuaternion::from_scaled_axis(ang * tau);
         Some(Isometry3::from_parts(
             Translation3::from(p.translation.vector + vel * tau),
@@ -374,7 +390,8 @@ mod tests {
         assert!(worst < 1e-12, "{worst}");
     }
 
-    /// Poses that stop: the target moves on for at most MAX_EXTRAPOLATION.
+    /// Poses that stop: the target moves on for at most MAX_EXTRAPOLATION,
+    /// then back onto the last pose over as long again, and stays there.
     #[test]
     fn extrapolation_is_bounded_and_clear_holds() {
         let mut m = ToolMotion::default();
@@ -383,14 +400,31 @@ mod tests {
             let s = k as f64 * 1e-3;
             m.offer(Some(s), s, at(s));
         }
-        let far = m.target_at(10.0, 10.0, 10.0).unwrap().translation.vector.x;
-        assert!((far - (0.009 + MAX_EXTRAPOLATION)).abs() < 1e-12, "{far}");
-        // the speed cap: 1 m/s carried at most 0.5 m/s
-        let capped = m.target_at(10.0, 0.5, 10.0).unwrap().translation.vector.x;
+        let x = |m: &ToolMotion, t: f64, vmax: f64| {
+            m.target_at(t, vmax, 10.0).unwrap().translation.vector.x
+        };
+        let last = 9.0 * 1e-3; // the last pose, as offered
+        let peak = x(&m, last + MAX_EXTRAPOLATION, 10.0);
+        assert!((peak - (last + MAX_EXTRAPOLATION)).abs() < 1e-12, "{peak}");
+        let half_back = x(&m, last + 1.5 * MAX_EXTRAPOLATION, 10.0);
         assert!(
-            (capped - (0.009 + 0.5 * MAX_EXTRAPOLATION)).abs() < 1e-12,
+            (half_back - (last + 0.5 * MAX_EXTRAPOLATION)).abs() < 1e-12,
+            "{half_back}"
+        );
+        // the regression this pins: a stream that stopped left the tool
+        // 1 m/s × MAX_EXTRAPOLATION beyond its last pose for good
+        assert_eq!(x(&m, 10.0, 10.0), last);
+        // the speed cap: 1 m/s carried at most 0.5 m/s
+        let capped = x(&m, last + MAX_EXTRAPOLATION, 0.5);
+        assert!(
+            (capped - (last + 0.5 * MAX_EXTRAPOLATION)).abs() < 1e-12,
             "{capped}"
         );
+        // a slow sender (poses 50 ms apart): its poses as they are
+        let mut slow = ToolMotion::default();
+        slow.offer(Some(0.0), 0.0, at(0.0));
+        slow.offer(Some(0.05), 0.05, at(0.05));
+        assert_eq!(x(&slow, 0.055, 10.0), 0.05);
         // an older stamp: a new time base, no velocity from the old one
         m.offer(Some(0.0), 0.02, at(0.5));
         assert_eq!(m.velocity().0, V3::zeros());
