@@ -349,7 +349,8 @@ pub struct AdaptParams {
     /// Default `model`.
     pub controller: ControllerKind,
     /// Wall time after a transition ends before the model controller
-    /// decides again [s] (a cut when real time is lost does not wait).
+    /// decides again [s] (a cut when real time is lost does not wait, nor
+    /// does growth back towards the count before such a cut).
     /// Default 2.
     pub dwell: f64,
     /// Calibrate at start-up: time the scene on this machine and build the

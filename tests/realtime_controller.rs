@@ -264,3 +264,53 @@ fn no_decision_within_the_dwell() {
     }
     assert!(p.changes.len() >= 2, "it grew in steps: {:?}", p.changes);
 }
+
+/// The regression this pins: after a load that forced a cut went away, the
+/// count stayed 18–24 % below its count before the load for the rest of a
+/// 75-s run (`sph realtime --hog 25:45`, docs/realtime.md). Now, with the
+/// issue's target: the target is back within 10 % of the count before the
+/// load within 10 s of the load going, without a step over dt on the way;
+/// and while the load stays (40 s of it), no growth back into it.
+#[test]
+fn count_regrows_within_10_s_after_the_load_that_forced_a_cut() {
+    let mut p = Plant::new(2000, 0.05);
+    p.run_until(60.0);
+    let quiet = p.n;
+    p.load = 2.0;
+    let t_load = p.t;
+    p.run_until(t_load + 40.0);
+    let under: Vec<_> = p
+        .changes
+        .iter()
+        .filter(|c| c.0 >= t_load)
+        .copied()
+        .collect();
+    assert!(!under.is_empty() && under[0].1 < quiet, "{under:?}");
+    // after the first cut's transition and the dwell, nothing grows
+    let grew = under.windows(2).any(|w| w[1].1 > w[0].1);
+    assert!(!grew, "grew back under the load: {under:?}");
+    p.load = 1.0;
+    let t_free = p.t;
+    p.over = 0;
+    p.run_until(t_free + 30.0);
+    let after: Vec<_> = p
+        .changes
+        .iter()
+        .filter(|c| c.0 >= t_free)
+        .copied()
+        .collect();
+    let back = after
+        .iter()
+        .find(|c| c.1 as f64 >= 0.9 * quiet as f64)
+        .map(|c| c.0 - t_free);
+    eprintln!("back after {back:?} s (quiet {quiet}): {after:?}");
+    assert!(
+        back.is_some_and(|s| s <= 10.0),
+        "back after {back:?} s (quiet {quiet}): {after:?}"
+    );
+    assert_eq!(p.over, 0, "no step over dt while growing back: {after:?}");
+    assert!(
+        after.iter().all(|c| c.1 <= quiet),
+        "not past the quiet count: {after:?}"
+    );
+}

@@ -75,6 +75,24 @@ pub const TRANSITION_RATIO_MAX: f64 = 2.5;
 /// How long the memory of a cut forbids growing back over it [s] unless the
 /// cost level falls below what it was at the cut.
 pub const CUT_MEMORY: f64 = 60.0;
+/// After a cut that lost real time forced, growth back towards the count
+/// before it waits for this many one-second windows instead of
+/// [`GROWTH_WINDOWS`], needs no dwell, and may pass `max_change`: that count
+/// held real time before the load came, and the growth is capped at it, so
+/// what the longer wait guards against (a level seen briefly under-stating
+/// how it wanders, growth past anything measured) does not apply.
+/// Measured before this rule: after a busy process left, the count stayed
+/// 18–24 % below its count before it to the end of the run.
+pub const RECOVERY_WINDOWS: usize = 2;
+/// The first growth back towards the count before a forced cut needs the
+/// model's count this far above the count [-]: such a cut goes to
+/// `FAR_MARGIN` (0.9) of what holds the budget at the loaded level, so
+/// while the load stays the model's count is about 1.11× the count, under
+/// this; when the load goes it is well above. Once one growth back has
+/// run, the load is taken as gone and the next ones need the dead band.
+pub const RECOVERY_MIN_GROWTH: f64 = 0.2;
+/// How long the count before a forced cut is remembered [s].
+pub const RECOVERY_MEMORY: f64 = 120.0;
 
 /// One step as the planner sees it.
 #[derive(Debug, Clone, Copy)]
@@ -398,6 +416,10 @@ pub struct Planner {
     settled_since: Option<f64>,
     /// The last cut: (count it cut from, level then, clock time).
     last_cut: Option<(usize, f64, f64)>,
+    /// The count before the first cut that lost real time forced (a count
+    /// that held real time), until when it is remembered, and whether a
+    /// growth back towards it has run since the last forced cut.
+    recovery: Option<(usize, f64, bool)>,
     decisions: Vec<Decision>,
     decision_total: usize,
     warned_min: bool,
@@ -467,6 +489,7 @@ impl Planner {
             last_decision: None,
             settled_since: None,
             last_cut: None,
+            recovery: None,
             decisions: Vec::new(),
             decision_total: 0,
             warned_min: false,
@@ -805,7 +828,16 @@ impl Planner {
         if self.steady_steps < steps_needed {
             return None;
         }
-        if !far && (now - last < p.decision_period || now - settled < p.dwell) {
+        // Back at (or near) the count before a forced cut, or too long ago:
+        // nothing to return to.
+        if self.recovery.is_some_and(|(q, until, _)| {
+            now >= until || n as f64 >= q as f64 * (1.0 - MIN_DEAD_BAND)
+        }) {
+            self.recovery = None;
+        }
+        let recovering = self.recovery.map(|(q, _, _)| q as f64);
+        let dwell = if recovering.is_some() { 0.0 } else { p.dwell };
+        if !far && (now - last < p.decision_period || now - settled < dwell) {
             return None;
         }
         self.last_decision = Some(now);
@@ -848,7 +880,14 @@ impl Planner {
                 ideal_now.max(nf * (1.0 - p.max_change))
             };
             (ideal_now, t)
-        } else if ideal_env > nf * (1.0 + band) && self.windows.len() >= GROWTH_WINDOWS {
+        } else if ideal_env > nf * (1.0 + band)
+            && self.windows.len()
+                >= if recovering.is_some() {
+                    RECOVERY_WINDOWS
+                } else {
+                    GROWTH_WINDOWS
+                }
+        {
             // Grow: at most max_change, so that the transition (the new
             // particles present from its start, its steps dearer) holds
             // real time too, and not back over a recent cut unless the level
@@ -879,15 +918,25 @@ impl Planner {
                     g = g.min(n_cut as f64 * (1.0 - band));
                 }
             }
-            used_level = envelope;
-            (
-                ideal_env,
-                if g < nf * (1.0 + band.max(MIN_GROWTH)) {
-                    nf
+            if self.windows.len() < GROWTH_WINDOWS || g < nf * (1.0 + band.max(MIN_GROWTH)) {
+                g = nf;
+            }
+            // Back towards the count before a forced cut: sooner, and past
+            // max_change, but not past that count.
+            if let Some((q, until, grown)) = self.recovery {
+                let r = ideal_env.min(q as f64).min(by_transition);
+                let evidence = if grown {
+                    band
                 } else {
-                    g
-                },
-            )
+                    band.max(RECOVERY_MIN_GROWTH)
+                };
+                if ideal_env >= nf * (1.0 + evidence) && r >= nf * (1.0 + band) && r > g {
+                    g = r;
+                    self.recovery = Some((q, until, true));
+                }
+            }
+            used_level = envelope;
+            (ideal_env, g)
         } else {
             (ideal_now, nf)
         };
@@ -897,6 +946,11 @@ impl Planner {
         }
         if to < n {
             self.last_cut = Some((n, level, now));
+            if far {
+                // the count before the first of a run of forced cuts
+                let q = self.recovery.map_or(n, |(q, _, _)| q.max(n));
+                self.recovery = Some((q, now + RECOVERY_MEMORY, false));
+            }
         }
         if self.decisions.len() >= 1024 {
             self.decisions.remove(0);

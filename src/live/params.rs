@@ -583,7 +583,7 @@ pub const PARAMS: &[ParamInfo] = &[
             set: |p, x| p.adapt.dwell = x,
         },
     )
-    .note("a cut forced by lost real time does not wait"),
+    .note("a cut forced by lost real time does not wait, nor does growth back towards the count before such a cut"),
     ParamInfo::new(
         "calibrate",
         "-",
