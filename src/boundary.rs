@@ -87,8 +87,50 @@ fn disk(r: f64, dx: f64, z: f64, out: &mut Vec<Vector3<f64>>) {
     }
 }
 
-/// A tool's surface in its own frame, at about spacing `dx`.
-pub fn sample_tool(shape: &ToolShape, dx: f64) -> Vec<Vector3<f64>> {
+/// The shape moved inward by `inset` on every face (each half-size shrunk
+/// by at most half of itself, so a thin shape keeps a finite core).
+pub fn inset_shape(shape: &ToolShape, inset: f64) -> ToolShape {
+    let shrink = |s: f64| s - inset.min(0.5 * s);
+    match *shape {
+        ToolShape::Sphere { radius } => ToolShape::Sphere {
+            radius: shrink(radius),
+        },
+        ToolShape::Box { half_extents } => ToolShape::Box {
+            half_extents: half_extents.map(shrink),
+        },
+        ToolShape::Cylinder {
+            radius,
+            half_length,
+        } => ToolShape::Cylinder {
+            radius: shrink(radius),
+            half_length: shrink(half_length),
+        },
+        ToolShape::Capsule {
+            radius,
+            half_length,
+        } => ToolShape::Capsule {
+            radius: shrink(radius),
+            half_length,
+        },
+    }
+}
+
+/// A tool's boundary layer in its own frame, at about spacing `dx`: the
+/// surface of the shape inset by `inset` [m] (`inset_shape`).
+pub fn sample_tool(shape: &ToolShape, dx: f64, inset: f64) -> Vec<Vector3<f64>> {
+    sample_surface(&inset_shape(shape, inset), dx)
+}
+
+/// How far outside a tool's surface fluid is not seeded or inserted [m]:
+/// half a spacing beyond its boundary layer (`inset` below the surface),
+/// as the first fluid layer starts half a spacing inside the container's
+/// faces, whose layer is half a spacing outside them.
+pub fn tool_seed_margin(dx: f64, inset: f64) -> f64 {
+    0.5 * dx - inset
+}
+
+/// A shape's surface in its own frame, at about spacing `dx`.
+pub fn sample_surface(shape: &ToolShape, dx: f64) -> Vec<Vector3<f64>> {
     let mut out = Vec::new();
     match *shape {
         ToolShape::Sphere { radius } => fibonacci_sphere(radius, dx, None, 0.0, &mut out),
@@ -457,7 +499,7 @@ mod tests {
                 half_length: 0.1,
             },
         ] {
-            let pts = sample_tool(&shape, dx);
+            let pts = sample_tool(&shape, dx, 0.0);
             assert!(pts.len() > 20, "{shape:?}");
             for p in &pts {
                 assert!(tool_contains(&shape, p, 1e-9), "{shape:?} {p}");

@@ -70,6 +70,12 @@ pub struct SolverParams {
     /// Speed limit for kinematic tools moving to a commanded pose [m/s];
     /// a farther pose is approached at this speed. Default 5.
     pub max_tool_speed: f64,
+    /// Depth of a tool's boundary layer below its surface, in spacings, in
+    /// [0, 0.5]: the fluid settles about 0.65 spacing from boundary
+    /// particles, so a layer on the surface makes the tool displace more
+    /// than its volume (docs/forces.md). 0 samples the surface itself (the
+    /// behaviour before issue 16). Fixed at construction. Default 0.25.
+    pub tool_inset: f64,
     /// Worker threads for the parallel loops; 0 = all cores. Default 0.
     pub threads: usize,
 }
@@ -89,6 +95,7 @@ impl Default for SolverParams {
             cfl_max: 0.4,
             max_substeps: 16,
             max_tool_speed: 5.0,
+            tool_inset: 0.25,
             threads: 0,
         }
     }
@@ -160,6 +167,12 @@ impl SolverParams {
             ));
         }
         positive("max_tool_speed", self.max_tool_speed)?;
+        if !self.tool_inset.is_finite() || !(0.0..=0.5).contains(&self.tool_inset) {
+            return Err(ParamError::new(
+                "tool_inset",
+                format!("must be in [0, 0.5] spacings, got {}", self.tool_inset),
+            ));
+        }
         Ok(())
     }
 

@@ -710,6 +710,10 @@ impl Simulation {
         let min_d_target = min_d * (n as f64 / (n + k) as f64).cbrt();
         let (lo, hi) = self.solver.container();
         let margin = 0.25 * dx;
+        // Half a current spacing beyond the tools' boundary layers, which
+        // sit `tool_inset` initial spacings below their surfaces.
+        let tool_margin =
+            boundary::tool_seed_margin(dx, self.solver.params().tool_inset * self.solver.spacing());
         let tools: Vec<_> = self
             .solver
             .tools()
@@ -746,7 +750,7 @@ impl Simulation {
                     boundary::tool_contains(
                         shape,
                         &pose.inverse_transform_point(&(*p).into()).coords,
-                        0.5 * dx,
+                        tool_margin,
                     )
                 })
         };

@@ -195,8 +195,9 @@ impl Solver {
 
     // ----- run-time changes ------------------------------------------------
 
-    /// Replaces the parameters between steps. `h_factor` cannot change at run
-    /// time (it is the scene's resolution); the rest can. On error nothing
+    /// Replaces the parameters between steps. `h_factor` (the scene's
+    /// resolution) and `tool_inset` (the tools' sampling) cannot change at
+    /// run time; the rest can. On error nothing
     /// changes.
     pub fn set_params(&mut self, p: SolverParams) -> Result<(), ParamError> {
         p.validate()?;
@@ -204,6 +205,12 @@ impl Solver {
             return Err(ParamError::new(
                 "h_factor",
                 "read-only at run time: it fixes the scene's resolution",
+            ));
+        }
+        if p.tool_inset != self.params.tool_inset {
+            return Err(ParamError::new(
+                "tool_inset",
+                "read-only at run time: the tools are sampled at construction",
             ));
         }
         if p.threads != self.params.threads {

@@ -142,7 +142,7 @@ impl Solver {
                     target: pose,
                     velocity: V3::zeros(),
                     angular_velocity: V3::zeros(),
-                    local_points: boundary::sample_tool(&spec.shape, dx),
+                    local_points: boundary::sample_tool(&spec.shape, dx, p.tool_inset * dx),
                     volumes: Vec::new(),
                     wrench: Wrench::default(),
                 }
@@ -153,13 +153,14 @@ impl Solver {
         }
         let mut fluid = FluidParticles::default();
         let mut next_id = 0;
+        let margin = boundary::tool_seed_margin(dx, p.tool_inset * dx);
         for x in scene.fluid_positions() {
             // Fluid that would start inside a tool is not created.
             let inside = tools.iter().any(|t| {
                 boundary::tool_contains(
                     &t.spec.shape,
                     &t.pose.inverse_transform_point(&x.into()).coords,
-                    dx * 0.5,
+                    margin,
                 )
             });
             if !inside {
