@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod capacity;
 pub mod export;
+pub mod forces;
 pub mod realtime;
 pub mod reproduce;
 pub mod run;

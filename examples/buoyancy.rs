@@ -1,0 +1,126 @@
+//! The static force on still tools submerged in a resting column, against
+//! Archimedes (issue 16): every tool shape, at the given spacings and
+//! depths, in a 0.4 × 0.4 m box with a 0.6 m column, averaged over 1 s
+//! after 2 s of settling. Prints one row per case: vertical force / ρ0·g·V,
+//! horizontal force / ρ0·g·V, |torque about the centre of buoyancy| /
+//! (ρ0·g·V·L), the effective radius excess in spacings, and the cost.
+//!
+//! `cargo run --release --example buoyancy [-- --dx 0.03,0.02 --depth 0.3,0.15
+//!  --shape sphere,box,cylinder,capsule --settle 2 --average 1 --inset 0.25]`
+//!
+//! (`--inset` is `solver.tool_inset` in spacings; 0 samples the tools on
+//! their surface, as before issue 16.)
+
+use adaptive_sph::experiments::forces::{submerged_force, SubmergedCase};
+use adaptive_sph::scene::ToolShape;
+
+fn list(args: &[String], key: &str, default: &str) -> Vec<String> {
+    args.iter()
+        .position(|a| a == key)
+        .and_then(|i| args.get(i + 1))
+        .map(|s| s.as_str())
+        .unwrap_or(default)
+        .split(',')
+        .map(str::to_string)
+        .collect()
+}
+
+fn num(args: &[String], key: &str, default: &str) -> Vec<f64> {
+    list(args, key, default)
+        .iter()
+        .map(|s| s.parse().expect("a number"))
+        .collect()
+}
+
+fn shape(name: &str) -> (ToolShape, [f64; 4]) {
+    let id = [0.0, 0.0, 0.0, 1.0];
+    // A quarter turn about x: the axis of a cylinder or capsule horizontal.
+    let (s, c) = (
+        std::f64::consts::FRAC_PI_4.sin(),
+        std::f64::consts::FRAC_PI_4.cos(),
+    );
+    let about_x = [s, 0.0, 0.0, c];
+    // 30° about (1, 1, 0)/√2: a box with no face aligned with the lattice.
+    let (s6, c6) = (
+        (std::f64::consts::PI / 12.0).sin() / 2f64.sqrt(),
+        (std::f64::consts::PI / 12.0).cos(),
+    );
+    let tilted = [s6, s6, 0.0, c6];
+    match name {
+        "sphere" => (ToolShape::Sphere { radius: 0.06 }, id),
+        "box" => (
+            ToolShape::Box {
+                half_extents: [0.06, 0.06, 0.06],
+            },
+            id,
+        ),
+        "box_tilted" => (
+            ToolShape::Box {
+                half_extents: [0.06, 0.06, 0.06],
+            },
+            tilted,
+        ),
+        "cylinder" => (
+            ToolShape::Cylinder {
+                radius: 0.06,
+                half_length: 0.08,
+            },
+            id,
+        ),
+        "cylinder_lying" => (
+            ToolShape::Cylinder {
+                radius: 0.06,
+                half_length: 0.08,
+            },
+            about_x,
+        ),
+        "capsule" => (
+            ToolShape::Capsule {
+                radius: 0.06,
+                half_length: 0.04,
+            },
+            id,
+        ),
+        "small_sphere" => (ToolShape::Sphere { radius: 0.03 }, id),
+        other => panic!("unknown shape `{other}`"),
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let dxs = num(&args, "--dx", "0.03,0.02");
+    let depths = num(&args, "--depth", "0.3,0.15");
+    let shapes = list(&args, "--shape", "sphere,box,cylinder,capsule");
+    let settle = num(&args, "--settle", "2")[0];
+    let average = num(&args, "--average", "1")[0];
+    let inset = num(&args, "--inset", "0.25")[0];
+    println!(
+        "{:15} {:>6} {:>6} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7}",
+        "shape", "dx", "depth", "Fz/ρgV", "Fxy/ρgV", "τ/ρgVL", "excess", "n", "wall_s"
+    );
+    for name in &shapes {
+        for &dx in &dxs {
+            for &depth in &depths {
+                let (sh, q) = shape(name);
+                let mut case = SubmergedCase::issue16(sh, dx, depth);
+                case.orientation = q;
+                case.settle = settle;
+                case.average = average;
+                case.tool_inset = inset;
+                let r = submerged_force(&case);
+                println!(
+                    "{:15} {:6.3} {:6.3} {:9.4} {:9.4} {:9.4} {:8.3} {:7} {:7.1}",
+                    name,
+                    dx,
+                    depth,
+                    r.vertical,
+                    r.horizontal,
+                    r.torque,
+                    r.excess_spacings,
+                    r.particles,
+                    r.wall_s
+                );
+            }
+        }
+    }
+}

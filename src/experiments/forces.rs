@@ -1,0 +1,167 @@
+//! The static force on a still tool submerged in a resting column, against
+//! Archimedes: F = ρ0·g·V upward and no torque about the centre of
+//! buoyancy (issue 16). `examples/buoyancy.rs` sweeps shapes, depths and
+//! spacings; `validate` asserts a few of them.
+
+use crate::scene::{Aabb, FluidSpec, Scene, ToolShape, ToolSpec};
+use crate::solver::Solver;
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::f64::consts::PI;
+
+/// Volume of a tool shape [m³].
+pub fn shape_volume(shape: &ToolShape) -> f64 {
+    match *shape {
+        ToolShape::Sphere { radius } => 4.0 / 3.0 * PI * radius.powi(3),
+        ToolShape::Box { half_extents: e } => 8.0 * e[0] * e[1] * e[2],
+        ToolShape::Cylinder {
+            radius,
+            half_length,
+        } => PI * radius * radius * 2.0 * half_length,
+        ToolShape::Capsule {
+            radius,
+            half_length,
+        } => PI * radius * radius * 2.0 * half_length + 4.0 / 3.0 * PI * radius.powi(3),
+    }
+}
+
+/// Smallest half-size of a shape (radius, half extent or half length) [m].
+pub fn smallest_half_size(shape: &ToolShape) -> f64 {
+    match *shape {
+        ToolShape::Sphere { radius } => radius,
+        ToolShape::Box { half_extents: e } => e[0].min(e[1]).min(e[2]),
+        ToolShape::Cylinder {
+            radius,
+            half_length,
+        } => radius.min(half_length),
+        // The caps make a capsule at least `radius` long on every side.
+        ToolShape::Capsule { radius, .. } => radius,
+    }
+}
+
+/// One submerged-tool measurement: a still tool of `shape` with its centre
+/// `depth` below the surface of a resting column `column` deep in a box of
+/// `width` × `width` (the box `column + headroom` tall), spacing `dx`,
+/// the scene's defaults otherwise (β = 50 kPa, γ = 7, h = 2 dx, α = 0.1).
+#[derive(Debug, Clone, Serialize)]
+pub struct SubmergedCase {
+    pub shape: ToolShape,
+    /// Orientation of the tool, quaternion [x, y, z, w].
+    pub orientation: [f64; 4],
+    pub dx: f64,
+    /// Depth of the tool centre below the initial surface [m].
+    pub depth: f64,
+    pub column: f64,
+    pub width: f64,
+    /// Settling time before the average [s].
+    pub settle: f64,
+    /// Averaging window [s].
+    pub average: f64,
+    /// Worker threads (0 = all cores).
+    pub threads: usize,
+    /// `solver.tool_inset` [spacings].
+    pub tool_inset: f64,
+}
+
+impl SubmergedCase {
+    /// The measurement of issue 16: a 0.4 × 0.4 m box, a 0.6 m column,
+    /// 2 s of settling, 1 s of averaging.
+    pub fn issue16(shape: ToolShape, dx: f64, depth: f64) -> SubmergedCase {
+        SubmergedCase {
+            shape,
+            orientation: [0.0, 0.0, 0.0, 1.0],
+            dx,
+            depth,
+            column: 0.6,
+            width: 0.4,
+            settle: 2.0,
+            average: 1.0,
+            threads: 0,
+            tool_inset: crate::params::SolverParams::default().tool_inset,
+        }
+    }
+
+    /// The scene: fluid seeded everywhere outside the tool (the solver
+    /// leaves out what would start inside it).
+    pub fn scene(&self) -> Scene {
+        let w = self.width;
+        let mut scene = Scene::builtin("hydrostatic").expect("built-in");
+        scene.name = "submerged_tool".into();
+        scene.description = "a still tool in a resting column".into();
+        scene.container = Aabb {
+            min: [0.0, 0.0, 0.0],
+            max: [w, w, self.column + 0.2],
+        };
+        scene.fluid = FluidSpec {
+            spacing: self.dx,
+            blocks: vec![Aabb {
+                min: [0.0, 0.0, 0.0],
+                max: [w, w, self.column],
+            }],
+        };
+        scene.solver.threads = self.threads;
+        scene.solver.tool_inset = self.tool_inset;
+        scene.tools = vec![ToolSpec {
+            name: "probe".into(),
+            shape: self.shape,
+            position: [0.5 * w, 0.5 * w, self.column - self.depth],
+            orientation: self.orientation,
+        }];
+        scene
+    }
+}
+
+/// What a submerged-tool run measured: the wrench averaged over the window,
+/// in units of the Archimedes force ρ0·g·V (and ρ0·g·V·L for the torque,
+/// L = the shape's smallest half-size).
+#[derive(Debug, Clone, Serialize)]
+pub struct SubmergedForce {
+    /// Vertical force / (ρ0·g·V) [-]; Archimedes: 1.
+    pub vertical: f64,
+    /// |horizontal force| / (ρ0·g·V) [-]; reference 0.
+    pub horizontal: f64,
+    /// |torque about the centre of buoyancy| / (ρ0·g·V·L) [-]; reference 0.
+    pub torque: f64,
+    /// Effective radius excess: the R + e·dx whose volume the vertical
+    /// force is, (vertical^(1/3) − 1)·R_eq/dx, R_eq = (3V/4π)^(1/3) [-].
+    pub excess_spacings: f64,
+    pub particles: usize,
+    /// Wall time of the run [s].
+    pub wall_s: f64,
+}
+
+/// Runs a submerged-tool case.
+pub fn submerged_force(case: &SubmergedCase) -> SubmergedForce {
+    let scene = case.scene();
+    let t0 = std::time::Instant::now();
+    let mut s = Solver::new(&scene).expect("valid scene");
+    let dt = s.params().dt;
+    for _ in 0..(case.settle / dt).round() as usize {
+        s.step().expect("stable");
+    }
+    let n_avg = ((case.average / dt).round() as usize).max(1);
+    let (mut f, mut tq) = (Vector3::zeros(), Vector3::zeros());
+    for _ in 0..n_avg {
+        s.step().expect("stable");
+        let t = &s.tools()[0];
+        f += t.wrench.force;
+        // The tool's frame origin is its centre of volume, which is the
+        // centre of buoyancy of a fully submerged tool.
+        tq += t.wrench.torque;
+    }
+    f /= n_avg as f64;
+    tq /= n_avg as f64;
+    let v = shape_volume(&case.shape);
+    let arch = s.params().rest_density * s.gravity().norm() * v;
+    let l = smallest_half_size(&case.shape);
+    let r_eq = (3.0 * v / (4.0 * PI)).cbrt();
+    let vertical = f.z / arch;
+    SubmergedForce {
+        vertical,
+        horizontal: (f.x * f.x + f.y * f.y).sqrt() / arch,
+        torque: tq.norm() / (arch * l),
+        excess_spacings: (vertical.max(0.0).cbrt() - 1.0) * r_eq / case.dx,
+        particles: s.fluid().len(),
+        wall_s: t0.elapsed().as_secs_f64(),
+    }
+}
