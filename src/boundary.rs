@@ -482,6 +482,47 @@ mod tests {
         assert_eq!(round_mantissa(0.0), 0.0);
     }
 
+    /// With an inset, the samples lie on the surface moved inward by it;
+    /// a half-size under twice the inset shrinks to half instead.
+    #[test]
+    fn inset_tools_are_sampled_inside_their_surface() {
+        let (dx, inset) = (0.02, 0.005);
+        for shape in [
+            ToolShape::Sphere { radius: 0.1 },
+            ToolShape::Box {
+                half_extents: [0.05, 0.1, 0.02],
+            },
+            ToolShape::Cylinder {
+                radius: 0.05,
+                half_length: 0.1,
+            },
+            ToolShape::Capsule {
+                radius: 0.05,
+                half_length: 0.1,
+            },
+        ] {
+            let pts = sample_tool(&shape, dx, inset);
+            assert!(pts.len() > 20, "{shape:?}");
+            for p in &pts {
+                assert!(tool_contains(&shape, p, 1e-9 - inset), "{shape:?} {p}");
+                assert!(!tool_contains(&shape, p, -1e-6 - inset), "{shape:?} {p}");
+            }
+        }
+        let thin = inset_shape(
+            &ToolShape::Box {
+                half_extents: [0.1, 0.1, 0.004],
+            },
+            inset,
+        );
+        assert_eq!(
+            thin,
+            ToolShape::Box {
+                half_extents: [0.095, 0.095, 0.002]
+            }
+        );
+        assert_eq!(tool_seed_margin(dx, inset), 0.005);
+    }
+
     #[test]
     fn tools_are_sampled_on_their_surface() {
         let dx = 0.02;

@@ -37,6 +37,29 @@ fn hydrostatic_pressure() {
     }
 }
 
+/// Pressure against ρ0·g·depth on 12 planes from 0.15 of the depth to one
+/// kernel radius above the floor, each the mean of 3 × 3 points (issue
+/// 16); tolerance `HYDROSTATIC_PROFILE_TOLERANCE_PCT`, why beside it.
+#[test]
+fn hydrostatic_profile_to_the_floor() {
+    let c = validate::hydrostatic_profile();
+    assert!(c.note.starts_with("12 planes"), "{}", c.note);
+    assert_pass(&c);
+}
+
+/// Still tools of every shape submerged in a resting column: vertical force
+/// against Archimedes ρ0·g·V and torque about the centre of buoyancy against
+/// 0 (issue 16), tolerances in `validate::submerged_force_tolerance` and
+/// `SUBMERGED_TORQUE_TOLERANCE` with the reasons beside them.
+#[test]
+fn submerged_tools_feel_archimedes() {
+    let checks = validate::submerged_tools();
+    assert_eq!(checks.len(), 10);
+    for c in &checks {
+        assert_pass(c);
+    }
+}
+
 /// Front against Koshizuka & Oka 1996 / Martin & Moyce 1952 within 15 %.
 #[test]
 fn dam_break_front() {

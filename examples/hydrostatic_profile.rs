@@ -1,0 +1,49 @@
+//! The `hydrostatic` scene's pressure profile (`validate::hydrostatic_profile_scene`:
+//! 12 planes of 3 × 3 points from 0.15 of the depth to one kernel radius
+//! above the floor) at a given stiffness β, against ρ0·g·depth and against
+//! the compressed column's own reference dp/dz = ρ(p)·g with the Tait
+//! density ρ(p) = ρ0·(1 + p/β)^(1/γ); and the slope of a straight-line fit
+//! of pressure against depth, over ρ0·g (docs/forces.md).
+//!
+//! `cargo run --release --example hydrostatic_profile [-- BETA_PA]` (default
+//! the scene's 50000)
+
+use adaptive_sph::experiments::validate;
+use adaptive_sph::Scene;
+
+fn main() {
+    let mut scene = Scene::builtin("hydrostatic").expect("built-in");
+    if let Some(b) = std::env::args().nth(1) {
+        scene.solver.stiffness = b.parse().expect("β in Pa");
+    }
+    let t0 = std::time::Instant::now();
+    let r = validate::hydrostatic_profile_scene(&scene);
+    let (beta, gamma) = (scene.solver.stiffness, scene.solver.exponent);
+    let (rho0, g) = (scene.solver.rest_density, 9.81);
+    let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
+    println!(
+        "{:>8} {:>10} {:>10} {:>9} {:>14}",
+        "depth_m", "p_Pa", "rho0gd_Pa", "err_%", "vs_tait_ref_%"
+    );
+    for &(d, m, reference) in &r.probes {
+        // dp/dz = ρ(p)·g integrated from the surface (1000 Euler steps).
+        let (n, mut p) = (1000, 0.0);
+        for _ in 0..n {
+            p += rho0 * (1.0 + p / beta).powf(1.0 / gamma) * g * d / n as f64;
+        }
+        println!(
+            "{d:8.3} {m:10.1} {reference:10.1} {:+9.2} {:+14.2}",
+            100.0 * (m - reference) / reference,
+            100.0 * (m - p) / p
+        );
+        (sx, sy, sxx, sxy) = (sx + d, sy + m, sxx + d * d, sxy + d * m);
+    }
+    let n = r.probes.len() as f64;
+    let slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+    println!(
+        "beta {beta} Pa: worst {:.2} %, fitted dp/dz / (rho0 g) {:.4}, {:.1} s",
+        100.0 * r.worst_rel,
+        slope / (rho0 * g),
+        t0.elapsed().as_secs_f64()
+    );
+}
