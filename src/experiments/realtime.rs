@@ -3,6 +3,7 @@
 //! stirring on a scripted path and an optional CPU-burning thread over a
 //! time window. Reports how the count settles and how real time holds.
 
+use super::progress::Progress;
 use crate::live::params::NodeParams;
 use crate::live::sim_thread::{build_engine, spawn, Command, Shared, Status};
 use crate::Scene;
@@ -82,6 +83,11 @@ pub struct RealtimeReport {
     /// Deadline misses per tick (the loop's older measure).
     pub tick_misses: u64,
     pub ticks: u64,
+    /// Paced steps (`tick_rate` 0) that started on schedule: lateness of
+    /// their start against the ideal schedule, p50 / p99 / max [ms].
+    pub start_late_p50_ms: f64,
+    pub start_late_p99_ms: f64,
+    pub start_late_max_ms: f64,
     /// Real-time factor over the 1-s windows after the first settle.
     pub rtf_p5: f64,
     pub rtf_p50: f64,
@@ -119,8 +125,12 @@ pub fn stir_pose(t: f64) -> Isometry3<f64> {
     )
 }
 
-/// Runs it.
-pub fn run(o: &RealtimeOptions) -> anyhow::Result<(RealtimeReport, Vec<Sample>)> {
+/// Runs it; `progress` sees one stage, "realtime", in milliseconds of wall
+/// time, with the real-time factor and the count noted at each sample.
+pub fn run(
+    o: &RealtimeOptions,
+    progress: &dyn Progress,
+) -> anyhow::Result<(RealtimeReport, Vec<Sample>)> {
     let scene = Scene::load(&o.scene)?;
     let mut p = NodeParams::from_scene(&scene, &o.scene);
     for (k, v) in &o.overrides {
@@ -153,8 +163,18 @@ pub fn run(o: &RealtimeOptions) -> anyhow::Result<(RealtimeReport, Vec<Sample>)>
     let mut next = 0.0;
     let mut decisions = Vec::new();
     let mut seen = 0;
+    let total_ms = (o.duration * 1e3).round() as u64;
+    let mut shown_ms = 0;
+    progress.stage("realtime", total_ms, "ms");
     loop {
         let t = t0.elapsed().as_secs_f64();
+        let ms = if t >= o.duration {
+            total_ms
+        } else {
+            ((t * 1e3) as u64).min(total_ms)
+        };
+        progress.advance(ms - shown_ms);
+        shown_ms = ms;
         if t >= o.duration {
             break;
         }
@@ -194,6 +214,10 @@ pub fn run(o: &RealtimeOptions) -> anyhow::Result<(RealtimeReport, Vec<Sample>)>
             win.push((t, st.sim_time));
             let rtf = window_rtf(&win, t);
             let r = &st.report;
+            progress.note(&format!(
+                "real-time factor {rtf:.2}, {} particles",
+                r.step.particles
+            ));
             samples.push(Sample {
                 t,
                 count: r.step.particles,
@@ -355,6 +379,9 @@ fn report(
         miss_fraction_settled: settled_misses,
         tick_misses: st.deadline_misses,
         ticks: st.ticks,
+        start_late_p50_ms: st.jitter.quantile(0.5) * 1e3,
+        start_late_p99_ms: st.jitter.quantile(0.99) * 1e3,
+        start_late_max_ms: st.jitter.max_s * 1e3,
         rtf_p5,
         rtf_p50,
         rtf_min: if rtf_min.is_finite() {
@@ -409,6 +436,12 @@ impl RealtimeReport {
             self.tick_misses,
             self.ticks
         );
+        if self.start_late_max_ms > 0.0 {
+            out += &format!(
+                "step start after its due time (on-schedule steps): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms\n",
+                self.start_late_p50_ms, self.start_late_p99_ms, self.start_late_max_ms
+            );
+        }
         out += &format!(
             "real-time factor after settling, {} 1-s windows: p5 {:.3}, median {:.3}, min {:.3}; {:.1} % at >= 0.98\n",
             self.windows,
@@ -553,4 +586,34 @@ pub fn write_outputs(dir: &Path, rep: &RealtimeReport, s: &[Sample]) -> anyhow::
     ))?;
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiments::progress::{Event, Recorder};
+
+    /// The observer sees one stage in milliseconds of wall time, advanced
+    /// exactly to its total, and one note per sample.
+    #[test]
+    fn progress_follows_the_wall_clock() {
+        let o = RealtimeOptions {
+            scene: "paper_box".into(),
+            duration: 0.3,
+            threads: Some(1),
+            hog: None,
+            stir: false,
+            overrides: Vec::new(),
+        };
+        let rec = Recorder::new();
+        let (_, samples) = run(&o, &rec).unwrap();
+        assert_eq!(rec.stages(), vec![("realtime".to_string(), 300, 300)]);
+        let notes = rec
+            .events()
+            .iter()
+            .filter(|e| matches!(e, Event::Note(_)))
+            .count();
+        assert!(!samples.is_empty());
+        assert_eq!(notes, samples.len());
+    }
 }

@@ -1,6 +1,7 @@
 //! Validation cases (issue 2): each measures something against a reference
 //! and a tolerance. `sph validate` prints them; the tests assert them.
 
+use super::progress::Progress;
 use super::run;
 use crate::kernel;
 use crate::scene::Scene;
@@ -404,8 +405,8 @@ pub fn hydrostatic_profile_scene(scene: &Scene) -> Hydrostatic {
     }
 }
 
-/// `hydrostatic_profile_scene` on the `hydrostatic` scene. Tolerance 3 %
-/// (issue 16; the measured worst plane is written in docs/forces.md).
+/// `hydrostatic_profile_scene` on the `hydrostatic` scene, against
+/// `HYDROSTATIC_PROFILE_TOLERANCE_PCT` (the reason beside it).
 pub fn hydrostatic_profile() -> Check {
     let r = hydrostatic_profile_scene(&Scene::builtin("hydrostatic").expect("built-in"));
     let deepest = r.probes.last().map(|p| p.0).unwrap_or(f64::NAN);
@@ -423,10 +424,10 @@ pub fn hydrostatic_profile() -> Check {
 }
 
 /// Tolerance of `hydrostatic_profile` [%]. Issue 16 asks for 3 % (1.5 %
-/// measured); the model measures 5.1 % at the shallowest plane and +1.5 to
-/// +3.8 % below it (the pressure gradient is 3 % over ρ0·g through the
-/// column, docs/forces.md), so 7 % is the tolerance with margin and the
-/// target is not met.
+/// measured); the model measures 5.1 % at the shallowest plane and +1.45
+/// to +3.7 % below it (the fitted pressure gradient is 1.8 % over ρ0·g:
+/// the compressibility at β = 50 kPa, docs/forces.md), so 7 % is the
+/// tolerance with margin and the target is not met.
 pub const HYDROSTATIC_PROFILE_TOLERANCE_PCT: f64 = 7.0;
 
 /// One submerged-tool check of `sph validate`: a still tool of each shape
@@ -470,11 +471,11 @@ pub fn submerged_tool(
 /// 0.028 for every shape of half-size ≥ 2 dx (docs/forces.md), so 0.06.
 pub const SUBMERGED_TORQUE_TOLERANCE: f64 = 0.06;
 
-/// The submerged-tool checks: the four shapes (smallest half-size 2 dx)
-/// at mid-depth, the sphere also 0.15 m deep.
-pub fn submerged_tools() -> Vec<Check> {
+/// The submerged-tool cases (label, shape, depth [m]): the four shapes
+/// (smallest half-size 2 dx) at mid-depth, the sphere also 0.15 m deep.
+pub fn submerged_cases() -> [(&'static str, crate::scene::ToolShape, f64); 5] {
     use crate::scene::ToolShape;
-    let cases = [
+    [
         ("sphere", ToolShape::Sphere { radius: 0.06 }, 0.3),
         ("sphere", ToolShape::Sphere { radius: 0.06 }, 0.15),
         (
@@ -500,8 +501,12 @@ pub fn submerged_tools() -> Vec<Check> {
             },
             0.3,
         ),
-    ];
-    cases
+    ]
+}
+
+/// The submerged-tool checks of `submerged_cases`, force and torque each.
+pub fn submerged_tools() -> Vec<Check> {
+    submerged_cases()
         .into_iter()
         .flat_map(|(label, shape, depth)| {
             submerged_tool(label, shape, depth, submerged_force_tolerance(&shape))
@@ -694,21 +699,54 @@ pub fn scene_survives(name: &str, duration: f64) -> Check {
     }
 }
 
-/// Every validation case, in order.
-pub fn all(scene_seconds: f64) -> Vec<Check> {
-    let mut v = vec![
-        kernel_integral(),
-        kernel_gradient(),
-        kernel_support(),
-        resting_lattice(),
-        hydrostatic(),
-        hydrostatic_profile(),
+/// Every validation case, in order; `progress` is told of each case.
+pub fn all(scene_seconds: f64, progress: &dyn Progress) -> Vec<Check> {
+    type Case = Box<dyn Fn() -> Vec<Check>>;
+    let mut cases: Vec<(String, Case)> = vec![
+        (
+            "kernel integral".into(),
+            Box::new(|| vec![kernel_integral()]),
+        ),
+        (
+            "kernel gradient".into(),
+            Box::new(|| vec![kernel_gradient()]),
+        ),
+        ("kernel support".into(), Box::new(|| vec![kernel_support()])),
+        (
+            "resting lattice".into(),
+            Box::new(|| vec![resting_lattice()]),
+        ),
+        (
+            "hydrostatic column".into(),
+            Box::new(|| vec![hydrostatic()]),
+        ),
+        (
+            "hydrostatic profile".into(),
+            Box::new(|| vec![hydrostatic_profile()]),
+        ),
     ];
-    v.extend(submerged_tools());
-    v.push(dam_break().0);
-    v.extend(conservation());
+    for (label, shape, depth) in submerged_cases() {
+        cases.push((
+            format!("submerged {label} at {depth} m"),
+            Box::new(move || {
+                submerged_tool(label, shape, depth, submerged_force_tolerance(&shape)).into()
+            }),
+        ));
+    }
+    cases.push(("dam break".into(), Box::new(|| vec![dam_break().0])));
+    cases.push(("conservation".into(), Box::new(conservation)));
     for (name, _) in crate::scene::BUILTIN_SCENES {
-        v.push(scene_survives(name, scene_seconds));
+        cases.push((
+            format!("scene {name}"),
+            Box::new(move || vec![scene_survives(name, scene_seconds)]),
+        ));
+    }
+    progress.stage("validate", cases.len() as u64, "cases");
+    let mut v = Vec::new();
+    for (name, case) in cases {
+        progress.note(&name);
+        v.extend(case());
+        progress.advance(1);
     }
     v
 }
