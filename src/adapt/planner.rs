@@ -75,7 +75,8 @@ pub const TRANSITION_RATIO_MAX: f64 = 2.5;
 /// How long the memory of a cut forbids growing back over it [s] unless the
 /// cost level falls below what it was at the cut.
 pub const CUT_MEMORY: f64 = 60.0;
-/// After a cut that lost real time forced, growth back towards the count
+/// After a cut that real time forced (lost, or a filtered cost above
+/// [`DANGER`]), growth back towards the count
 /// before it waits for this many one-second windows instead of
 /// [`GROWTH_WINDOWS`], needs no dwell, and may pass `max_change`: that count
 /// held real time before the load came, and the growth is capped at it, so
@@ -85,10 +86,10 @@ pub const CUT_MEMORY: f64 = 60.0;
 /// 18–24 % below its count before it to the end of the run.
 pub const RECOVERY_WINDOWS: usize = 2;
 /// The first growth back towards the count before a forced cut needs the
-/// model's count this far above the count [-]: such a cut goes to
-/// `FAR_MARGIN` (0.9) of what holds the budget at the loaded level, so
-/// while the load stays the model's count is about 1.11× the count, under
-/// this; when the load goes it is well above. Once one growth back has
+/// model's count this far above the count [-]: such a cut goes to what
+/// holds the budget at the loaded level (when real time was lost, to 0.9 of
+/// it), so while the load stays the model's count is 1–1.11× the count,
+/// under this; when the load goes it is well above. Once one growth back has
 /// run, the load is taken as gone and the next ones need the dead band.
 pub const RECOVERY_MIN_GROWTH: f64 = 0.2;
 /// How long the count before a forced cut is remembered [s].
@@ -416,8 +417,8 @@ pub struct Planner {
     settled_since: Option<f64>,
     /// The last cut: (count it cut from, level then, clock time).
     last_cut: Option<(usize, f64, f64)>,
-    /// The count before the first cut that lost real time forced (a count
-    /// that held real time), until when it is remembered, and whether a
+    /// The count before the first cut that real time forced (a count that
+    /// held real time), until when it is remembered, and whether a
     /// growth back towards it has run since the last forced cut.
     recovery: Option<(usize, f64, bool)>,
     decisions: Vec<Decision>,
@@ -446,11 +447,6 @@ pub const GROWTH_WINDOWS: usize = 5;
 /// as the transition's estimate moved, showed as count changes long after
 /// the count had settled.
 pub const MIN_GROWTH: f64 = 0.1;
-/// A growth is at most this share of `max_change` (a cut may use all of
-/// it): the cost per particle grows faster than the count on this machine
-/// in places (measured, cause not profiled), which a model fitted below the
-/// new count cannot see.
-pub const GROWTH_SHARE: f64 = 0.5;
 /// The largest dead band [-]: a level wandering by more than this is load,
 /// not noise; growth is held back by the level's envelope anyway.
 pub const MAX_DEAD_BAND: f64 = 0.25;
@@ -946,8 +942,9 @@ impl Planner {
         }
         if to < n {
             self.last_cut = Some((n, level, now));
-            if far {
-                // the count before the first of a run of forced cuts
+            if far || danger {
+                // the count before the first of a run of cuts that real
+                // time forced (lost, or about to be: above 0.9 dt)
                 let q = self.recovery.map_or(n, |(q, _, _)| q.max(n));
                 self.recovery = Some((q, now + RECOVERY_MEMORY, false));
             }

@@ -7,6 +7,8 @@ pub struct Health {
     pub real_time_factor: f64,
     /// Ticks in the period that ended behind wall time.
     pub deadline_misses: u64,
+    /// Steps in the period.
+    pub steps: u64,
     /// Poses dropped in the period (non-finite, out of bounds, bad or
     /// non-unit quaternion, undecodable).
     pub dropped_poses: u64,
@@ -25,6 +27,12 @@ pub const ERROR: u8 = 2;
 /// Real-time factor below which the node reports it is behind.
 pub const BEHIND_RTF: f64 = 0.9;
 
+/// Deadline misses above this share of the period's steps make a WARN
+/// [-]: the real-time target allows 1 % (docs/realtime.md); with one step
+/// per 1-ms tick a preempted step or two in a second is below it, and a
+/// WARN for each would make the level useless to watch.
+pub const MISS_WARN_FRACTION: f64 = 0.01;
+
 /// (level, message): ERROR on quarantined particles or failing steps, WARN
 /// when behind real time or dropping poses, else OK.
 pub fn assess(h: &Health) -> (u8, String) {
@@ -36,7 +44,8 @@ pub fn assess(h: &Health) -> (u8, String) {
     if h.quarantined > 0 {
         errors.push(format!("{} particles quarantined", h.quarantined));
     }
-    if h.real_time_factor < BEHIND_RTF || h.deadline_misses > 0 {
+    let misses = h.deadline_misses as f64 > MISS_WARN_FRACTION * h.steps.max(1) as f64;
+    if h.real_time_factor < BEHIND_RTF || misses {
         warns.push(format!(
             "behind real time (factor {:.2}, {} deadline misses)",
             h.real_time_factor, h.deadline_misses
@@ -69,9 +78,18 @@ mod tests {
     fn levels() {
         let ok = Health {
             real_time_factor: 1.0,
+            steps: 1000,
             ..Default::default()
         };
         assert_eq!(assess(&ok).0, OK);
+        // 1 % of the second's steps late is within the target, more is not
+        for (misses, level) in [(10, OK), (11, WARN)] {
+            let h = Health {
+                deadline_misses: misses,
+                ..ok.clone()
+            };
+            assert_eq!(assess(&h).0, level, "{misses} misses");
+        }
         assert_eq!(
             assess(&Health {
                 real_time_factor: 0.5,
@@ -80,9 +98,11 @@ mod tests {
             .0,
             WARN
         );
+        // no steps in the period: any miss counts
         assert_eq!(
             assess(&Health {
                 deadline_misses: 3,
+                steps: 0,
                 ..ok.clone()
             })
             .0,

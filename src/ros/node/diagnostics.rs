@@ -18,6 +18,7 @@ use crate::live::sim_thread::Status;
 pub(super) struct LastSecond {
     dropped_poses: u64,
     deadline_misses: u64,
+    steps: u64,
     quarantined: u64,
 }
 
@@ -32,6 +33,7 @@ impl LastSecond {
         let health = Health {
             real_time_factor: st.real_time_factor,
             deadline_misses: st.deadline_misses - self.deadline_misses,
+            steps: st.steps.saturating_sub(self.steps),
             dropped_poses: dropped_poses_total - self.dropped_poses,
             quarantined: st.quarantined_total - self.quarantined,
             step_error: st.step_error.clone(),
@@ -40,6 +42,7 @@ impl LastSecond {
         *self = LastSecond {
             dropped_poses: dropped_poses_total,
             deadline_misses: st.deadline_misses,
+            steps: st.steps,
             quarantined: st.quarantined_total,
         };
         health
