@@ -249,6 +249,45 @@ impl RunStats {
     }
 }
 
+impl Hydrostatic {
+    /// Probes (depth, measured) against p = ρ0·g·depth, and the worst
+    /// relative error among them.
+    fn against_rho_g_depth(
+        probes: impl Iterator<Item = (f64, f64)>,
+        rho_g: f64,
+        stats: RunStats,
+    ) -> Hydrostatic {
+        let mut worst: f64 = 0.0;
+        let probes = probes
+            .map(|(depth, measured)| {
+                let reference = rho_g * depth;
+                worst = worst.max((measured - reference).abs() / reference);
+                (depth, measured, reference)
+            })
+            .collect();
+        Hydrostatic {
+            probes,
+            worst_rel: worst,
+            stats,
+        }
+    }
+}
+
+/// The free surface of a resting column [m]: the mean height of the top
+/// layer (within half a spacing of the highest particle) plus half a
+/// spacing, as the first layer sits half a spacing below a seeded surface.
+fn free_surface(s: &Solver, dx: f64) -> f64 {
+    let f = s.fluid();
+    let top = f.pos.iter().map(|p| p.z).fold(f64::MIN, f64::max);
+    let (sum, k) = f
+        .pos
+        .iter()
+        .map(|p| p.z)
+        .filter(|z| *z > top - 0.5 * dx)
+        .fold((0.0, 0usize), |(a, k), z| (a + z, k + 1));
+    sum / k as f64 + 0.5 * dx
+}
+
 /// Hydrostatic column (`hydrostatic` scene): settle 2 s, then average the
 /// interpolated pressure over 0.5 s at 10 probes on the column's axis, from
 /// 0.15 to 0.85 of the depth; reference ρ0·g·depth, depth below the
@@ -282,15 +321,7 @@ pub fn hydrostatic_run_scene(scene: &Scene) -> Hydrostatic {
         for _ in 0..every {
             stats.step(&mut s);
         }
-        let f = s.fluid();
-        let top = f.pos.iter().map(|p| p.z).fold(f64::MIN, f64::max);
-        let layer: Vec<f64> = f
-            .pos
-            .iter()
-            .map(|p| p.z)
-            .filter(|z| *z > top - 0.5 * dx)
-            .collect();
-        let zs = layer.iter().sum::<f64>() / layer.len() as f64 + 0.5 * dx;
+        let zs = free_surface(&s, dx);
         surface += zs;
         for (p, a) in acc.iter_mut().enumerate() {
             let frac = 0.15 + 0.7 * p as f64 / (nprobe - 1) as f64;
@@ -299,22 +330,10 @@ pub fn hydrostatic_run_scene(scene: &Scene) -> Hydrostatic {
         }
     }
     let zs = surface / samples as f64;
-    let mut probes = Vec::new();
-    let mut worst: f64 = 0.0;
-    for (p, a) in acc.iter().enumerate() {
-        let frac = 0.15 + 0.7 * p as f64 / (nprobe - 1) as f64;
-        let depth = zs * frac;
-        let measured = a / samples as f64;
-        let reference = rho0 * g * depth;
-        worst = worst.max((measured - reference).abs() / reference);
-        probes.push((depth, measured, reference));
-    }
+    let depths = (0..nprobe).map(|p| zs * (0.15 + 0.7 * p as f64 / (nprobe - 1) as f64));
+    let measured = acc.iter().map(|a| a / samples as f64);
     stats.finish(&s);
-    Hydrostatic {
-        probes,
-        worst_rel: worst,
-        stats,
-    }
+    Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats)
 }
 
 pub fn hydrostatic() -> Check {
@@ -368,15 +387,7 @@ pub fn hydrostatic_profile_scene(scene: &Scene) -> Hydrostatic {
         for _ in 0..every {
             stats.step(&mut s);
         }
-        let f = s.fluid();
-        let top = f.pos.iter().map(|p| p.z).fold(f64::MIN, f64::max);
-        let layer: Vec<f64> = f
-            .pos
-            .iter()
-            .map(|p| p.z)
-            .filter(|z| *z > top - 0.5 * dx)
-            .collect();
-        let zs = layer.iter().sum::<f64>() / layer.len() as f64 + 0.5 * dx;
+        let zs = free_surface(&s, dx);
         let (z_top, z_bottom) = (zs - 0.15 * (zs - lo.z), lo.z + h);
         for p in 0..nplane {
             let z = z_top + (z_bottom - z_top) * p as f64 / (nplane - 1) as f64;
@@ -388,21 +399,10 @@ pub fn hydrostatic_profile_scene(scene: &Scene) -> Hydrostatic {
                 / xy.len() as f64;
         }
     }
-    let mut probes = Vec::new();
-    let mut worst: f64 = 0.0;
-    for p in 0..nplane {
-        let depth = depth_acc[p] / samples as f64;
-        let measured = acc[p] / samples as f64;
-        let reference = rho0 * g * depth;
-        worst = worst.max((measured - reference).abs() / reference);
-        probes.push((depth, measured, reference));
-    }
+    let depths = depth_acc.iter().map(|d| d / samples as f64);
+    let measured = acc.iter().map(|a| a / samples as f64);
     stats.finish(&s);
-    Hydrostatic {
-        probes,
-        worst_rel: worst,
-        stats,
-    }
+    Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats)
 }
 
 /// `hydrostatic_profile_scene` on the `hydrostatic` scene, against

@@ -27,12 +27,7 @@ import sys
 import threading
 import time
 
-os.environ["CYCLONEDDS_URI"] = """<CycloneDDS><Domain Id="any">
-  <General><Interfaces><NetworkInterface name="lo"/></Interfaces>
-    <AllowMulticast>false</AllowMulticast></General>
-  <Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>20</MaxAutoParticipantIndex>
-    <Peers><Peer address="127.0.0.1"/></Peers></Discovery>
-</Domain></CycloneDDS>"""
+import lo_only  # noqa: E402,F401  (loopback only; before cyclonedds)
 
 from cyclonedds.core import Listener  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402

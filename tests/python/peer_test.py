@@ -11,12 +11,7 @@ import sys
 import time
 
 # Cyclone on loopback only: no multicast, unicast discovery to 127.0.0.1.
-os.environ["CYCLONEDDS_URI"] = """<CycloneDDS><Domain Id="any">
-  <General><Interfaces><NetworkInterface name="lo"/></Interfaces>
-    <AllowMulticast>false</AllowMulticast></General>
-  <Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>20</MaxAutoParticipantIndex>
-    <Peers><Peer address="127.0.0.1"/></Peers></Discovery>
-</Domain></CycloneDDS>"""
+import lo_only  # noqa: E402,F401  (loopback only; before cyclonedds)
 
 import numpy as np  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402
