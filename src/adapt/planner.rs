@@ -926,7 +926,11 @@ impl Planner {
                 } else {
                     band.max(RECOVERY_MIN_GROWTH)
                 };
-                if ideal_env >= nf * (1.0 + evidence) && r >= nf * (1.0 + band) && r > g {
+                // at least MIN_GROWTH too: smaller steps creep (see there)
+                if ideal_env >= nf * (1.0 + evidence)
+                    && r >= nf * (1.0 + band.max(MIN_GROWTH))
+                    && r > g
+                {
                     g = r;
                     self.recovery = Some((q, until, true));
                 }
@@ -942,11 +946,19 @@ impl Planner {
         }
         if to < n {
             self.last_cut = Some((n, level, now));
+            // The count before the first of a run of cuts that real time
+            // forced (lost, or about to be: above 0.9 dt), if it had held
+            // for GROWTH_WINDOWS seconds: a count that never held (an
+            // authored start too large for the machine) is no goal.
+            let held = now - settled >= GROWTH_WINDOWS as f64;
             if far || danger {
-                // the count before the first of a run of cuts that real
-                // time forced (lost, or about to be: above 0.9 dt)
-                let q = self.recovery.map_or(n, |(q, _, _)| q.max(n));
-                self.recovery = Some((q, now + RECOVERY_MEMORY, false));
+                match self.recovery {
+                    Some((q, _, _)) => {
+                        self.recovery = Some((q.max(n), now + RECOVERY_MEMORY, false))
+                    }
+                    None if held => self.recovery = Some((n, now + RECOVERY_MEMORY, false)),
+                    None => {}
+                }
             }
         }
         if self.decisions.len() >= 1024 {
