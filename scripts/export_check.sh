@@ -16,7 +16,9 @@ cargo build --release -j"${CARGO_BUILD_JOBS:-2}" --bin sph
 OUT="$(mktemp -d)"
 trap 'rm -rf "$OUT"' EXIT
 SPH="$TARGET/release/sph"
-# the default scene: its sphere tool `stylus` (radius 0.06 m) at [0.9, 0.3, 0.45]
+# the default scene: its sphere tool `stylus` (radius 0.06 m) at [0.9, 0.3, 0.45];
+# its samples (the boundary layer) lie tool_inset 0.25 spacings (dx 0.03 m)
+# below the surface: at 0.06 - 0.0075 = 0.0525 m
 "$SPH" run --scene default --duration 0.1 --every 20 --out "$OUT/vtp" --json > "$OUT/summary.json"
 "$SPH" run --scene default --duration 0.1 --every 20 --out "$OUT/ply" --format ply --threads 1 --json > /dev/null
-"$VENV/bin/python" tests/python/export_check.py "$OUT/vtp" "$OUT/ply" "$OUT/summary.json" 20 0.9 0.3 0.45 0.06
+"$VENV/bin/python" tests/python/export_check.py "$OUT/vtp" "$OUT/ply" "$OUT/summary.json" 20 0.9 0.3 0.45 0.0525

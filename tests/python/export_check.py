@@ -1,7 +1,7 @@
 """Reads the time series of `sph run --out` with independent readers (VTK's
 own XML reader, plyfile) and checks them against the run.
 
-usage: export_check.py VTP_DIR PLY_DIR SUMMARY_JSON EVERY TOOL_X TOOL_Y TOOL_Z TOOL_R
+usage: export_check.py VTP_DIR PLY_DIR SUMMARY_JSON EVERY TOOL_X TOOL_Y TOOL_Z LAYER_R
 
 Both directories hold the same run (same scene, duration and --every; the
 solver gives the same bits for any thread count). Checks, each with its
@@ -17,9 +17,9 @@ reason:
   another order);
 * the PLY frames hold exactly the VTK frames' values (both are written
   without loss: shortest round-trip ASCII and raw doubles);
-* the sphere tool's surface samples all lie at its radius from its
-  position, to 1e-9 m (they are sampled on the surface; offline runs do not
-  move tools).
+* the sphere tool's samples all lie at LAYER_R from its position (its
+  boundary layer: the radius less `tool_inset` spacings), to 1e-9 m (they
+  are sampled on that sphere; offline runs do not move tools).
 """
 import json
 import sys
