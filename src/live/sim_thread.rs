@@ -96,6 +96,10 @@ struct HapticTool {
     filter: WrenchFilter,
     model: LocalModel,
     pose_stamp: (i32, u32),
+    /// A pose came since the last step: a newer one before the next step
+    /// supersedes it (counted once per step, however the commands are
+    /// drained between steps).
+    unstepped: bool,
 }
 
 /// Start-time lateness of steps against their schedule, in 10-µs bins
@@ -380,7 +384,6 @@ impl Loop {
     fn commands(&mut self) {
         let st = &mut self.st;
         let engine = &mut self.engine;
-        let mut poses = vec![0u64; self.haptic.len()];
         for cmd in self.commands.try_iter() {
             match cmd {
                 Command::Params(p) => {
@@ -399,7 +402,10 @@ impl Loop {
                     if let Some(h) = self.haptic.get_mut(i) {
                         h.motion.offer(stamp_seconds(p.stamp), p.arrival, p.pose);
                         h.pose_stamp = p.stamp;
-                        poses[i] += 1;
+                        if h.unstepped {
+                            st.poses_superseded += 1;
+                        }
+                        h.unstepped = true;
                     }
                 }
                 Command::HoldTool(i) => {
@@ -433,14 +439,14 @@ impl Loop {
                 },
             }
         }
-        st.poses_superseded += poses.iter().map(|n| n.saturating_sub(1)).sum::<u64>();
     }
 
     /// Each streamed tool's target for a step starting now.
     fn tool_targets(&mut self) {
         let now = wall_seconds();
         let vmax = self.engine.solver().params().max_tool_speed;
-        for (i, h) in self.haptic.iter().enumerate() {
+        for (i, h) in self.haptic.iter_mut().enumerate() {
+            h.unstepped = false;
             if let Some(t) = h.motion.target_at(now, vmax, MAX_TOOL_ANGULAR_SPEED) {
                 if let Err(e) = self.engine.solver_mut().set_tool_target(i, t) {
                     self.st.last_error = Some(e.to_string());
