@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 use thiserror::Error;
 
+mod path;
+pub use path::{Keyframe, ToolPath};
+
 /// Scenes compiled into the binaries (name, YAML text).
 pub const BUILTIN_SCENES: &[(&str, &str)] = &[
     ("default", include_str!("../config/scenes/default.yaml")),
@@ -25,6 +28,7 @@ pub const BUILTIN_SCENES: &[(&str, &str)] = &[
         "hydrostatic",
         include_str!("../config/scenes/hydrostatic.yaml"),
     ),
+    ("stirring", include_str!("../config/scenes/stirring.yaml")),
 ];
 
 /// Why a scene could not be loaded.
@@ -111,6 +115,10 @@ pub struct ToolSpec {
     /// Initial orientation, quaternion [x, y, z, w] (ROS order).
     #[serde(default = "identity_quat")]
     pub orientation: [f64; 4],
+    /// A scripted path the tool follows in simulated time (offline runs;
+    /// the node until a pose arrives on the tool's topic). None: it stays.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<ToolPath>,
 }
 
 fn identity_quat() -> [f64; 4] {
@@ -167,8 +175,12 @@ fn finite3(field: &str, v: &[f64; 3]) -> Result<(), ParamError> {
 }
 
 impl ToolSpec {
-    /// Initial pose as an isometry (orientation normalised).
+    /// Initial pose as an isometry (orientation normalised): the path's
+    /// pose at t = 0 when the tool has one, else `position`/`orientation`.
     pub fn pose(&self) -> Isometry3<f64> {
+        if let Some(p) = &self.path {
+            return p.pose_at(0.0);
+        }
         let [x, y, z, w] = self.orientation;
         let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
         Isometry3::from_parts(Translation3::from(Vector3::from(self.position)), q)
@@ -243,6 +255,9 @@ impl ToolSpec {
                 f("orientation"),
                 format!("cannot be normalised: {q:?}"),
             ));
+        }
+        if let Some(p) = &self.path {
+            p.validate(k)?;
         }
         Ok(())
     }

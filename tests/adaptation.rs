@@ -227,3 +227,34 @@ fn model_controller_follows_synthetic_cost() {
         .collect();
     assert!(changes.iter().all(|c| c.0 < 25000), "{changes:?}");
 }
+
+/// `sph run` steps the whole simulation: with the scene's adaptation on and
+/// a step that costs 2.5 µs per particle (10 ms at the stirring scene's 4000,
+/// ten times its 1-ms budget), the offline run cuts the count, keeps the
+/// mass (1e-12 relative, as in `run_transition`) and moves the tool along
+/// its scripted path meanwhile (1e-9 m: the path is slower than
+/// max_tool_speed, so only the rounding of the summed time remains).
+#[test]
+fn offline_runs_adapt_and_move_tools_on_their_paths() {
+    let sc = Scene::builtin("stirring").unwrap();
+    let path = sc.tools[0].path.clone().unwrap();
+    let cost = Arc::new(AtomicU64::new(0));
+    let mut sim = Simulation::with_clock(&sc, synthetic_clock(&cost)).unwrap();
+    let mut worst: f64 = 0.0;
+    let r = adaptive_sph::experiments::run::run_simulation(&mut sim, "stirring", 3.0, |s, _| {
+        cost.store(
+            (2.5e3 * s.solver().fluid().len() as f64) as u64,
+            Ordering::SeqCst,
+        );
+        let want = path.pose_at(s.solver().time()).translation.vector;
+        worst = worst.max((s.solver().tools()[0].pose.translation.vector - want).norm());
+    })
+    .unwrap();
+    assert!(
+        r.transitions >= 1 && r.particles < r.particles_start,
+        "{r:?}"
+    );
+    assert!(r.mass_drift_rel < 1e-12, "{}", r.mass_drift_rel);
+    assert_eq!((r.escaped, r.non_finite), (0, 0));
+    assert!(worst < 1e-9, "off the path by {worst} m");
+}

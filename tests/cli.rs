@@ -351,3 +351,49 @@ fn progress_bar_only_on_a_terminal() {
         }
     }
 }
+
+/// `sph run --mcap` writes a bag and says how many messages: 50 steps of the
+/// stirring scene (one tool) are 50 poses + 50 wrenches, and at --rate 100
+/// (every 10 steps) 6 frames of cloud, state and TF: 118. `--rate 0` is
+/// refused with its reason. The bag's contents are checked by independent
+/// readers in scripts/export_check.sh.
+#[test]
+#[cfg(feature = "ros")]
+fn run_mcap_writes_a_bag_and_refuses_a_zero_rate() {
+    let bag = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("run_{}.mcap", std::process::id()));
+    let b = bag.to_str().unwrap();
+    let base = [
+        "run",
+        "--scene",
+        "stirring",
+        "--no-adapt",
+        "--duration",
+        "0.05",
+    ];
+    let out = sph()
+        .args(base)
+        .args(["--mcap", b, "--rate", "100"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("bag                 118 messages"), "{text}");
+    let bytes = std::fs::read(&bag).unwrap();
+    // the MCAP magic at both ends: the file was finished
+    assert!(bytes.starts_with(b"\x89MCAP0\r\n") && bytes.ends_with(b"\x89MCAP0\r\n"));
+    std::fs::remove_file(&bag).unwrap();
+    let out = sph()
+        .args(base)
+        .args(["--mcap", b, "--rate", "0"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--rate must be a finite number > 0"), "{err}");
+    assert!(!bag.exists(), "nothing written for a refused --rate");
+}

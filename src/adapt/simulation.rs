@@ -162,6 +162,8 @@ pub struct Simulation {
     cores: usize,
     calibration: Option<Calibration>,
     warnings: Vec<String>,
+    /// Per tool: its scripted path was handed over to streamed poses.
+    path_released: Vec<bool>,
 }
 
 impl Simulation {
@@ -202,6 +204,7 @@ impl Simulation {
             cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
             calibration: None,
             warnings: Vec::new(),
+            path_released: vec![false; authored.tools.len()],
         })
     }
 
@@ -340,8 +343,43 @@ impl Simulation {
         Ok(())
     }
 
+    /// Hands tool `i` from its scripted path (if it has one) to commanded
+    /// poses for good, until a reset: the node calls it when a pose arrives.
+    pub fn release_path(&mut self, i: usize) {
+        if let Some(r) = self.path_released.get_mut(i) {
+            *r = true;
+        }
+    }
+
+    /// Whether tool `i` follows its scripted path now.
+    pub fn follows_path(&self, i: usize) -> bool {
+        let has = self
+            .solver
+            .tools()
+            .get(i)
+            .is_some_and(|t| t.spec.path.is_some());
+        has && !self.path_released.get(i).copied().unwrap_or(true)
+    }
+
+    /// Each tool on its path: its target is the path's pose at the end of
+    /// the step about to run.
+    fn follow_paths(&mut self) {
+        let t_end = self.solver.time() + self.solver.params().dt;
+        for i in 0..self.solver.tools().len() {
+            if !self.follows_path(i) {
+                continue;
+            }
+            let target = match &self.solver.tools()[i].spec.path {
+                Some(p) => p.pose_at(t_end),
+                None => continue,
+            };
+            // a validated path gives finite poses: the refusal cannot happen
+            let _ = self.solver.set_tool_target(i, target);
+        }
+    }
+
     /// Restarts the scene from its initial state (parameters changed at run
-    /// time are kept).
+    /// time are kept); tools go back to their paths.
     pub fn reset(&mut self) -> Result<(), ParamError> {
         let mut scene = self.scene.clone();
         scene.solver = self.solver.params().clone();
@@ -351,6 +389,7 @@ impl Simulation {
         s.set_terms(*self.solver.terms());
         self.solver = s;
         self.m_max = self.solver.total_mass();
+        self.path_released.fill(false);
         self.restart_control();
         Ok(())
     }
@@ -412,6 +451,7 @@ impl Simulation {
     /// One step: advance the running transition's ramps, step the solver,
     /// time it, let the controller decide.
     pub fn step(&mut self) -> Result<SimReport, StepError> {
+        self.follow_paths();
         self.apply_transition_state();
         let in_transition = self.transition.is_some();
         let n_stepped = self.solver.fluid().len();

@@ -2,9 +2,9 @@
 
 use adaptive_sph::compensation::CompensationMode;
 use adaptive_sph::experiments::progress::Progress;
-use adaptive_sph::experiments::run::{run_solver, RunSummary};
+use adaptive_sph::experiments::run::{run_simulation, RunSummary};
 use adaptive_sph::experiments::{export, reproduce, snapshot, validate};
-use adaptive_sph::{Scene, Solver};
+use adaptive_sph::{Scene, Simulation};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -56,6 +56,18 @@ struct RunArgs {
     /// File format of --out: VTK PolyData with a .pvd collection, or PLY.
     #[arg(long, value_enum, default_value = "vtp")]
     format: export::Format,
+    /// Record the run as a ROS 2 bag (MCAP, Jazzy's default storage): the
+    /// cloud, ~/state and TF at --rate, the tools' poses and wrenches every
+    /// step, under the node's default topic names.
+    #[arg(long)]
+    mcap: Option<PathBuf>,
+    /// Keep the authored count even when the scene adapts (a run that
+    /// repeats bit for bit on any machine).
+    #[arg(long)]
+    no_adapt: bool,
+    /// Frames per second of simulated time in --mcap.
+    #[arg(long, default_value_t = 30.0)]
+    rate: f64,
 }
 
 #[derive(Subcommand)]
@@ -291,7 +303,14 @@ impl Progress for Bar {
 
 fn print_summary(r: &RunSummary) {
     println!("scene               {}", r.scene);
-    println!("particles           {}", r.particles);
+    if r.particles_start == r.particles && r.transitions == 0 {
+        println!("particles           {}", r.particles);
+    } else {
+        println!(
+            "particles           {} -> {} ({} transitions)",
+            r.particles_start, r.particles, r.transitions
+        );
+    }
     println!("threads             {}", r.threads);
     println!(
         "steps               {} ({:.3} s simulated)",
@@ -328,13 +347,22 @@ fn cmd_run(a: RunArgs, ui: &Ui) -> anyhow::Result<()> {
         out,
         every,
         format,
+        mcap,
+        rate,
+        no_adapt,
     } = a;
     if !duration.is_finite() || duration < 0.0 {
         anyhow::bail!("--duration must be a finite number >= 0, got {duration}");
     }
+    if !rate.is_finite() || rate <= 0.0 {
+        anyhow::bail!("--rate must be a finite number > 0 Hz, got {rate}");
+    }
     let mut sc = Scene::load(&scene)?;
     sc.solver.threads = threads;
-    let mut solver = Solver::new(&sc)?;
+    if no_adapt {
+        sc.adaptation.enabled = false;
+    }
+    let mut sim = Simulation::new(&sc)?;
     let steps = (duration / sc.solver.dt).round() as u64;
     let bar = ui.bar();
     bar.stage("run", steps, "steps");
@@ -342,16 +370,25 @@ fn cmd_run(a: RunArgs, ui: &Ui) -> anyhow::Result<()> {
         Some(dir) => {
             let every = every.unwrap_or(((1.0 / 30.0) / sc.solver.dt).round().max(1.0) as u64);
             let mut e = export::Exporter::new(dir, format, every)?;
-            e.frame(&solver)?;
+            e.frame(sim.solver())?;
             Some(e)
         }
         None => None,
     };
+    let mut recorder = match &mcap {
+        Some(path) => Some(bag::start(path, &sc, &scene, rate, &sim)?),
+        None => None,
+    };
     let mut export_error = None;
     let mut done = 0u64;
-    let r = run_solver(&mut solver, &sc.name, duration, |s, rep| {
+    let t_run = std::time::Instant::now();
+    let r = run_simulation(&mut sim, &sc.name, duration, |s, sr| {
+        let rep = &sr.step;
         if let (Some(e), None) = (exporter.as_mut(), export_error.as_ref()) {
-            export_error = e.after_step(s).err();
+            export_error = e.after_step(s.solver()).err();
+        }
+        if let (Some(b), None) = (recorder.as_mut(), export_error.as_ref()) {
+            export_error = b.after_step(s, sr, t_run.elapsed().as_secs_f64()).err();
         }
         bar.advance(1);
         done += 1;
@@ -368,6 +405,7 @@ fn cmd_run(a: RunArgs, ui: &Ui) -> anyhow::Result<()> {
     }
     let frames = exporter.as_ref().map_or(0, |e| e.frames().count());
     let exported = exporter.map(|e| e.finish()).transpose()?;
+    let recorded = recorder.map(|b| b.finish()).transpose()?;
     if json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
@@ -375,15 +413,18 @@ fn cmd_run(a: RunArgs, ui: &Ui) -> anyhow::Result<()> {
         if let Some(dir) = &exported {
             println!("frames              {frames} in {}", dir.display());
         }
+        if let (Some(n), Some(path)) = (recorded, &mcap) {
+            println!("bag                 {n} messages in {}", path.display());
+        }
     }
     if let Some(path) = snap {
         let title = format!(
             "{} at t = {:.2} s, {} particles (colour: speed)",
             sc.name,
-            solver.time(),
+            sim.solver().time(),
             r.particles
         );
-        snapshot::write_svg(&solver, &path, &title)
+        snapshot::write_svg(sim.solver(), &path, &title)
             .with_context(|| format!("writing {}", path.display()))?;
         if !json {
             println!("snapshot            {}", path.display());
@@ -659,4 +700,65 @@ fn main() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// `sph run --mcap`: the bag recorder (the `ros` feature has the message
+/// types and CDR).
+#[cfg(feature = "ros")]
+mod bag {
+    use adaptive_sph::ros::bag::{RecordOptions, Recorder};
+    use adaptive_sph::ros::cloud::CloudField;
+    use adaptive_sph::{live::params::NodeParams, Scene, Simulation};
+    use std::path::Path;
+
+    pub fn start(
+        path: &Path,
+        sc: &Scene,
+        scene_arg: &str,
+        rate: f64,
+        sim: &Simulation,
+    ) -> anyhow::Result<Recorder> {
+        // the node's defaults for this scene: frame and cloud fields
+        let p = NodeParams::from_scene(sc, scene_arg);
+        let every = (1.0 / (rate * sc.solver.dt)).round().max(1.0) as u64;
+        let start_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        let mut r = Recorder::create(
+            path,
+            RecordOptions {
+                prefix: "/adaptive_sph".into(),
+                frame_id: p.frame_id,
+                cloud_fields: p
+                    .cloud_fields
+                    .iter()
+                    .filter_map(|f| CloudField::parse(f))
+                    .collect(),
+                every,
+                start_ns,
+            },
+        )?;
+        r.start(sim)?;
+        Ok(r)
+    }
+}
+
+#[cfg(not(feature = "ros"))]
+mod bag {
+    use adaptive_sph::{sim::SimReport, Scene, Simulation};
+    use std::path::Path;
+
+    pub struct Recorder;
+    impl Recorder {
+        pub fn after_step(&mut self, _: &Simulation, _: &SimReport, _: f64) -> anyhow::Result<()> {
+            Ok(())
+        }
+        pub fn finish(self) -> anyhow::Result<u64> {
+            Ok(0)
+        }
+    }
+
+    pub fn start(_: &Path, _: &Scene, _: &str, _: f64, _: &Simulation) -> anyhow::Result<Recorder> {
+        anyhow::bail!("--mcap needs the `ros` feature (this `sph` was built without it)")
+    }
 }

@@ -106,6 +106,7 @@ impl SubmergedCase {
             shape: self.shape,
             position: [0.5 * w, 0.5 * w, self.column - self.depth],
             orientation: self.orientation,
+            path: None,
         }];
         scene
     }

@@ -29,7 +29,8 @@ pub struct RealtimeOptions {
     pub threads: Option<usize>,
     /// A busy thread runs over [start, end) [s of wall time].
     pub hog: Option<(f64, f64)>,
-    /// Move the scene's first tool on the stirring path.
+    /// Move the scene's first tool on the stirring path (unless the scene
+    /// gives it a scripted path, which it then follows).
     pub stir: bool,
     /// Node parameters set on top of the defaults (`name`, YAML value).
     pub overrides: Vec<(String, String)>,
@@ -153,7 +154,8 @@ pub fn run(
     let initial_count = engine.solver().fluid().len();
     let shared = Arc::new(Shared::default());
     let (tx, rx) = mpsc::channel();
-    let has_tool = !engine.solver().tools().is_empty();
+    // a tool on a scripted path follows it; --stir moves a tool without one
+    let has_tool = scene.tools.first().is_some_and(|t| t.path.is_none());
     let sim = spawn(scene, p.clone(), engine, shared.clone(), rx)?;
     let t0 = Instant::now();
     let stop_hog = Arc::new(AtomicBool::new(false));

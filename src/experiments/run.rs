@@ -1,7 +1,10 @@
-//! Headless runs: step a scene for a duration and summarise.
+//! Headless runs: step a scene's whole simulation (adaptation when the
+//! scene turns it on, tools on their scripted paths) for a duration and
+//! summarise.
 
 use crate::scene::Scene;
-use crate::solver::{PhaseTimes, Solver, StepReport};
+use crate::sim::{SimReport, Simulation};
+use crate::solver::{PhaseTimes, Solver};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -9,7 +12,12 @@ use std::time::Instant;
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
     pub scene: String,
+    /// Fluid particles at the end.
     pub particles: usize,
+    /// Fluid particles at the start.
+    pub particles_start: usize,
+    /// Count transitions the adaptation started (0 unless it is on).
+    pub transitions: u64,
     pub threads: usize,
     pub steps: u64,
     pub simulated_s: f64,
@@ -48,16 +56,20 @@ pub fn escaped(s: &Solver) -> usize {
         .count()
 }
 
-/// Runs `solver` for `duration` simulated seconds, calling `on_step` after
+/// Runs `sim` for `duration` simulated seconds, calling `on_step` after
 /// each step. Errors from the solver (CFL refusal) end the run.
-pub fn run_solver(
-    solver: &mut Solver,
+pub fn run_simulation(
+    sim: &mut Simulation,
     scene_name: &str,
     duration: f64,
-    mut on_step: impl FnMut(&Solver, &StepReport),
+    mut on_step: impl FnMut(&Simulation, &SimReport),
 ) -> anyhow::Result<RunSummary> {
-    let steps = (duration / solver.params().dt).round() as u64;
-    let m0 = solver.total_mass();
+    let steps = (duration / sim.solver().params().dt).round() as u64;
+    // the mass the fluid carries through transitions (Σm = m_max throughout)
+    let m0 = sim.total_mass_target();
+    let n0 = sim.solver().fluid().len();
+    let mut transitions = 0;
+    let mut was_in_transition = false;
     let mut err_sum = 0.0;
     let mut err_max: f64 = 0.0;
     let mut psteps = 0.0;
@@ -65,18 +77,25 @@ pub fn run_solver(
     let mut clamps = 0;
     let mut phases = PhaseTimes::default();
     let t0 = Instant::now();
-    let mut last = solver.report();
+    let mut last = sim.solver().report();
     for _ in 0..steps {
-        let r = solver.step()?;
+        let sr = sim.step()?;
+        let in_transition = sim.transition().is_some();
+        if in_transition && !was_in_transition {
+            transitions += 1;
+        }
+        was_in_transition = in_transition;
+        on_step(sim, &sr);
+        let r = sr.step;
         err_sum += r.density_error_mean_pct;
         err_max = err_max.max(r.density_error_max_pct);
         psteps += r.particles as f64;
         subs = subs.max(r.substeps);
         clamps += r.wall_clamps as u64;
         phases.add(&r.phases);
-        on_step(solver, &r);
         last = r;
     }
+    let solver = sim.solver();
     let wall = t0.elapsed().as_secs_f64();
     if steps > 0 {
         phases.scale(1.0 / steps as f64);
@@ -84,6 +103,8 @@ pub fn run_solver(
     Ok(RunSummary {
         scene: scene_name.to_string(),
         particles: solver.fluid().len(),
+        particles_start: n0,
+        transitions,
         threads: rayon_threads(solver),
         steps,
         simulated_s: solver.time(),
@@ -112,9 +133,9 @@ fn rayon_threads(s: &Solver) -> usize {
     s.threads()
 }
 
-/// Builds a solver for the scene and runs it.
-pub fn run_scene(scene: &Scene, duration: f64) -> anyhow::Result<(Solver, RunSummary)> {
-    let mut s = Solver::new(scene)?;
-    let r = run_solver(&mut s, &scene.name, duration, |_, _| {})?;
+/// Builds the scene's simulation and runs it.
+pub fn run_scene(scene: &Scene, duration: f64) -> anyhow::Result<(Simulation, RunSummary)> {
+    let mut s = Simulation::new(scene)?;
+    let r = run_simulation(&mut s, &scene.name, duration, |_, _| {})?;
     Ok((s, r))
 }

@@ -76,6 +76,11 @@ impl Engine {
         self.sim.solver_mut()
     }
 
+    /// A commanded pose takes tool `i` over from its scripted path.
+    pub fn release_path(&mut self, i: usize) {
+        self.sim.release_path(i);
+    }
+
     /// The adaptation parameters in effect.
     pub fn adapt_params(&self) -> &AdaptParams {
         self.sim.adapt_params()

@@ -394,11 +394,13 @@ impl Loop {
                     self.params = *p;
                 }
                 Command::ToolTarget(i, pose) => {
+                    engine.release_path(i);
                     if let Err(e) = engine.solver_mut().set_tool_target(i, pose) {
                         st.last_error = Some(e.to_string());
                     }
                 }
                 Command::ToolPose(i, p) => {
+                    engine.release_path(i);
                     if let Some(h) = self.haptic.get_mut(i) {
                         h.motion.offer(stamp_seconds(p.stamp), p.arrival, p.pose);
                         h.pose_stamp = p.stamp;
@@ -688,6 +690,56 @@ mod tests {
             .unwrap()
             .as_ref()
             .is_some_and(|f| !f.pos.is_empty()));
+    }
+
+    /// A tool with a scripted path follows it until a pose arrives on its
+    /// topic; the pose then owns the tool, and a reset hands it back to the
+    /// path.
+    #[test]
+    fn a_pose_takes_the_tool_from_its_path_until_a_reset() {
+        let scene = Scene::load("stirring").unwrap();
+        let path = scene.tools[0].path.clone().unwrap();
+        let mut p = NodeParams::from_scene(&scene, "stirring");
+        p.adapt.enabled = false;
+        p.adapt.calibrate = false;
+        let engine = build_engine(&scene, &p).unwrap();
+        let shared = Arc::new(Shared::default());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let h = spawn(scene, p, engine, shared.clone(), rx).unwrap();
+        let status = || shared.status.lock().unwrap().clone();
+        // the path is slower than max_tool_speed: the tool is on it after
+        // every step, up to the rounding of the summed time (1e-9 m)
+        let on_path = |st: &Status| {
+            let want = path.pose_at(st.sim_time).translation.vector;
+            (st.tools[0].pose.translation.vector - want).norm()
+        };
+        std::thread::sleep(Duration::from_millis(300));
+        let st = status();
+        assert!(st.steps > 50, "{} steps", st.steps);
+        assert!(on_path(&st) < 1e-9, "off the path by {} m", on_path(&st));
+        let mut hold = st.tools[0].pose;
+        hold.translation.vector.z += 0.01;
+        tx.send(Command::ToolPose(
+            0,
+            PoseSample {
+                pose: hold,
+                stamp: (0, 0),
+                arrival: wall_seconds(),
+            },
+        ))
+        .unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        let st = status();
+        let off = (st.tools[0].pose.translation.vector - hold.translation.vector).norm();
+        assert!(off < 1e-9, "the pose did not take over: {off} m away");
+        assert!(on_path(&st) > 1e-3, "still on the path");
+        tx.send(Command::Reset).unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        shared.stop.store(true, Ordering::SeqCst);
+        h.join().unwrap();
+        let st = status();
+        assert_eq!(st.resets, 1);
+        assert!(on_path(&st) < 1e-9, "not back on the path after the reset");
     }
 
     /// Every `wrench_every`-th step reaches the haptic sink once, in step

@@ -8,10 +8,11 @@
 //! functions tested without DDS: ROS arguments and params files ([`args`]),
 //! name resolution and remapping ([`names`]), pose checks ([`pose`]), the
 //! dead-man ([`deadman`]), cloud packing ([`cloud`]), diagnostics levels
-//! ([`diag`]).
+//! ([`diag`]). [`bag`] writes ROS 2 bags (MCAP) of offline runs.
 //! docs/node.md is the user-facing description.
 
 pub mod args;
+pub mod bag;
 pub mod cloud;
 pub mod deadman;
 pub mod diag;
