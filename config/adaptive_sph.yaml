@@ -1,6 +1,6 @@
 # adaptive_sph_node: every parameter at its default (embedded `default` scene).
 # Use with: adaptive_sph_node --ros-args --params-file config/adaptive_sph.yaml
-# Read-only at run time: scene, calibrate, h_factor, cloud_reliable, seed, wrench_reliable.
+# Read-only at run time: scene, calibrate, h_factor, cloud_reliable, seed, wrench_reliable, record, record_max_size_mb.
 # Generated from the declaration in src/live/params.rs; regenerate with
 #   cargo run --example print_params -- write
 /**:
@@ -44,3 +44,5 @@
     max_torque: 0.0           # saturation of the published tool torque norm; 0 = none [N*m]; >= 0
     wrench_reliable: false    # publish the wrenches and tool states reliable instead of best effort
     pose_timeout: 0.5         # dead-man: a tool with no accepted pose for this long holds still; 0 = never [s]; [0, 3600]
+    record: ''                # record a ROS 2 bag (MCAP) of what the node publishes and the poses it takes to this file; empty = off
+    record_max_size_mb: 1024  # size at which the bag continues in a new file [MB]; [1, 1000000]

@@ -9,7 +9,8 @@
 #      the wire check (tests/python/wire_check.py: the cloud's bytes appear
 #      in plain on lo without security, never with it);
 #   4. the independent Cyclone DDS python peer against the node binary,
-#      and the haptic loop from it (tests/python/haptic_peer.py --check);
+#      and the haptic loop from it (tests/python/haptic_peer.py --check),
+#      recorded by the node and read back (tests/python/node_bag_check.py);
 #   5. faults and load against the node binary (tests/ros_faults.rs: a
 #      vanishing subscriber, a dying pose publisher, SIGTERM during a
 #      transition; the CPU-hog case runs by hand, see below; #[ignore]d in
@@ -28,9 +29,9 @@ JOBS="${CARGO_BUILD_JOBS:-2}"
 export ROS_DISTRO=jazzy
 
 # python peer dependencies (network access for pip happens here, outside the namespace)
-if ! "$VENV/bin/python" -c 'import importlib.metadata as m, cyclonedds, rosbags, numpy; assert m.version("cyclonedds") == "11.0.1"' 2>/dev/null; then
+if ! "$VENV/bin/python" -c 'import importlib.metadata as m, cyclonedds, rosbags, numpy, mcap, mcap_ros2; assert m.version("cyclonedds") == "11.0.1"' 2>/dev/null; then
   python3 -m venv "$VENV"
-  "$VENV/bin/pip" install --quiet "cyclonedds==11.0.1" rosbags numpy
+  "$VENV/bin/pip" install --quiet "cyclonedds==11.0.1" rosbags numpy mcap mcap-ros2-support
 fi
 
 echo "== build"
@@ -77,16 +78,26 @@ echo "node exited with $NRC ${MS} ms after SIGTERM"
 if [ $NRC -ne 0 ] || [ $MS -gt 1000 ]; then echo "node did not shut down cleanly"; tail -20 "$2"; exit 1; fi
 [ $RC -eq 0 ] || { tail -20 "$2"; exit 1; }
 ' _ "$TARGET" "$LOG" "$VENV"
-echo "== the haptic loop from the Cyclone DDS peer: poses at 1 kHz, a state and wrench every step (unshare -n)"
+echo "== the haptic loop from the Cyclone DDS peer: poses at 1 kHz, a state and wrench every step, recorded (unshare -n)"
+# the node records its own bag meanwhile, in files of 2 MB (about 2 s each)
 unshare -n bash -c '
 set -u
 ip link set lo up
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "$1/release/adaptive_sph_node" --scene default > "$2" 2>&1 &
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "$1/release/adaptive_sph_node" --scene default \
+  --ros-args -p record:="$4/node.mcap" -p record_max_size_mb:=2 > "$2" 2>&1 &
 NODE=$!
 cd tests/python && "$3/bin/python" haptic_peer.py --seconds 4 --check; RC=$?
 kill -TERM $NODE; wait $NODE
 [ $RC -eq 0 ] || { tail -20 "$2"; exit 1; }
-' _ "$TARGET" "$LOG" "$VENV"
+' _ "$TARGET" "$LOG" "$VENV" "$CDR"
+echo "== the node's bag read back by mcap, mcap-ros2-support and rosbags"
+(cd tests/python && "$VENV/bin/python" node_bag_check.py "$CDR/node.mcap" 2 "$LOG")
+echo "== a bag path that cannot be written stops the start with the reason (unshare -n)"
+unshare -n bash -c 'ip link set lo up
+timeout 60 "$1/release/adaptive_sph_node" --ros-args -p record:=/nonexistent/x.mcap > "$2/bad_record.log" 2>&1
+RC=$?
+grep -q "record:=/nonexistent/x.mcap: creating /nonexistent/x.mcap: No such file" "$2/bad_record.log" && [ $RC -eq 2 ] \
+  || { echo "exit $RC"; cat "$2/bad_record.log"; exit 1; }' _ "$TARGET" "$CDR"
 echo "== faults and load against the node binary (unshare -n)"
 # The CPU-hog case is left out here: its timing depends on how the host
 # schedules a pinned busy loop, and it failed its settle phase in one of

@@ -859,6 +859,32 @@ pub const PARAMS: &[ParamInfo] = &[
             set: |p, x| p.pose_timeout = x,
         },
     ),
+    ParamInfo::new(
+        "record",
+        "-",
+        Source::Node,
+        "record a ROS 2 bag (MCAP) of what the node publishes and the poses it takes to this file; empty = off",
+        Access::Text {
+            non_empty: false,
+            get: |p| p.record.clone(),
+            set: |p, s| p.record = s,
+        },
+    )
+    .startup_only("the bag is opened at start-up; restart the node with -p record:=PATH")
+    .note("files that reach record_max_size_mb continue in PATH_1, PATH_2, ..."),
+    ParamInfo::new(
+        "record_max_size_mb",
+        "MB",
+        Source::Node,
+        "size at which the bag continues in a new file",
+        Access::Integer {
+            lo: 1,
+            hi: 1_000_000,
+            get: |p| p.record_max_size_mb as i64,
+            set: |p, i| p.record_max_size_mb = i as u64,
+        },
+    )
+    .startup_only("the bag is opened at start-up; set it with -p record_max_size_mb:=N"),
 ];
 
 /// The declaration of a parameter.
@@ -894,6 +920,10 @@ pub struct NodeParams {
     pub max_torque: f64,
     /// Wrench and tool-state QoS reliable (default best effort, keep last 1).
     pub wrench_reliable: bool,
+    /// Path of the node's bag; empty = no recording.
+    pub record: String,
+    /// Bag file size cap [MB of message records].
+    pub record_max_size_mb: u64,
     /// The scene's initial particle count.
     pub n0: usize,
     /// The scene's initial particle spacing [m].
@@ -932,6 +962,8 @@ impl NodeParams {
             max_force: 0.0,
             max_torque: 0.0,
             wrench_reliable: false,
+            record: String::new(),
+            record_max_size_mb: 1024,
             n0: scene.particle_count(),
             spacing: scene.fluid.spacing,
         }
@@ -1410,13 +1442,32 @@ mod tests {
     #[test]
     fn read_only_at_run_time_but_not_at_start_up() {
         let d = defaults();
-        for name in ["scene", "h_factor", "seed", "cloud_reliable"] {
+        for name in [
+            "scene",
+            "h_factor",
+            "seed",
+            "cloud_reliable",
+            "record",
+            "record_max_size_mb",
+        ] {
             let v = d.values().into_iter().find(|(n, _)| *n == name).unwrap().1;
             let e = d.with_change(name, &v).unwrap_err();
             assert!(e.contains("read-only"), "{e}");
         }
+        // a run-time request to start a recording is refused with the way to do it
+        let e = d
+            .with_change("record", &V::String("/tmp/x.mcap".into()))
+            .unwrap_err();
+        assert!(e.contains("-p record:="), "{e}");
         let n = d.with_override("seed", &V::Integer(9)).unwrap();
         assert_eq!(n.seed, 9);
+        let n = d
+            .with_override("record", &V::String("/tmp/x.mcap".into()))
+            .unwrap();
+        assert_eq!(n.record, "/tmp/x.mcap");
+        assert!(d
+            .with_override("record_max_size_mb", &V::Integer(0))
+            .is_err());
         // lenient integer for a double at start-up only
         assert!(d
             .with_override("dt", &V::Integer(0))

@@ -48,6 +48,8 @@ const TRANSFORM_STAMPED: &str =
     "std_msgs/Header header\nstring child_frame_id\nTransform transform\n";
 const TF_MESSAGE: &str = "geometry_msgs/TransformStamped[] transforms\n";
 const FLUID_STATE: &str = include_str!("../../msg/FluidState.msg");
+const TOOL_STATE: &str = include_str!("../../msg/ToolState.msg");
+const TWIST: &str = "Vector3 linear\nVector3 angular\n";
 
 /// The rosbag2 layout of a `ros2msg` schema: the type's definition, then
 /// each type it uses after a line of 80 `=` and `MSG: pkg/Type`.
@@ -77,6 +79,20 @@ fn schemas() -> Vec<(&'static str, String)> {
             with_header(POINT_CLOUD2, &[("sensor_msgs/PointField", POINT_FIELD)]),
         ),
         ("adaptive_sph/msg/FluidState", with_header(FLUID_STATE, &[])),
+        (
+            "adaptive_sph/msg/ToolState",
+            with_header(
+                TOOL_STATE,
+                &[
+                    ("geometry_msgs/Pose", POSE),
+                    ("geometry_msgs/Point", XYZ),
+                    ("geometry_msgs/Quaternion", QUATERNION),
+                    ("geometry_msgs/Twist", TWIST),
+                    ("geometry_msgs/Vector3", XYZ),
+                    ("geometry_msgs/Wrench", WRENCH),
+                ],
+            ),
+        ),
         (
             "geometry_msgs/msg/PoseStamped",
             with_header(
@@ -125,7 +141,13 @@ pub struct BagWriter {
     channels: BTreeMap<String, u16>,
     sequence: u32,
     messages: u64,
+    bytes: u64,
 }
+
+/// Bytes a message adds to a file beside its payload: its Message record
+/// (opcode, length, channel, sequence, two times) and its entry in the
+/// chunk's message index (time, offset).
+pub const MESSAGE_OVERHEAD: u64 = (1 + 8 + 2 + 4 + 8 + 8) + (8 + 8);
 
 impl BagWriter {
     pub fn create(path: &Path) -> anyhow::Result<BagWriter> {
@@ -147,6 +169,7 @@ impl BagWriter {
             channels: BTreeMap::new(),
             sequence: 0,
             messages: 0,
+            bytes: 0,
         })
     }
 
@@ -158,6 +181,18 @@ impl BagWriter {
         ty: &'static str,
         stamp_ns: u64,
         msg: &T,
+    ) -> anyhow::Result<()> {
+        self.write_cdr(topic, ty, stamp_ns, &cdr_le(msg))
+    }
+
+    /// [`BagWriter::write`] of a message already in CDR (with its
+    /// encapsulation header).
+    pub fn write_cdr(
+        &mut self,
+        topic: &str,
+        ty: &'static str,
+        stamp_ns: u64,
+        cdr: &[u8],
     ) -> anyhow::Result<()> {
         let channel_id = match self.channels.get(topic) {
             Some(&id) => id,
@@ -179,10 +214,18 @@ impl BagWriter {
                 log_time: stamp_ns,
                 publish_time: stamp_ns,
             },
-            &cdr_le(msg),
+            cdr,
         )?;
         self.messages += 1;
+        self.bytes += cdr.len() as u64 + MESSAGE_OVERHEAD;
         Ok(())
+    }
+
+    /// Bytes the messages written so far take in the file, with their index
+    /// entries (the file adds a fixed part: header, schemas and channels
+    /// twice, chunk and summary records, about 15 kB).
+    pub fn bytes(&self) -> u64 {
+        self.bytes
     }
 
     /// Messages written so far.

@@ -55,6 +55,7 @@ mod endpoints;
 mod haptic_io;
 mod io_loop;
 mod publish;
+mod record;
 
 use endpoints::Endpoints;
 pub use endpoints::{cloud_qos, TfMessage};
@@ -321,6 +322,23 @@ pub fn run_with_security(
     }
     let engine = sim_thread::build_engine(&scene, &params0)
         .map_err(|e| anyhow!("cannot start the scene: {e}"))?;
+    // the bag opens before anything runs: a path that cannot be written stops the start
+    let (recording, record_thread) = if params0.record.is_empty() {
+        (None, None)
+    } else {
+        let (tx, h) = record::spawn(
+            std::path::Path::new(&params0.record),
+            params0.record_max_size_mb.saturating_mul(1_000_000),
+        )
+        .with_context(|| format!("record:={}", params0.record))?;
+        log::info!(
+            "recording to {} (files of {} MB)",
+            params0.record,
+            params0.record_max_size_mb
+        );
+        let topics = Arc::new(record::Topics::new(&resolver, &scene));
+        (Some(record::Recording { tx, topics }), Some(h))
+    };
     if let Some(c) = engine.sim().calibration() {
         log::info!("{}", c.summary());
     }
@@ -347,6 +365,7 @@ pub fn run_with_security(
         params0.cloud_reliable,
         params0.wrench_reliable,
     )?;
+    ep.record = recording.clone();
 
     // ---- spinner (parameter services, discovery) ----
     let spinner = spawn_spinner(&mut node)?;
@@ -358,6 +377,7 @@ pub fn run_with_security(
         std::mem::take(&mut ep.tools_out),
         hub.current.clone(),
         haptic_stop.clone(),
+        recording.clone(),
     )?;
     let shared = Arc::new(Shared::default());
     *shared.haptic.lock().unwrap() = Some(haptic_tx);
@@ -395,6 +415,7 @@ pub fn run_with_security(
             current: hub.current.clone(),
             bounds: (scene.container.lo(), scene.container.hi()),
             stop: haptic_stop.clone(),
+            record: recording,
         },
     )?;
     let mut up = Up {
@@ -406,6 +427,7 @@ pub fn run_with_security(
         sim,
         haptic_stop,
         haptic_threads: pose_threads.into_iter().chain([wrench_thread]).collect(),
+        record_thread,
     };
 
     // ---- I/O loop ----
@@ -545,6 +567,9 @@ struct Up {
     haptic_stop: Arc<AtomicBool>,
     /// The pose threads and the wrench publisher.
     haptic_threads: Vec<JoinHandle<()>>,
+    /// The bag writer: it ends when the threads above and the endpoints
+    /// (its senders) are gone.
+    record_thread: Option<JoinHandle<record::RecordStats>>,
 }
 
 impl Up {
@@ -561,6 +586,24 @@ impl Up {
             let _ = h.join();
         }
         self.ep.close();
+        if let Some(h) = self.record_thread {
+            match h.join() {
+                Ok(st) => {
+                    let files: Vec<String> =
+                        st.files.iter().map(|f| f.display().to_string()).collect();
+                    log::info!(
+                        "recorded {} messages in {} ({} dropped: the recorder was behind)",
+                        st.messages,
+                        files.join(", "),
+                        st.dropped
+                    );
+                    if let Some(e) = st.error {
+                        log::error!("the recording stopped early: {e}");
+                    }
+                }
+                Err(_) => log::error!("the recorder thread panicked"),
+            }
+        }
         drop(self.node);
         let _ = self.spinner.join();
         drop(self.context);

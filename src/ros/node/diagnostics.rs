@@ -55,6 +55,8 @@ pub(super) struct NodeCounts<'a> {
     /// Dropped and undecodable poses since start.
     pub dropped_poses_total: u64,
     pub parameter_sets_rejected: u64,
+    /// Messages the bag's writer was too far behind to take (None: not recording).
+    pub record_dropped: Option<u64>,
 }
 
 /// The status of node `fqn`: its level and message from [`diag::assess`],
@@ -154,6 +156,11 @@ pub(super) fn status(
         kv("quarantined_total", st.quarantined_total.to_string()),
         kv("resets", st.resets.to_string()),
     ]);
+    if let Some(n) = counts.record_dropped {
+        status
+            .values
+            .push(kv("record_dropped_total", n.to_string()));
+    }
     status
 }
 

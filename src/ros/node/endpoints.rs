@@ -105,6 +105,8 @@ pub(super) struct Endpoints {
     /// Each tool's TF child frame, in the same order.
     pub tool_frames: Vec<String>,
     pub reset: Server<TriggerRequest, TriggerResponse>,
+    /// The node's bag, when `record` is set.
+    pub record: Option<super::record::Recording>,
 }
 
 /// A topic of `node` by its unresolved name.
@@ -225,6 +227,7 @@ impl Endpoints {
             tools_out,
             tool_frames,
             reset,
+            record: None,
         })
     }
 
@@ -234,6 +237,7 @@ impl Endpoints {
         drop(self.tools_in);
         drop(self.tools_out);
         drop(self.reset);
+        drop(self.record);
         drop((
             self.cloud, self.count, self.h, self.beta, self.ke, self.state, self.diag, self.tf,
         ));

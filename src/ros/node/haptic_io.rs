@@ -20,6 +20,7 @@ use super::super::msgs::ToolState;
 use super::super::pose::PoseCounters;
 use super::endpoints::{ToolIn, ToolOut};
 use super::publish::v3;
+use super::record::Recording;
 use crate::live::params::NodeParams;
 use crate::live::sim_thread::{wall_seconds, Command, HapticSample, PoseSample};
 
@@ -51,6 +52,8 @@ pub(super) struct PoseWiring {
     /// The scene's container (lo, hi), for the pose bounds check.
     pub bounds: (Vector3<f64>, Vector3<f64>),
     pub stop: Arc<AtomicBool>,
+    /// The node's bag: accepted poses go into it.
+    pub record: Option<Recording>,
 }
 
 /// Starts one pose thread per tool.
@@ -69,6 +72,7 @@ pub(super) fn spawn_pose_threads(
                 current: w.current.clone(),
                 bounds: w.bounds,
                 stop: w.stop.clone(),
+                record: w.record.clone(),
             };
             std::thread::Builder::new()
                 .name(format!("sph_pose_{k}"))
@@ -113,6 +117,12 @@ fn take_one(
                 .offer(&msg, arrival, lo, hi, p.pose_margin, &mut sh.counts)
             {
                 Ok(()) => {
+                    if let Some(rec) = &w.record {
+                        let topic = &rec.topics.tools[k].0;
+                        let at = time_of(arrival);
+                        rec.tx
+                            .send(topic, "geometry_msgs/msg/PoseStamped", &at, &msg);
+                    }
                     if let Some(pose) = t.intake.take(&mut sh.counts) {
                         let stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec);
                         let _ = w.cmd_tx.send(Command::ToolPose(
@@ -165,11 +175,12 @@ pub(super) fn spawn_publisher(
     tools: Vec<ToolOut>,
     current: Arc<Mutex<NodeParams>>,
     stop: Arc<AtomicBool>,
+    record: Option<Recording>,
 ) -> std::io::Result<(SyncSender<HapticSample>, JoinHandle<()>)> {
     let (tx, rx) = mpsc::sync_channel(HAPTIC_QUEUE);
     let h = std::thread::Builder::new()
         .name("sph_wrench".into())
-        .spawn(move || publisher_thread(tools, rx, current, stop))?;
+        .spawn(move || publisher_thread(tools, rx, current, stop, record))?;
     Ok((tx, h))
 }
 
@@ -178,12 +189,13 @@ fn publisher_thread(
     rx: Receiver<HapticSample>,
     current: Arc<Mutex<NodeParams>>,
     stop: Arc<AtomicBool>,
+    record: Option<Recording>,
 ) {
     while !stop.load(Ordering::SeqCst) {
         match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(s) => {
                 let frame_id = current.lock().unwrap().frame_id.clone();
-                publish_sample(&tools, &s, &frame_id);
+                publish_sample(&tools, &s, &frame_id, record.as_ref());
             }
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
@@ -219,11 +231,11 @@ fn row_major(m: &nalgebra::Matrix3<f64>) -> [f64; 9] {
 /// Each tool's wrench (tool frame, as TF gives it) and state (world
 /// frame), stamped with the wall time the step ended. A publish that fails
 /// drops that message only.
-fn publish_sample(tools: &[ToolOut], s: &HapticSample, frame_id: &str) {
+fn publish_sample(tools: &[ToolOut], s: &HapticSample, frame_id: &str, record: Option<&Recording>) {
     let stamp = time_of(s.wall_time);
-    for (out, t) in tools.iter().zip(&s.tools) {
+    for (k, (out, t)) in tools.iter().zip(&s.tools).enumerate() {
         let inv = t.pose.rotation.inverse();
-        let _ = out.wrench_pub.publish(WrenchStamped {
+        let wrench_msg = WrenchStamped {
             header: Header {
                 stamp: stamp.clone(),
                 frame_id: out.frame.clone(),
@@ -232,10 +244,10 @@ fn publish_sample(tools: &[ToolOut], s: &HapticSample, frame_id: &str) {
                 force: v3(&(inv * t.wrench.force)),
                 torque: v3(&(inv * t.wrench.torque)),
             },
-        });
+        };
         let q = t.pose.rotation.quaternion();
         let p = t.pose.translation.vector;
-        let _ = out.state_pub.publish(ToolState {
+        let state_msg = ToolState {
             header: Header {
                 stamp: stamp.clone(),
                 frame_id: frame_id.to_string(),
@@ -270,7 +282,16 @@ fn publish_sample(tools: &[ToolOut], s: &HapticSample, frame_id: &str) {
             stiffness: row_major(&t.model.stiffness),
             damping: row_major(&t.model.damping),
             model_valid: t.model.valid,
-        });
+        };
+        if let Some(rec) = record {
+            let (_, wrench_topic, state_topic) = &rec.topics.tools[k];
+            let ty = "geometry_msgs/msg/WrenchStamped";
+            rec.tx.send(wrench_topic, ty, &stamp, &wrench_msg);
+            let ty = "adaptive_sph/msg/ToolState";
+            rec.tx.send(state_topic, ty, &stamp, &state_msg);
+        }
+        let _ = out.wrench_pub.publish(wrench_msg);
+        let _ = out.state_pub.publish(state_msg);
     }
 }
 

@@ -179,6 +179,7 @@ impl<'a> IoLoop<'a> {
             poses,
             dropped_poses_total,
             parameter_sets_rejected: self.w.gate.lock().unwrap().rejected,
+            record_dropped: self.w.ep.record.as_ref().map(|r| r.tx.dropped()),
         };
         let status = diagnostics::status(self.w.fqn, st, p, &health, &counts);
         self.w.ep.publish_diagnostics(status);

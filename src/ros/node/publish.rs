@@ -52,6 +52,14 @@ impl Endpoints {
             &frame.density,
             &extra,
         );
+        if let Some(rec) = &self.record {
+            rec.tx.send(
+                &rec.topics.particles,
+                "sensor_msgs/msg/PointCloud2",
+                &header.stamp,
+                &cloud,
+            );
+        }
         if let Err(e) = self.cloud.publish(cloud) {
             log::debug!("cloud frame dropped: {e:?}");
         }
@@ -66,7 +74,7 @@ impl Endpoints {
         let _ = self.ke.publish(Float64 {
             data: r.step.kinetic_energy,
         });
-        let _ = self.state.publish(FluidState {
+        let state = FluidState {
             header: header.clone(),
             count: r.step.particles as u32,
             target_count: r.target_particles as u32,
@@ -81,7 +89,12 @@ impl Endpoints {
             transition_progress: r.transition_progress,
             sim_time: st.sim_time,
             deadline_misses: st.deadline_misses,
-        });
+        };
+        if let Some(rec) = &self.record {
+            let ty = "adaptive_sph/msg/FluidState";
+            rec.tx.send(&rec.topics.state, ty, &header.stamp, &state);
+        }
+        let _ = self.state.publish(state);
         self.publish_tools(&header, st);
     }
 
@@ -106,7 +119,16 @@ impl Endpoints {
             });
         }
         if !tfs.is_empty() {
-            let _ = self.tf.publish(TfMessage { transforms: tfs });
+            let msg = TfMessage { transforms: tfs };
+            if let Some(rec) = &self.record {
+                rec.tx.send(
+                    &rec.topics.tf,
+                    "tf2_msgs/msg/TFMessage",
+                    &header.stamp,
+                    &msg,
+                );
+            }
+            let _ = self.tf.publish(msg);
         }
     }
 }
