@@ -6,26 +6,30 @@ fn sph() -> Command {
     Command::new(env!("CARGO_BIN_EXE_sph"))
 }
 
+/// Runs `sph` with `args`; fails the test with its stderr unless it succeeds.
+fn sph_ok(args: &[&str]) -> std::process::Output {
+    let out = sph().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "sph {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// `sph run --json` prints one JSON object on one line with the keys the
 /// issue lists.
 #[test]
 fn run_json_has_the_summary_keys() {
-    let out = sph()
-        .args([
-            "run",
-            "--scene",
-            "paper_box",
-            "--duration",
-            "0.05",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = sph_ok(&[
+        "run",
+        "--scene",
+        "paper_box",
+        "--duration",
+        "0.05",
+        "--json",
+    ]);
     let text = String::from_utf8(out.stdout).unwrap();
     assert_eq!(text.trim().lines().count(), 1);
     let v: serde_json::Value = serde_json::from_str(text.trim()).unwrap();
@@ -87,23 +91,15 @@ fn bad_scene_file_is_reported() {
 fn snapshot_writes_svg() {
     let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("sph-snap-{}.svg", std::process::id()));
-    let out = sph()
-        .args([
-            "run",
-            "--scene",
-            "paper_box",
-            "--duration",
-            "0.02",
-            "--snapshot",
-            path.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    sph_ok(&[
+        "run",
+        "--scene",
+        "paper_box",
+        "--duration",
+        "0.02",
+        "--snapshot",
+        path.to_str().unwrap(),
+    ]);
     let svg = std::fs::read_to_string(&path).unwrap();
     assert!(svg.starts_with("<svg") && svg.matches("<circle").count() >= 800);
 }
@@ -115,15 +111,7 @@ fn snapshot_writes_svg() {
 fn tradeoff_writes_table_and_plot() {
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("sph-tradeoff-{}", std::process::id()));
-    let out = sph()
-        .args(["tradeoff", "--out", dir.to_str().unwrap(), "--repeats", "1"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    sph_ok(&["tradeoff", "--out", dir.to_str().unwrap(), "--repeats", "1"]);
     for f in [
         "tradeoff.csv",
         "tradeoff.json",
@@ -186,16 +174,7 @@ fn run_out_writes_a_time_series_and_refuses_every_zero() {
     let _ = std::fs::remove_dir_all(&dir);
     let d = dir.to_str().unwrap();
     let base = ["run", "--scene", "paper_box", "--duration", "0.05"];
-    let out = sph()
-        .args(base)
-        .args(["--out", d, "--every", "10", "--json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    sph_ok(&[&base[..], &["--out", d, "--every", "10", "--json"]].concat());
     let pvd = std::fs::read_to_string(dir.join("run.pvd")).unwrap();
     assert_eq!(pvd.matches("<DataSet ").count(), 6, "{pvd}");
     for k in 0..6 {
@@ -371,16 +350,7 @@ fn run_mcap_writes_a_bag_and_refuses_a_zero_rate() {
         "--duration",
         "0.05",
     ];
-    let out = sph()
-        .args(base)
-        .args(["--mcap", b, "--rate", "100"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = sph_ok(&[&base[..], &["--mcap", b, "--rate", "100"]].concat());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("bag                 118 messages"), "{text}");
     let bytes = std::fs::read(&bag).unwrap();

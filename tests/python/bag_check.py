@@ -22,25 +22,16 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from bag_common import check, failures, typestore
 from ruamel.yaml import YAML
 
 bag, summary_path, scene_path, every = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 summary = json.loads(Path(summary_path).read_text())
 scene = YAML(typ="safe").load(Path(scene_path).read_text())
-root = Path(__file__).resolve().parents[2]
-
-failures = []
 
 
-def check(name, ok, detail=""):
-    print(f"[{'PASS' if ok else 'FAIL'}] {name} {detail}", flush=True)
-    if not ok:
-        failures.append(name)
-
-
-ts = get_typestore(Stores.ROS2_JAZZY)
-ts.register(get_types_from_msg((root / "msg/FluidState.msg").read_text(), "adaptive_sph/msg/FluidState"))
+ts = typestore()
 
 by_topic = {}
 with open(bag, "rb") as f:

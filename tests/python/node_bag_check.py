@@ -23,22 +23,12 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from bag_common import check, failures, typestore
 
 bag, cap_mb, log_path = Path(sys.argv[1]), float(sys.argv[2]), Path(sys.argv[3])
-root = Path(__file__).resolve().parents[2]
-failures = []
 
-
-def check(name, ok, detail=""):
-    print(f"[{'PASS' if ok else 'FAIL'}] {name} {detail}", flush=True)
-    if not ok:
-        failures.append(name)
-
-
-ts = get_typestore(Stores.ROS2_JAZZY)
-for t in ("FluidState", "ToolState"):
-    ts.register(get_types_from_msg((root / f"msg/{t}.msg").read_text(), f"adaptive_sph/msg/{t}"))
+ts = typestore()
 
 files = [bag]
 while True:
