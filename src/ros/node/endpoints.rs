@@ -80,11 +80,20 @@ pub(super) struct ToolOut {
     pub state_pub: Publisher<ToolState>,
 }
 
-/// QoS of the wrenches and tool states: best effort keep-last-1 (the
-/// sensor-data convention; reliable subscribers do not match it), or
-/// reliable keep-last-1 that never blocks (a full queue drops the sample).
+/// Writer history of the wrenches and tool states: ROS 2's sensor-data
+/// depth (`rmw_qos_profile_sensor_data`, keep last 5). rustdds sends from
+/// its event-loop thread and trims a best-effort writer's buffer to this
+/// depth on each write, so with depth 1 a step's sample that thread had not
+/// sent before the next step's write was lost unsent (docs/haptics.md).
+pub const WRENCH_DEPTH: usize = 5;
+
+/// QoS of the wrenches and tool states: best effort (the sensor-data
+/// convention; reliable subscribers do not match it), or reliable that
+/// never blocks (a full queue drops the sample); keep last [`WRENCH_DEPTH`].
 pub fn wrench_qos(reliable: bool) -> QosProfile {
-    cloud_qos(reliable)
+    cloud_qos(reliable).history(History::KeepLast {
+        depth: WRENCH_DEPTH,
+    })
 }
 
 /// Every endpoint the node makes itself (the parameter services and rosout
