@@ -9,10 +9,12 @@
 //!   (`SerializedPayload::from_bytes`), keeps only the representations
 //!   `CDRDeserializerAdapter::supported_encodings()` lists, and decodes with
 //!   `CDRDeserializerAdapter::<M>::from_bytes`;
-//! * services (`~/reset` and the six parameter services, `Enhanced`
-//!   mapping): the reader's adapter passes the bytes through (CDR_LE or
-//!   CDR_BE only), and `RequestWrapper::unwrap` decodes them with
-//!   `rustdds::serialization::deserialize_from_cdr_with_rep_id::<R>`.
+//! * services (`~/reset` and the six parameter services, the node's own
+//!   layer `adaptive_sph::ros::services`): the reader's adapter passes the
+//!   bytes through with their encoding, and `services::wire::classify`
+//!   decides the form (bare or after rmw_cyclonedds' request header) and
+//!   decodes them; the parameter requests then go through
+//!   `services::params::ParamServices`, as on the node.
 //!
 //! Run: `cargo test --release --test fuzz_decode` (a few seconds).
 
@@ -20,23 +22,27 @@ mod common;
 
 use std::sync::Mutex;
 
-use adaptive_sph::live::params::{NodeParams, ParamGate};
+use adaptive_sph::live::params::{NodeParams, ParamGate, ParamValue};
 use adaptive_sph::live::sim_thread::build_engine;
 use adaptive_sph::ros::node::cdr_le;
 use adaptive_sph::ros::pose::{PoseCounters, PoseIntake};
+use adaptive_sph::ros::services::params::{to_msg, ParamServices};
+use adaptive_sph::ros::services::wire::{self, Body, Meta};
+use adaptive_sph::ros::services::TriggerIn;
 use adaptive_sph::Scene;
 use proptest::prelude::*;
-use ros2_client::parameters::raw;
-use ros2_client::rcl_interfaces::{
+use ros2_interfaces_jazzy_serde::geometry_msgs::msg::PoseStamped;
+use ros2_interfaces_jazzy_serde::rcl_interfaces::msg::Parameter;
+use ros2_interfaces_jazzy_serde::rcl_interfaces::srv::{
     DescribeParametersRequest, GetParameterTypesRequest, GetParametersRequest,
     ListParametersRequest, SetParametersRequest,
 };
-use ros2_client::{Parameter, ParameterValue};
-use ros2_interfaces_jazzy_serde::geometry_msgs::msg::PoseStamped;
 use ros2_interfaces_jazzy_serde::std_srvs::srv::TriggerRequest;
 use rustdds::bytes::Bytes;
 use rustdds::no_key::DeserializerAdapter;
-use rustdds::{CDRDeserializerAdapter, RepresentationIdentifier, SerializedPayload};
+use rustdds::rpc::SampleIdentity;
+use rustdds::{CDRDeserializerAdapter, SerializedPayload};
+use rustdds::{SequenceNumber, GUID};
 use serde::de::DeserializeOwned;
 
 /// A topic sample as a `Subscription<M>` decodes it.
@@ -50,21 +56,22 @@ fn decode_topic<M: DeserializeOwned + 'static>(wire: &[u8]) -> Option<M> {
     CDRDeserializerAdapter::<M>::from_bytes(&payload.value, rep).ok()
 }
 
-/// A service request as an `Enhanced`-mapping `Server<R, _>` decodes it.
-fn decode_request<R: DeserializeOwned>(wire: &[u8]) -> Option<R> {
+/// A service request as the node's service layer decodes it, from a
+/// Cyclone DDS writer (vendor 0x0110) without inline QoS: either form.
+fn decode_request<R: Body>(wire: &[u8]) -> Option<R> {
     let payload = SerializedPayload::from_bytes(&Bytes::copy_from_slice(wire)).ok()?;
-    let rep = payload.representation_identifier;
-    if ![
-        RepresentationIdentifier::CDR_BE,
-        RepresentationIdentifier::CDR_LE,
-    ]
-    .contains(&rep)
-    {
-        return None;
-    }
-    rustdds::serialization::deserialize_from_cdr_with_rep_id::<R>(&payload.value, rep)
+    let mut g = [3u8; 16];
+    g[..2].copy_from_slice(&wire::VENDOR_CYCLONE);
+    let meta = Meta {
+        sample: SampleIdentity {
+            writer_guid: GUID::from_bytes(g),
+            sequence_number: SequenceNumber::from(1),
+        },
+        related: None,
+    };
+    wire::classify::<R>(&payload.value, payload.representation_identifier, &meta)
         .ok()
-        .map(|(r, _)| r)
+        .map(|(_, r)| r)
 }
 
 /// The 500-particle tank of the DDS tests with its sphere tool.
@@ -117,38 +124,26 @@ impl Receiver {
         }
     }
 
-    /// What ros2-client's parameter services do with a SetParameters
-    /// request (plain: validate+apply each; atomic: validate all, then
-    /// apply all), with the node's gate as validator and set action.
+    /// What the node's parameter services do with a SetParameters or
+    /// SetParametersAtomically request (one request type for both).
     fn set_parameters(&mut self, req: &SetParametersRequest, atomic: bool) {
-        let ps: Vec<Parameter> = req.parameter.iter().cloned().map(Parameter::from).collect();
         let before = self.gate.current().clone();
-        let mut committed = Vec::new();
-        if atomic {
-            let ok = ps
-                .iter()
-                .all(|p| self.gate.validate(&p.name, &p.value).is_ok());
-            if ok {
-                for p in &ps {
-                    match self.gate.apply(&p.name, &p.value) {
-                        Ok(Some(n)) => committed.push(n),
-                        Ok(None) => {}
-                        Err(_) => {
-                            assert_eq!(*self.gate.current(), before, "atomic: all or nothing");
-                            break;
-                        }
-                    }
-                }
+        let mut use_sim_time = false;
+        let mut ps = ParamServices {
+            gate: &mut self.gate,
+            use_sim_time: &mut use_sim_time,
+        };
+        let committed: Vec<NodeParams> = if atomic {
+            let (r, acc) = ps.set_atomically(req);
+            if !r.result.successful {
+                assert_eq!(*ps.gate.current(), before, "atomic: all or nothing");
             }
+            acc.and_then(|a| a.params).into_iter().collect()
         } else {
-            for p in &ps {
-                if self.gate.validate(&p.name, &p.value).is_ok() {
-                    if let Ok(Some(n)) = self.gate.apply(&p.name, &p.value) {
-                        committed.push(n);
-                    }
-                }
-            }
-        }
+            let (r, acc) = ps.set(req);
+            assert_eq!(r.results.len(), req.parameters.len());
+            acc.into_iter().filter_map(|a| a.params).collect()
+        };
         self.gate.current().validate().unwrap();
         if committed.is_empty() {
             return;
@@ -249,18 +244,18 @@ fn pose_msg() -> BoxedStrategy<PoseStamped> {
         .boxed()
 }
 
-fn param_value() -> BoxedStrategy<ParameterValue> {
+fn param_value() -> BoxedStrategy<ParamValue> {
     prop_oneof![
-        Just(ParameterValue::NotSet),
-        any::<bool>().prop_map(ParameterValue::Boolean),
-        any::<i64>().prop_map(ParameterValue::Integer),
-        (0i64..5000).prop_map(ParameterValue::Integer),
-        any_f64().prop_map(ParameterValue::Double),
-        (0.0f64..0.01).prop_map(ParameterValue::Double),
-        "[a-z_]{0,12}".prop_map(ParameterValue::String),
-        proptest::collection::vec(any::<u8>(), 0..4).prop_map(ParameterValue::ByteArray),
-        proptest::collection::vec(any_f64(), 0..4).prop_map(ParameterValue::DoubleArray),
-        proptest::collection::vec("[a-z]{0,7}", 0..3).prop_map(ParameterValue::StringArray),
+        Just(ParamValue::NotSet),
+        any::<bool>().prop_map(ParamValue::Boolean),
+        any::<i64>().prop_map(ParamValue::Integer),
+        (0i64..5000).prop_map(ParamValue::Integer),
+        any_f64().prop_map(ParamValue::Double),
+        (0.0f64..0.01).prop_map(ParamValue::Double),
+        "[a-z_]{0,12}".prop_map(ParamValue::String),
+        proptest::collection::vec(any::<u8>(), 0..4).prop_map(ParamValue::ByteArray),
+        proptest::collection::vec(any_f64(), 0..4).prop_map(ParamValue::DoubleArray),
+        proptest::collection::vec("[a-z]{0,7}", 0..3).prop_map(ParamValue::StringArray),
     ]
     .boxed()
 }
@@ -280,18 +275,14 @@ fn param_name() -> BoxedStrategy<String> {
 
 fn set_request() -> BoxedStrategy<SetParametersRequest> {
     proptest::collection::vec((param_name(), param_value()), 0..5)
-        .prop_map(|ps| {
-            SetParametersRequest {
-                parameter: ps
-                    .into_iter()
-                    // use_sim_time is ros2-client's own (never reaches the gate)
-                    .filter(|(n, _)| n != "use_sim_time")
-                    .map(|(name, v)| raw::Parameter {
-                        name,
-                        value: v.into(),
-                    })
-                    .collect(),
-            }
+        .prop_map(|ps| SetParametersRequest {
+            parameters: ps
+                .into_iter()
+                .map(|(name, v)| Parameter {
+                    name,
+                    value: to_msg(&v),
+                })
+                .collect(),
         })
         .boxed()
 }
@@ -376,7 +367,7 @@ proptest! {
 
     /// SetParameters / SetParametersAtomically requests (one request type
     /// for both): arbitrary bytes, valid requests and mutations of them,
-    /// through the parameter gate in ros2-client's call order.
+    /// through the node's parameter services.
     #[test]
     fn set_parameters_requests(
         wire in arbitrary_wire(),
@@ -385,20 +376,17 @@ proptest! {
         atomic in any::<bool>(),
     ) {
         let exact: SetParametersRequest = decode_request(&cdr_le(&req)).expect("decodes");
-        prop_assert_eq!(exact.parameter.len(), req.parameter.len());
+        prop_assert_eq!(exact.parameters.len(), req.parameters.len());
         for w in [&wire, &mutated] {
             if let Some(r) = decode_request::<SetParametersRequest>(w) {
-                let r = SetParametersRequest {
-                    parameter: r.parameter.into_iter().filter(|p| p.name != "use_sim_time").collect(),
-                };
                 with_rx(|rx| rx.set_parameters(&r, atomic));
             }
         }
         with_rx(|rx| rx.set_parameters(&exact, atomic));
     }
 
-    /// The other requests the node serves; their handling is ros2-client's
-    /// (look-ups in its parameter map), so decoding must not panic.
+    /// The other requests the node serves: decoding must not panic, and
+    /// valid ones decode to what was sent.
     #[test]
     fn other_requests(
         wire in arbitrary_wire(),
@@ -420,12 +408,12 @@ proptest! {
             let _ = decode_request::<GetParameterTypesRequest>(w);
             let _ = decode_request::<DescribeParametersRequest>(w);
             let _ = decode_request::<ListParametersRequest>(w);
-            let _ = decode_request::<TriggerRequest>(w);
+            let _ = decode_request::<TriggerIn>(w);
         }
         match which {
             0 => prop_assert_eq!(decode_request::<GetParametersRequest>(&valid).unwrap().names, ns),
             3 => prop_assert_eq!(decode_request::<ListParametersRequest>(&valid).unwrap().depth, depth),
-            4 => prop_assert!(decode_request::<TriggerRequest>(&valid).is_some()),
+            4 => prop_assert!(decode_request::<TriggerIn>(&valid).is_some()),
             _ => {}
         }
     }

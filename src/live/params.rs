@@ -156,6 +156,22 @@ impl Range {
         format!("{l}{}, {}{r}", self.lo, self.hi)
     }
 
+    /// The lower bound (excluded when [`Range::lo_open`]).
+    pub fn lo(&self) -> f64 {
+        self.lo
+    }
+    /// The upper bound (excluded when [`Range::hi_open`]); infinite when
+    /// there is none.
+    pub fn hi(&self) -> f64 {
+        self.hi
+    }
+    pub fn lo_open(&self) -> bool {
+        self.lo_open
+    }
+    pub fn hi_open(&self) -> bool {
+        self.hi_open
+    }
+
     /// As it follows "must be" in an error message.
     fn phrase(&self) -> String {
         if self.hi.is_infinite() {
@@ -212,6 +228,18 @@ enum Access {
         get: fn(&NodeParams) -> Vec<String>,
         set: fn(&mut NodeParams, Vec<String>),
     },
+}
+
+/// The numeric bounds of a parameter, for its descriptor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Bounds {
+    None,
+    /// `lo..=hi`; `hi` is `i64::MAX` when there is no upper bound.
+    Integer {
+        lo: i64,
+        hi: i64,
+    },
+    Double(Range),
 }
 
 /// One parameter's declaration: a row of [`PARAMS`].
@@ -271,6 +299,50 @@ impl ParamInfo {
             Access::Vector3 { .. } => "double[3]",
             Access::Names { .. } => "string[]",
         }
+    }
+
+    /// The numeric bounds the declaration puts on a value.
+    pub fn bounds(&self) -> Bounds {
+        match self.access {
+            Access::Integer { lo, hi, .. } => Bounds::Integer { lo, hi },
+            Access::Double { range, .. } => Bounds::Double(range),
+            _ => Bounds::None,
+        }
+    }
+
+    /// The descriptor's text: what it means, with its units.
+    pub fn description(&self) -> String {
+        match self.units {
+            "-" => self.meaning.to_string(),
+            u => format!("{} [{u}]", self.meaning),
+        }
+    }
+
+    /// Every rule on its values in words, as the descriptor's
+    /// `additional_constraints` has them: the range (exact, with open
+    /// ends), choices, shape, and why it is read-only at run time.
+    pub fn constraints(&self) -> String {
+        let mut parts = Vec::new();
+        match self.access {
+            Access::Integer { lo, hi, .. } if hi == i64::MAX => parts.push(format!(">= {lo}")),
+            Access::Integer { lo, hi, .. } => parts.push(format!("in [{lo}, {hi}]")),
+            Access::Double { range, .. } => parts.push(range.phrase()),
+            Access::Text {
+                non_empty: true, ..
+            } => parts.push("not empty".into()),
+            Access::Choice { choices, .. } => {
+                parts.push(format!("one of {}", choices().join(", ")))
+            }
+            Access::Vector3 { labels, .. } => parts.push(format!("3 finite numbers {labels}")),
+            Access::Names { allowed, .. } => {
+                parts.push(format!("each one of {}", allowed.join(", ")))
+            }
+            _ => {}
+        }
+        if let Some(why) = self.read_only {
+            parts.push(format!("read-only at run time: {why}"));
+        }
+        parts.join("; ")
     }
 
     /// The value in `p`.
@@ -1020,47 +1092,22 @@ impl NodeParams {
     }
 }
 
-/// Longest pause between two validator calls of one atomic batch. ros2-client
-/// validates a batch in one loop, so values staged longer ago belong to a
-/// batch it refused by itself (a non-bool `use_sim_time`, which never
-/// reaches the validator) and are discarded.
-pub const BATCH_GAP: std::time::Duration = std::time::Duration::from_millis(100);
-
-/// The node's parameter validator and set action as one state machine, so
-/// that every set is all-or-nothing, including atomic sets.
-///
-/// ros2-client 0.12.1 (with `allow_undeclared_parameters(true)`, so that
-/// every name except `use_sim_time` reaches us) calls, for
-/// `set_parameters`, per parameter `validate(p)` then `apply(p)`; for
-/// `set_parameters_atomically` `validate(p1) .. validate(pn)` and then
-/// `apply(p1) .. apply(pn)`, stopping at the first error. The validator
-/// checks each value on its own (name, type, read-only, parse) and stages it
-/// on top of the values staged before it. The first apply of a batch checks
-/// the whole staged set (ranges and cross-field checks) and commits it at
-/// once; the applies after it only acknowledge. An error discards the
-/// staged values, so nothing of a failed batch is applied.
+/// The node's parameter set behind its parameter services: every set is
+/// all-or-nothing, an atomic set of several names too. Each value is
+/// checked on its own (name, type, read-only, parse) on top of the ones
+/// before it, then the whole set (ranges and cross-field checks); a refused
+/// set leaves the committed one as it was.
 #[derive(Debug, Clone)]
 pub struct ParamGate {
     current: NodeParams,
-    staged: NodeParams,
-    /// Names validated and staged, not yet committed.
-    pending: std::collections::VecDeque<String>,
-    last_validate: Option<std::time::Instant>,
-    /// Names committed with an earlier member of their batch, still to be
-    /// acknowledged by their apply.
-    committed: std::collections::VecDeque<String>,
-    /// Sets refused since start (by the validator or at commit).
+    /// Sets refused since start.
     pub rejected: u64,
 }
 
 impl ParamGate {
     pub fn new(p: NodeParams) -> ParamGate {
         ParamGate {
-            current: p.clone(),
-            staged: p,
-            pending: Default::default(),
-            last_validate: None,
-            committed: Default::default(),
+            current: p,
             rejected: 0,
         }
     }
@@ -1070,71 +1117,22 @@ impl ParamGate {
         &self.current
     }
 
-    fn discard(&mut self) {
-        self.pending.clear();
-        self.committed.clear();
-        self.staged = self.current.clone();
-    }
-
-    /// The validator: checks `value` on its own and stages it.
-    pub fn validate(&mut self, name: &str, value: &impl ToParamValue) -> Result<(), String> {
-        let now = std::time::Instant::now();
-        if self
-            .last_validate
-            .is_some_and(|t| now.duration_since(t) > BATCH_GAP)
-            || !self.committed.is_empty()
-        {
-            self.discard();
-        }
-        self.last_validate = Some(now);
-        match self.staged.with_change_unchecked(name, value) {
+    /// Applies `changes` as one: returns the new committed set, or the
+    /// reason of the first refusal (the set then counts as rejected and
+    /// nothing changes).
+    pub fn set(&mut self, changes: &[(&str, &dyn ToParamValue)]) -> Result<NodeParams, String> {
+        let staged = changes
+            .iter()
+            .try_fold(self.current.clone(), |p, (name, value)| {
+                p.with_change_unchecked(name, &value.to_param_value())
+            })
+            .and_then(|p| p.validate().map(|_| p));
+        match staged {
             Ok(n) => {
-                self.staged = n;
-                self.pending.push_back(name.to_string());
-                Ok(())
-            }
-            Err(e) => {
-                self.discard();
-                self.rejected += 1;
-                Err(e)
-            }
-        }
-    }
-
-    /// The set action. Returns the newly committed set when this apply
-    /// committed a batch (None when it acknowledged one committed before).
-    pub fn apply(
-        &mut self,
-        name: &str,
-        value: &impl ToParamValue,
-    ) -> Result<Option<NodeParams>, String> {
-        if self.committed.front().map(String::as_str) == Some(name) {
-            self.committed.pop_front();
-            return Ok(None);
-        }
-        let staged_here = self.pending.front().map(String::as_str) == Some(name);
-        let result = if staged_here {
-            self.staged.validate().map(|_| self.staged.clone())
-        } else {
-            // not staged through `validate` (a local set, or staging
-            // discarded after a pause): checked alone
-            self.current.with_change(name, value)
-        };
-        match result {
-            Ok(n) => {
-                if staged_here {
-                    self.pending.pop_front();
-                    self.committed = std::mem::take(&mut self.pending);
-                } else {
-                    self.pending.clear();
-                    self.committed.clear();
-                }
                 self.current = n.clone();
-                self.staged = n.clone();
-                Ok(Some(n))
+                Ok(n)
             }
             Err(e) => {
-                self.discard();
                 self.rejected += 1;
                 Err(e)
             }
@@ -1430,23 +1428,16 @@ mod tests {
         );
     }
 
-    /// ros2-client 0.12.1's `set_parameters_atomically` with undeclared
-    /// names allowed: validate every parameter, then apply every one, stop
-    /// at the first error (parameters.rs, `ParameterStore::set_atomically`).
     fn store_set_atomically(g: &mut ParamGate, ps: &[(&str, V)]) -> Result<(), String> {
-        for (n, v) in ps {
-            g.validate(n, v)?;
-        }
-        for (n, v) in ps {
-            g.apply(n, v)?;
-        }
-        Ok(())
+        let refs: Vec<(&str, &dyn ToParamValue)> = ps
+            .iter()
+            .map(|(n, v)| (*n, v as &dyn ToParamValue))
+            .collect();
+        g.set(&refs).map(|_| ())
     }
 
-    /// `set_parameters`: each parameter validated then applied on its own.
     fn store_set(g: &mut ParamGate, n: &str, v: &V) -> Result<(), String> {
-        g.validate(n, v)?;
-        g.apply(n, v).map(|_| ())
+        g.set(&[(n, v)]).map(|_| ())
     }
 
     /// Regression: an atomic set whose values each pass but which together
@@ -1510,22 +1501,17 @@ mod tests {
             ("adaptive", V::Boolean(false)),
             ("target_particles", V::Integer(300)),
         ];
-        g.validate(ps[0].0, &ps[0].1).unwrap();
-        g.validate(ps[1].0, &ps[1].1).unwrap();
-        g.validate(ps[2].0, &ps[2].1).unwrap();
-        g.validate(ps[3].0, &ps[3].1).unwrap();
-        let n = g.apply(ps[0].0, &ps[0].1).unwrap().expect("one commit");
+        store_set_atomically(&mut g, &ps).unwrap();
+        let n = g.current().clone();
         assert_eq!(
             (
                 n.adapt.max_particles,
                 n.adapt.min_particles,
-                n.target_particles
+                n.target_particles,
+                n.adapt.enabled
             ),
-            (400, 100, 300)
+            (400, 100, 300, false)
         );
-        for (name, v) in &ps[1..] {
-            assert_eq!(g.apply(name, v).unwrap(), None, "acknowledged only");
-        }
         assert_eq!(g.current(), &n);
         assert_eq!(g.rejected, 0);
         // plain sets: each alone, a bad one refused, the others applied
@@ -1536,38 +1522,5 @@ mod tests {
         assert_eq!(g.current().solver.exponent, 3.0);
         assert_eq!(g.current().adapt.min_particles, 100);
         assert_eq!(g.rejected, 2);
-    }
-
-    /// Staged values of a batch ros2-client refused on its own (no apply
-    /// follows) are dropped after BATCH_GAP; a batch interrupted by a pause
-    /// longer than BATCH_GAP falls back to checking each member alone.
-    #[test]
-    fn staging_is_discarded_after_a_pause() {
-        let d = defaults();
-        let mut g = ParamGate::new(d.clone());
-        let pause = || std::thread::sleep(BATCH_GAP + std::time::Duration::from_millis(50));
-        g.validate("budget", &V::Double(0.5)).unwrap(); // then refused by ros2-client
-        pause();
-        store_set(&mut g, "viscosity", &V::Double(0.03)).unwrap();
-        assert_eq!(
-            g.current().adapt.budget,
-            d.adapt.budget,
-            "refused value not applied"
-        );
-        assert_eq!(g.current().solver.viscosity, 0.03);
-        // an atomic batch paused in the middle: members checked one by one
-        g.validate("exponent", &V::Double(3.0)).unwrap();
-        pause();
-        g.validate("rest_density", &V::Double(900.0)).unwrap();
-        assert!(g.apply("exponent", &V::Double(3.0)).unwrap().is_some());
-        assert!(g
-            .apply("rest_density", &V::Double(900.0))
-            .unwrap()
-            .is_some());
-        assert_eq!(
-            (g.current().solver.exponent, g.current().solver.rest_density),
-            (3.0, 900.0)
-        );
-        g.current().validate().unwrap();
     }
 }

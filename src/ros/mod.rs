@@ -2,7 +2,9 @@
 //!
 //! Everything that touches DDS is here, behind the cargo feature `ros`:
 //! [`node`] (set-up, the `Endpoints`, the I/O loop, publishing frames and
-//! diagnostics, shutdown) and [`param_dds`] (parameter values on the wire).
+//! diagnostics, shutdown), [`services`] (the parameter services and
+//! `~/reset`, answering rmw_fastrtps and rmw_cyclonedds clients each in
+//! their own wire form) and [`param_dds`] (parameter values on the wire).
 //! The simulation thread it drives and the parameter declaration are in
 //! `crate::live`, shared with `sph realtime`. The pure pieces here are plain
 //! functions tested without DDS: ROS arguments and params files ([`args`]),
@@ -21,5 +23,6 @@ pub mod node;
 pub mod param_dds;
 pub mod pose;
 pub mod security;
+pub mod services;
 
 pub use node::{run, NodeConfig};

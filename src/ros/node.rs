@@ -1,4 +1,4 @@
-//! The DDS side: participant, node, endpoints, parameter services, the I/O
+//! The DDS side: participant, node, endpoints, the service layer, the I/O
 //! loop (conversion and publish scheduling) and shutdown.
 //! [`run_with_security`] starts the parts in order; the submodules are the
 //! parts.
@@ -19,6 +19,7 @@ use serde::Serialize;
 use m::builtin_interfaces::msg::Time;
 use m::diagnostic_msgs::msg::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use m::geometry_msgs::msg::{Point, Pose, Quaternion, Twist, Vector3, Wrench, WrenchStamped};
+use m::rcl_interfaces::msg::ParameterEvent;
 use m::std_msgs::msg::{Float64, Header, UInt32};
 use m::std_srvs::srv::TriggerResponse;
 
@@ -27,6 +28,7 @@ use super::cloud::{pack_cloud, CloudField};
 use super::msgs::{FluidState, ToolState};
 use super::names::NameResolver;
 use super::security;
+use super::services;
 use crate::live::params::{self, NodeParams};
 use crate::live::sim_thread::{self, Command, Shared};
 use crate::Scene;
@@ -332,7 +334,8 @@ pub fn run_with_security(
     let hub = ParamHub::new(&params0);
     let (cmd_tx, cmd_rx) = mpsc::channel::<Command>();
     let (log_tx, log_rx) = mpsc::channel::<String>();
-    let options = hub.node_options(&params0, &cmd_tx, log_tx);
+    // rosout; the parameter services are ours (`services`)
+    let options = NodeOptions::new().enable_rosout(true);
     let node_name = NodeName::new(resolver.namespace(), resolver.node_name())
         .map_err(|e| anyhow!("node name: {e:?}"))?;
     let mut node = context
@@ -348,9 +351,24 @@ pub fn run_with_security(
         params0.wrench_reliable,
     )?;
 
-    // ---- spinner (parameter services, discovery) ----
+    // ---- spinner (discovery) ----
     let spinner = spawn_spinner(&mut node)?;
-    hub.started.store(true, Ordering::SeqCst);
+
+    // ---- the parameter services and ~/reset ----
+    let servers = services::Servers::new(
+        &context.domain_participant(),
+        &fqn,
+        &resolver.resolve("~/reset"),
+    )?;
+    let events = node
+        .create_publisher::<ParameterEvent>(&context.get_parameter_events_topic(), None)
+        .map_err(|e| anyhow!("/parameter_events: {e:?}"))?;
+    let services_stop = Arc::new(AtomicBool::new(false));
+    let services_thread = services::spawn(
+        servers,
+        hub.service_wiring(&cmd_tx, log_tx, events, &fqn),
+        services_stop.clone(),
+    )?;
 
     // ---- the haptic publisher, then the simulation thread ----
     let haptic_stop = Arc::new(AtomicBool::new(false));
@@ -402,6 +420,8 @@ pub fn run_with_security(
         node,
         ep,
         spinner,
+        services_stop,
+        services_thread,
         shared,
         sim,
         haptic_stop,
@@ -413,10 +433,10 @@ pub fn run_with_security(
         node: &up.node,
         ep: &mut up.ep,
         shared: &up.shared,
-        cmd_tx: &cmd_tx,
         log_rx: &log_rx,
         current: &hub.current,
         gate: &hub.gate,
+        services: &hub.stats,
         fqn: &fqn,
         poses: &poses,
         haptic_log: &hlog_rx,
@@ -450,16 +470,14 @@ fn open_context(cfg: &NodeConfig, sec_plan: &security::Plan) -> anyhow::Result<C
     Context::from_domain_participant(participant).map_err(|e| anyhow!("ROS context: {e:?}"))
 }
 
-/// The parameter state that ros2-client's callbacks (on the spinner thread)
-/// share with the I/O loop. Every set goes through one ParamGate
-/// (all-or-nothing, atomic sets too).
+/// The parameter state the service thread shares with the I/O loop. Every
+/// set goes through one ParamGate (all-or-nothing, atomic sets too).
 struct ParamHub {
     gate: Arc<Mutex<params::ParamGate>>,
     /// The parameters in force, as the I/O loop reads them.
     current: Arc<Mutex<NodeParams>>,
-    /// Set once the spinner runs; until then the callbacks pass everything
-    /// (the declared values, checked at start-up).
-    started: Arc<AtomicBool>,
+    /// The service layer's counters, read for /diagnostics.
+    stats: Arc<services::ServiceStats>,
 }
 
 impl ParamHub {
@@ -467,61 +485,33 @@ impl ParamHub {
         ParamHub {
             gate: Arc::new(Mutex::new(params::ParamGate::new(params0.clone()))),
             current: Arc::new(Mutex::new(params0.clone())),
-            started: Arc::new(AtomicBool::new(false)),
+            stats: Arc::default(),
         }
     }
 
-    /// Node options with rosout, the parameter services and every parameter
-    /// of `params0` declared. A set the gate applies goes to the simulation
-    /// on `cmd_tx` and is logged through `log_tx` (by the I/O loop, which
-    /// owns the node). Undeclared names are "allowed" only so that
-    /// ros2-client hands them to the gate, which refuses them with a reason.
-    fn node_options(
+    /// The service layer's wiring: sets go through the gate, accepted ones
+    /// to the simulation on `cmd_tx` and to the log through `log_tx` (the
+    /// I/O loop owns the node).
+    fn service_wiring(
         &self,
-        params0: &NodeParams,
         cmd_tx: &mpsc::Sender<Command>,
         log_tx: mpsc::Sender<String>,
-    ) -> NodeOptions {
-        let mut options = NodeOptions::new()
-            .enable_rosout(true)
-            .start_parameter_services(true)
-            .allow_undeclared_parameters(true);
-        for (name, value) in params0.values() {
-            options = options.declare_parameter(name, value.into());
+        events: ros2_client::Publisher<ParameterEvent>,
+        fqn: &str,
+    ) -> services::Wiring {
+        services::Wiring {
+            gate: self.gate.clone(),
+            current: self.current.clone(),
+            cmd_tx: cmd_tx.clone(),
+            log_tx,
+            events,
+            fqn: fqn.to_string(),
+            stats: self.stats.clone(),
         }
-        {
-            let gate = self.gate.clone();
-            let started = self.started.clone();
-            options = options.parameter_validator(Box::new(move |name, value| {
-                if !started.load(Ordering::SeqCst) || name == "use_sim_time" {
-                    return Ok(());
-                }
-                gate.lock().unwrap().validate(name, value)
-            }));
-        }
-        let gate = self.gate.clone();
-        let current = self.current.clone();
-        let started = self.started.clone();
-        let cmd_tx = Mutex::new(cmd_tx.clone());
-        let log_tx = Mutex::new(log_tx);
-        options.parameter_set_action(Box::new(move |name, value| {
-            if !started.load(Ordering::SeqCst) || name == "use_sim_time" {
-                return Ok(());
-            }
-            if let Some(next) = gate.lock().unwrap().apply(name, value)? {
-                *current.lock().unwrap() = next.clone();
-                let _ = cmd_tx.lock().unwrap().send(Command::Params(Box::new(next)));
-            }
-            let _ = log_tx
-                .lock()
-                .unwrap()
-                .send(format!("parameter {name} set to {value:?}"));
-            Ok(())
-        }))
     }
 }
 
-/// The spinner thread: it serves the parameter services and discovery.
+/// The spinner thread: it serves discovery and the ROS graph.
 fn spawn_spinner(node: &mut Node) -> anyhow::Result<JoinHandle<()>> {
     let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
     let spin_thread = std::thread::Builder::new()
@@ -540,6 +530,8 @@ struct Up {
     node: Node,
     ep: Endpoints,
     spinner: JoinHandle<()>,
+    services_stop: Arc<AtomicBool>,
+    services_thread: JoinHandle<()>,
     shared: Arc<Shared>,
     sim: JoinHandle<()>,
     haptic_stop: Arc<AtomicBool>,
@@ -549,7 +541,7 @@ struct Up {
 
 impl Up {
     /// The simulation thread, the haptic threads (with the tools'
-    /// endpoints), the other endpoints, the node (which stops the spinner),
+    /// endpoints), the services, the other endpoints, the node (which stops the spinner),
     /// the context: in this order.
     fn shutdown(self, fqn: &str) {
         let t0 = Instant::now();
@@ -560,6 +552,8 @@ impl Up {
         for h in self.haptic_threads {
             let _ = h.join();
         }
+        self.services_stop.store(true, Ordering::SeqCst);
+        let _ = self.services_thread.join();
         self.ep.close();
         drop(self.node);
         let _ = self.spinner.join();

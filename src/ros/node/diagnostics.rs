@@ -8,6 +8,7 @@ use m::std_msgs::msg::Header;
 
 use super::super::diag::{self, Health};
 use super::super::pose::PoseCounters;
+use super::super::services::ServiceCounts;
 use super::endpoints::Endpoints;
 use super::publish::stamp_now;
 use crate::live::params::{self, NodeParams};
@@ -55,6 +56,8 @@ pub(super) struct NodeCounts<'a> {
     /// Dropped and undecodable poses since start.
     pub dropped_poses_total: u64,
     pub parameter_sets_rejected: u64,
+    /// Requests of the service layer by wire form, and those dropped.
+    pub services: ServiceCounts,
 }
 
 /// The status of node `fqn`: its level and message from [`diag::assess`],
@@ -141,6 +144,18 @@ pub(super) fn status(
         kv(
             "parameter_sets_rejected_total",
             counts.parameter_sets_rejected.to_string(),
+        ),
+        kv(
+            "service_requests_fastdds_total",
+            counts.services.fastdds.to_string(),
+        ),
+        kv(
+            "service_requests_cyclone_total",
+            counts.services.cyclone.to_string(),
+        ),
+        kv(
+            "service_requests_dropped_total",
+            counts.services.dropped.to_string(),
         ),
         kv(
             "haptic_samples_dropped_total",

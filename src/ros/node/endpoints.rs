@@ -1,11 +1,10 @@
-//! The node's topics and its reset service: names, QoS, and every
-//! publisher and subscription, made in one constructor.
+//! The node's topics: names, QoS, and every publisher and subscription,
+//! made in one constructor (its services are `super::super::services`).
 
 use anyhow::anyhow;
 use ros2_client::{
     qos::{Durability, History, Reliability, WhenFull},
-    MessageTypeName, Name, Node, Publisher, QosProfile, Server, ServiceMapping, ServiceTypeName,
-    Subscription,
+    MessageTypeName, Name, Node, Publisher, QosProfile, Subscription,
 };
 use ros2_interfaces_jazzy_serde as m;
 use serde::Serialize;
@@ -13,7 +12,6 @@ use serde::Serialize;
 use m::diagnostic_msgs::msg::DiagnosticArray;
 use m::geometry_msgs::msg::{PoseStamped, TransformStamped, WrenchStamped};
 use m::std_msgs::msg::{Float64, UInt32};
-use m::std_srvs::srv::{TriggerRequest, TriggerResponse};
 
 use super::super::deadman::DeadMan;
 use super::super::msgs::{
@@ -87,8 +85,8 @@ pub fn wrench_qos(reliable: bool) -> QosProfile {
     cloud_qos(reliable)
 }
 
-/// Every endpoint the node makes itself (the parameter services and rosout
-/// are ros2-client's).
+/// Every topic endpoint the node makes itself (rosout is ros2-client's,
+/// the services are `services`').
 pub(super) struct Endpoints {
     pub cloud: Publisher<PointCloud2Fast>,
     pub count: Publisher<UInt32>,
@@ -104,7 +102,6 @@ pub(super) struct Endpoints {
     pub tools_out: Vec<ToolOut>,
     /// Each tool's TF child frame, in the same order.
     pub tool_frames: Vec<String>,
-    pub reset: Server<TriggerRequest, TriggerResponse>,
 }
 
 /// A topic of `node` by its unresolved name.
@@ -134,7 +131,7 @@ fn publisher<M: Serialize>(
 impl Endpoints {
     /// Creates them in the order the node has always announced them:
     /// the cloud, the scalars, state, diagnostics, TF, each tool's pose,
-    /// wrench and state, the reset service.
+    /// wrench and state.
     pub fn new(
         node: &mut Node,
         r: &NameResolver,
@@ -203,15 +200,6 @@ impl Endpoints {
             });
             tool_frames.push(frame);
         }
-        let reset = node
-            .create_server::<TriggerRequest, TriggerResponse>(
-                ServiceMapping::Enhanced,
-                &topic_name(r, "~/reset")?,
-                &ServiceTypeName::new("std_srvs", "Trigger"),
-                r10.clone(),
-                r10.clone(),
-            )
-            .map_err(|e| anyhow!("reset service: {e:?}"))?;
         Ok(Endpoints {
             cloud,
             count,
@@ -224,16 +212,14 @@ impl Endpoints {
             tools_in,
             tools_out,
             tool_frames,
-            reset,
         })
     }
 
-    /// Drops them in the node's shutdown order: the tools, the reset
-    /// service, then the publishers in the order they were made.
+    /// Drops them in the node's shutdown order: the tools, then the
+    /// publishers in the order they were made.
     pub fn close(self) {
         drop(self.tools_in);
         drop(self.tools_out);
-        drop(self.reset);
         drop((
             self.cloud, self.count, self.h, self.beta, self.ke, self.state, self.diag, self.tf,
         ));

@@ -1,5 +1,4 @@
-//! The node's I/O loop: every 3 ms one pass serves reset requests,
-//! forwards the simulation's and the haptic threads' messages to the log,
+//! The node's I/O loop: every 3 ms one pass forwards the simulation's and the haptic threads' messages to the log,
 //! and publishes frames, diagnostics and the status line when they are due.
 //! (Poses and wrenches do not wait for it: `haptic_io`.)
 
@@ -8,25 +7,25 @@ use std::sync::{mpsc, Mutex};
 use std::time::{Duration, Instant};
 
 use ros2_client::Node;
-use ros2_interfaces_jazzy_serde::std_srvs::srv::TriggerResponse;
 
 use super::super::pose::PoseCounters;
+use super::super::services::ServiceStats;
 use super::diagnostics::{self, LastSecond, NodeCounts};
 use super::endpoints::Endpoints;
 use super::haptic_io::{LogLine, PoseShared};
 use crate::live::params::{NodeParams, ParamGate};
-use crate::live::sim_thread::{Command, Shared, Status};
+use crate::live::sim_thread::{Shared, Status};
 
 /// What the loop works with; all made by `run_with_security`.
 pub(super) struct Wiring<'a> {
     pub node: &'a Node,
     pub ep: &'a mut Endpoints,
     pub shared: &'a Shared,
-    pub cmd_tx: &'a mpsc::Sender<Command>,
-    /// Lines from the parameter set action (spinner thread) to log here.
+    /// Lines from the service thread (sets, resets) to log here.
     pub log_rx: &'a mpsc::Receiver<String>,
     pub current: &'a Mutex<NodeParams>,
     pub gate: &'a Mutex<ParamGate>,
+    pub services: &'a ServiceStats,
     pub fqn: &'a str,
     /// What the pose threads count and hold.
     pub poses: &'a Mutex<PoseShared>,
@@ -80,7 +79,6 @@ impl<'a> IoLoop<'a> {
                 _ => say!(self.w.node, Info, "{line}"),
             }
         }
-        self.serve_resets(&p);
         let st: Status = self.w.shared.status.lock().unwrap().clone();
         let (mut counts, held) = {
             let ps = self.w.poses.lock().unwrap();
@@ -95,35 +93,6 @@ impl<'a> IoLoop<'a> {
         self.frame_when_due(now, &st, &p);
         self.diagnostics_when_due(now, &st, &p, &counts, held, dropped_poses_total);
         self.status_line_when_due(now, &st, dropped_poses_total);
-    }
-
-    fn serve_resets(&self, p: &NodeParams) {
-        let (node, reset) = (self.w.node, &self.w.ep.reset);
-        loop {
-            match reset.receive_request() {
-                Ok(Some((id, _))) => {
-                    let _ = self.w.cmd_tx.send(Command::Reset);
-                    say!(
-                        node,
-                        Warn,
-                        "reset requested: restarting scene `{}`",
-                        p.scene
-                    );
-                    let resp = TriggerResponse {
-                        success: true,
-                        message: format!("scene `{}` restarted", p.scene),
-                    };
-                    if let Err(e) = reset.send_response(id, resp) {
-                        log::warn!("reset response: {e:?}");
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    log::warn!("reset request: {e:?}");
-                    break;
-                }
-            }
-        }
     }
 
     /// Logs the simulation's new warnings, and its last error when it changes.
@@ -179,6 +148,7 @@ impl<'a> IoLoop<'a> {
             poses,
             dropped_poses_total,
             parameter_sets_rejected: self.w.gate.lock().unwrap().rejected,
+            services: self.w.services.counts(),
         };
         let status = diagnostics::status(self.w.fqn, st, p, &health, &counts);
         self.w.ep.publish_diagnostics(status);
