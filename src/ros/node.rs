@@ -334,8 +334,12 @@ pub fn run_with_security(
     let hub = ParamHub::new(&params0);
     let (cmd_tx, cmd_rx) = mpsc::channel::<Command>();
     let (log_tx, log_rx) = mpsc::channel::<String>();
-    // rosout; the parameter services are ours (`services`)
-    let options = NodeOptions::new().enable_rosout(true);
+    // rosout; the parameter services are ours (`services`): ros2-client's
+    // own (on by default) would answer every request too, from an empty
+    // parameter store
+    let options = NodeOptions::new()
+        .enable_rosout(true)
+        .start_parameter_services(false);
     let node_name = NodeName::new(resolver.namespace(), resolver.node_name())
         .map_err(|e| anyhow!("node name: {e:?}"))?;
     let mut node = context
