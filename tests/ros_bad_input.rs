@@ -14,15 +14,14 @@ use std::time::{Duration, Instant};
 use adaptive_sph::ros::msgs::FluidState;
 use adaptive_sph::ros::node::TfMessage;
 use common::{
-    best_effort, call, diag_sub, drain, get_client, get_params, node_config, param_client, pose,
-    publisher, reliable, set_client, set_request, state_sub, tf_sub, wait_for, GetClient, Peer,
-    Running, SetClient, POSE_TYPE, STYLUS_POSE, UNIT,
+    best_effort, call, diag_after_now, diag_sub, drain, get_client, get_params, node_config,
+    param_client, pose, publisher, reliable, set_client, set_request, state_sub, tf_sub, wait_for,
+    Diag, GetClient, Peer, Running, SetClient, POSE_TYPE, STYLUS_POSE, UNIT,
 };
 use ros2_client::rcl_interfaces::{
     SetParametersAtomicallyResponse, SetParametersRequest, SetParametersResponse,
 };
 use ros2_client::{Client, Message, ParameterValue};
-use ros2_interfaces_jazzy_serde::diagnostic_msgs::msg::DiagnosticArray;
 use ros2_interfaces_jazzy_serde::geometry_msgs::msg::PoseStamped;
 use serde::{Deserialize, Serialize};
 
@@ -53,39 +52,6 @@ fn start_node(domain: u16, tag: &str) -> Running {
 
 fn peer(domain: u16) -> Peer {
     common::peer(domain, "bad_input_peer")
-}
-
-/// The node's /diagnostics key/values, newest message.
-struct Diag(Vec<(String, String)>);
-
-impl Diag {
-    fn get(&self, k: &str) -> String {
-        self.0
-            .iter()
-            .find(|(key, _)| key == k)
-            .map(|(_, v)| v.clone())
-            .unwrap_or_else(|| panic!("no key {k} in {:?}", self.0))
-    }
-    fn n(&self, k: &str) -> u64 {
-        self.get(k).parse().unwrap()
-    }
-}
-
-/// The newest diagnostics received at least 1.1 s (one diagnostics period
-/// and latency) after now, so that they count everything sent before now.
-fn diag_after_now(s: &ros2_client::Subscription<DiagnosticArray>) -> Diag {
-    let t = Instant::now() + Duration::from_millis(1100);
-    wait_for(Duration::from_secs(12), || {
-        let msgs = drain(s);
-        if Instant::now() < t {
-            return None;
-        }
-        msgs.into_iter()
-            .next_back()
-            .and_then(|d| d.status.into_iter().next())
-            .map(|st| Diag(st.values.into_iter().map(|kv| (kv.key, kv.value)).collect()))
-    })
-    .expect("diagnostics")
 }
 
 /// The stylus position the node reports on /tf, newest.

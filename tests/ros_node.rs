@@ -349,3 +349,221 @@ fn transition_time_and_mass_compensation_applied_live() {
         during.len()
     );
 }
+
+/// Every service of the node answers a client of each wire form, with the
+/// same answers: ros2-client's Enhanced mapping (the bare payload, as
+/// rmw_fastrtps sends it) and its Cyclone mapping (rmw_cyclonedds_cpp's
+/// `cdds_request_header_t { uint64_t guid; int64_t seq; }`, serdata.hpp,
+/// before the payload; the client takes only a reply that echoes it).
+/// Describe gives the declared ranges (dt: (0, 0.1] s, min_particles:
+/// [0, 1e8], the rows of `live::params::PARAMS`); each form is counted on
+/// /diagnostics; each accepted set arrives on /parameter_events.
+// Long: seven services in two forms, one block per service.
+#[test]
+#[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
+fn every_service_answers_in_both_forms() {
+    use ros2_client::{Client, ServiceMapping};
+    use ros2_interfaces_jazzy_serde::rcl_interfaces::msg::{
+        Parameter, ParameterEvent, ParameterValue,
+    };
+    use ros2_interfaces_jazzy_serde::rcl_interfaces::srv::*;
+    use ros2_interfaces_jazzy_serde::std_srvs::srv::{TriggerRequest, TriggerResponse};
+    let _node = start_node(45, &[]);
+    let mut p = peer(45);
+    let diag = common::diag_sub(&mut p, reliable(100));
+    let events = subscribe::<ParameterEvent>(
+        &mut p,
+        ("/", "parameter_events"),
+        ("rcl_interfaces", "ParameterEvent"),
+        reliable(100),
+    );
+    let d0 = common::diag_after_now(&diag);
+    let double = |x: f64| ParameterValue {
+        type_: 3,
+        double_value: x,
+        ..Default::default()
+    };
+    let param = |name: &str, value: ParameterValue| Parameter {
+        name: name.into(),
+        value,
+    };
+    let rcl = |ty| ("rcl_interfaces", ty);
+    for (k, mapping) in [ServiceMapping::Enhanced, ServiceMapping::Cyclone]
+        .into_iter()
+        .enumerate()
+    {
+        let form = format!("{mapping:?}");
+        let get: Client<GetParametersRequest, GetParametersResponse> =
+            common::try_service_client(&mut p, mapping, "get_parameters", rcl("GetParameters"))
+                .unwrap();
+        let types: Client<GetParameterTypesRequest, GetParameterTypesResponse> =
+            common::try_service_client(
+                &mut p,
+                mapping,
+                "get_parameter_types",
+                rcl("GetParameterTypes"),
+            )
+            .unwrap();
+        let list: Client<ListParametersRequest, ListParametersResponse> =
+            common::try_service_client(&mut p, mapping, "list_parameters", rcl("ListParameters"))
+                .unwrap();
+        let describe: Client<DescribeParametersRequest, DescribeParametersResponse> =
+            common::try_service_client(
+                &mut p,
+                mapping,
+                "describe_parameters",
+                rcl("DescribeParameters"),
+            )
+            .unwrap();
+        let set: Client<SetParametersRequest, SetParametersResponse> =
+            common::try_service_client(&mut p, mapping, "set_parameters", rcl("SetParameters"))
+                .unwrap();
+        let atomic: Client<SetParametersRequest, SetParametersAtomicallyResponse> =
+            common::try_service_client(
+                &mut p,
+                mapping,
+                "set_parameters_atomically",
+                rcl("SetParametersAtomically"),
+            )
+            .unwrap();
+        let reset: Client<TriggerRequest, TriggerResponse> =
+            common::try_service_client(&mut p, mapping, "reset", ("std_srvs", "Trigger")).unwrap();
+
+        let names = |ns: &[&str]| ns.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let g = call(
+            &get,
+            GetParametersRequest {
+                names: names(&["dt", "frame_id", "nope"]),
+            },
+        );
+        let got: Vec<(u8, f64, String)> = g
+            .values
+            .iter()
+            .map(|v| (v.type_, v.double_value, v.string_value.clone()))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (3, 0.001, String::new()),
+                (4, 0.0, "world".into()),
+                (0, 0.0, String::new())
+            ],
+            "{form}"
+        );
+        let t = call(
+            &types,
+            GetParameterTypesRequest {
+                names: names(&["dt", "gravity", "adaptive", "nope"]),
+            },
+        );
+        // ParameterType.msg: double 3, double[] 8, bool 1, not set 0
+        assert_eq!(t.types, [3, 8, 1, 0], "{form}");
+        let l = call(&list, ListParametersRequest::default()).result;
+        assert_eq!(
+            l.names.len(),
+            adaptive_sph::live::params::PARAMS.len() + 1,
+            "{form}: every declared parameter and use_sim_time"
+        );
+        assert!(l.names.iter().any(|n| n == "use_sim_time"));
+        let d = call(
+            &describe,
+            DescribeParametersRequest {
+                names: names(&["dt", "min_particles", "scene"]),
+            },
+        )
+        .descriptors;
+        let fr = &d[0].floating_point_range;
+        assert_eq!(
+            (fr.len(), fr[0].from_value, fr[0].to_value),
+            (1, 0.0, 0.1),
+            "{form}"
+        );
+        assert!(
+            d[0].additional_constraints.contains("(0, 0.1]"),
+            "{:?}",
+            d[0]
+        );
+        assert!(d[0].description.contains("time step") && !d[0].read_only);
+        let ir = &d[1].integer_range;
+        assert_eq!((ir[0].from_value, ir[0].to_value), (0, 100_000_000));
+        assert!(d[2].read_only && d[2].additional_constraints.contains("read-only"));
+
+        let tt = 0.5 + 0.25 * k as f64;
+        let r = call(
+            &set,
+            SetParametersRequest {
+                parameters: vec![
+                    param("transition_time", double(tt)),
+                    param("stiffness", double(-1.0)),
+                ],
+            },
+        );
+        let ok: Vec<bool> = r.results.iter().map(|x| x.successful).collect();
+        assert_eq!(ok, [true, false], "{form}: {:?}", r.results);
+        assert!(r.results[1].reason.contains("stiffness"));
+        let a = call(
+            &atomic,
+            SetParametersRequest {
+                parameters: vec![
+                    param("viscosity", double(0.02)),
+                    param("dt", ParameterValue::default()),
+                ],
+            },
+        );
+        assert!(!a.result.successful, "{form}: {:?}", a.result);
+        let vis = 0.03 + 0.01 * k as f64;
+        let a = call(
+            &atomic,
+            SetParametersRequest {
+                parameters: vec![param("viscosity", double(vis))],
+            },
+        );
+        assert!(a.result.successful, "{form}: {:?}", a.result);
+        let g = call(
+            &get,
+            GetParametersRequest {
+                names: names(&["transition_time", "viscosity", "stiffness"]),
+            },
+        );
+        let vals: Vec<f64> = g.values.iter().map(|v| v.double_value).collect();
+        assert_eq!(vals, [tt, vis, 50_000.0], "{form}");
+        // each accepted set on /parameter_events, with the node's name
+        let seen = wait_for(Duration::from_secs(5), || {
+            let evs = common::drain(&events);
+            let changed: Vec<(String, f64)> = evs
+                .iter()
+                .filter(|e| e.node == "/adaptive_sph")
+                .flat_map(|e| e.changed_parameters.iter())
+                .map(|p| (p.name.clone(), p.value.double_value))
+                .collect();
+            (!changed.is_empty()).then_some(changed)
+        })
+        .expect("parameter events");
+        assert!(seen.contains(&("transition_time".into(), tt)), "{seen:?}");
+        let rest = wait_for(Duration::from_secs(2), || {
+            if seen.contains(&("viscosity".into(), vis)) {
+                return Some(true);
+            }
+            common::drain(&events)
+                .iter()
+                .flat_map(|e| e.changed_parameters.iter())
+                .any(|p| p.name == "viscosity" && p.value.double_value == vis)
+                .then_some(true)
+        });
+        assert!(rest.is_some(), "{form}: viscosity event");
+
+        let r = call(&reset, TriggerRequest {});
+        assert!(
+            r.success && r.message.contains("restarted"),
+            "{form}: {r:?}"
+        );
+    }
+    let d1 = common::diag_after_now(&diag);
+    let n = |k: &str| d1.n(k) - d0.n(k);
+    // 9 calls a form (get twice, types, list, describe, set, atomic twice,
+    // reset); a repeated call (no reply within 0.7 s) would count more
+    assert!(n("service_requests_fastdds_total") >= 9);
+    assert!(n("service_requests_cyclone_total") >= 9);
+    assert_eq!(n("service_requests_dropped_total"), 0);
+    assert_eq!(d1.n("resets") - d0.n("resets"), 2);
+}

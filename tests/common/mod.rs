@@ -314,6 +314,41 @@ pub fn pose(x: f64, y: f64, z: f64, q: [f64; 4], stamp: (i32, u32)) -> PoseStamp
     }
 }
 
+// ---------------------------------------------------------------- diagnostics
+
+/// The node's /diagnostics key/values, newest message.
+pub struct Diag(pub Vec<(String, String)>);
+
+impl Diag {
+    pub fn get(&self, k: &str) -> String {
+        self.0
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.clone())
+            .unwrap_or_else(|| panic!("no key {k} in {:?}", self.0))
+    }
+    pub fn n(&self, k: &str) -> u64 {
+        self.get(k).parse().unwrap()
+    }
+}
+
+/// The newest diagnostics received at least 1.1 s (one diagnostics period
+/// and latency) after now, so that they count everything sent before now.
+pub fn diag_after_now(s: &ros2_client::Subscription<DiagnosticArray>) -> Diag {
+    let t = Instant::now() + Duration::from_millis(1100);
+    wait_for(Duration::from_secs(12), || {
+        let msgs = drain(s);
+        if Instant::now() < t {
+            return None;
+        }
+        msgs.into_iter()
+            .next_back()
+            .and_then(|d| d.status.into_iter().next())
+            .map(|st| Diag(st.values.into_iter().map(|kv| (kv.key, kv.value)).collect()))
+    })
+    .expect("diagnostics")
+}
+
 // ---------------------------------------------------------------- waiting
 
 /// Polls `f` every 5 ms until it gives a value or `timeout` passes.
@@ -347,23 +382,36 @@ pub fn latest<M: Message + 'static>(s: &Sub<M>, timeout: Duration) -> Option<M> 
 pub type GetClient = Client<GetParametersRequest, GetParametersResponse>;
 pub type SetClient = Client<SetParametersRequest, SetParametersResponse>;
 
-/// A client of the node's parameter service `name` (rcl_interfaces type
-/// `ty`), reliable keep-last-1; the error as text.
+/// A client of the node's service `name` of type `pkg/srv/ty`, in wire
+/// form `mapping` (ros2-client's Enhanced: the bare form of rmw_fastrtps;
+/// Cyclone: rmw_cyclonedds' request header first), reliable keep-last-1;
+/// the error as text.
+pub fn try_service_client<Req: Message + Clone + 'static, Resp: Message + 'static>(
+    p: &mut Peer,
+    mapping: ServiceMapping,
+    name: &str,
+    (pkg, ty): (&str, &str),
+) -> Result<Client<Req, Resp>, String> {
+    let qos = reliable(1);
+    p.node
+        .create_client::<Req, Resp>(
+            mapping,
+            &Name::new("/adaptive_sph", name).unwrap(),
+            &ServiceTypeName::new(pkg, ty),
+            qos.clone(),
+            qos,
+        )
+        .map_err(|e| format!("{e:?}"))
+}
+
+/// [`try_service_client`] of parameter service `name` (rcl_interfaces type
+/// `ty`) in the Fast DDS form.
 pub fn try_param_client<Req: Message + Clone + 'static, Resp: Message + 'static>(
     p: &mut Peer,
     name: &str,
     ty: &str,
 ) -> Result<Client<Req, Resp>, String> {
-    let qos = reliable(1);
-    p.node
-        .create_client::<Req, Resp>(
-            ServiceMapping::Enhanced,
-            &Name::new("/adaptive_sph", name).unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", ty),
-            qos.clone(),
-            qos,
-        )
-        .map_err(|e| format!("{e:?}"))
+    try_service_client(p, ServiceMapping::Enhanced, name, ("rcl_interfaces", ty))
 }
 
 pub fn param_client<Req: Message + Clone + 'static, Resp: Message + 'static>(
