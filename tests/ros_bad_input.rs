@@ -21,7 +21,7 @@ use common::{
 use ros2_client::rcl_interfaces::{
     SetParametersAtomicallyResponse, SetParametersRequest, SetParametersResponse,
 };
-use ros2_client::{Client, Message, ParameterValue};
+use ros2_client::{Client, Message, ParameterValue, ServiceMapping};
 use ros2_interfaces_jazzy_serde::geometry_msgs::msg::PoseStamped;
 use serde::{Deserialize, Serialize};
 
@@ -388,8 +388,9 @@ fn refusals() -> Vec<(&'static str, ParameterValue, &'static str)> {
 /// (NotSet would delete them), and atomic sets: each refused with its
 /// reason in the SetParameters result, the old value kept (get_parameters),
 /// refusals counted in /diagnostics; an atomic set is all or nothing, also
-/// when only a cross-field check fails. An undecodable request gets no
-/// reply and changes nothing. The fluid keeps running.
+/// when only a cross-field check fails. An undecodable request, in either
+/// wire form, gets no reply, is counted and changes nothing. The fluid
+/// keeps running.
 // Long: one node through every kind of refusal in turn; each step checks
 // that the ones before left every value as it was, and the last check
 // counts them all.
@@ -519,22 +520,72 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
     assert!(a.result.successful, "{:?}", a.result);
     assert_eq!(get_params(&getc, &names), before);
 
-    // an undecodable request (4 bytes for a sequence of parameters): no
-    // reply, nothing changed, and the next valid request is served
+    // undecodable requests in either wire form: no reply, dropped and
+    // counted, nothing changed, and the next valid request is served.
+    // * 4 bytes for a sequence of parameters claiming 1e6 of them, bare
+    //   (the Fast DDS form) and after rmw_cyclonedds' 16-byte
+    //   cdds_request_header_t (rmw_cyclonedds_cpp/src/serdata.hpp:
+    //   `uint64_t guid; int64_t seq;`, ros2-client's Cyclone mapping);
+    // * the header alone, its request missing (truncated);
+    // * 8 bytes, a header cut short, whose first 4 read as a sequence
+    //   length of 2^32 - 1.
     #[derive(Debug, Clone, Serialize, Deserialize)]
     struct Garbage {
         count: u32,
     }
     impl Message for Garbage {}
-    let junk: Client<Garbage, SetParametersResponse> =
-        param_client(&mut p, "set_parameters", "SetParameters");
-    std::thread::sleep(Duration::from_millis(500)); // discovery of the new client
-    let id = junk.send_request(Garbage { count: 1_000_000 }).unwrap();
-    let reply = wait_for(Duration::from_secs(2), || match junk.receive_response() {
-        Ok(Some((rid, _))) if rid == id => Some(()),
-        _ => None,
-    });
-    assert!(reply.is_none(), "an undecodable request got a reply");
+    #[derive(Debug, Clone, Serialize, Deserialize)]
+    struct Nothing {}
+    impl Message for Nothing {}
+    #[derive(Debug, Clone, Serialize, Deserialize)]
+    struct Short {
+        half: u64,
+    }
+    impl Message for Short {}
+    fn unanswered<Req: Message + Clone + 'static>(
+        p: &mut Peer,
+        mapping: ServiceMapping,
+        req: Req,
+    ) -> bool {
+        let junk: Client<Req, SetParametersResponse> = common::try_service_client(
+            p,
+            mapping,
+            "set_parameters",
+            ("rcl_interfaces", "SetParameters"),
+        )
+        .unwrap();
+        std::thread::sleep(Duration::from_millis(500)); // discovery of the new client
+        let id = junk.send_request(req).unwrap();
+        wait_for(Duration::from_secs(2), || match junk.receive_response() {
+            Ok(Some((rid, _))) if rid == id => Some(()),
+            _ => None,
+        })
+        .is_none()
+    }
+    let dropped0 = diag_after_now(&diag).n("service_requests_dropped_total");
+    use ServiceMapping::{Cyclone, Enhanced};
+    let g = Garbage { count: 1_000_000 };
+    assert!(
+        unanswered(&mut p, Enhanced, g.clone()),
+        "bare garbage answered"
+    );
+    assert!(
+        unanswered(&mut p, Cyclone, g),
+        "garbage after a header answered"
+    );
+    assert!(
+        unanswered(&mut p, Cyclone, Nothing {}),
+        "a header alone answered"
+    );
+    assert!(
+        unanswered(&mut p, Enhanced, Short { half: u64::MAX }),
+        "a short header answered"
+    );
+    assert_eq!(
+        diag_after_now(&diag).n("service_requests_dropped_total") - dropped0,
+        4,
+        "each undecodable request dropped and counted once"
+    );
     let r = call(
         &setc,
         set_request(&[
@@ -547,11 +598,11 @@ fn bad_parameters_are_refused_with_a_reason_and_change_nothing() {
 
     let d1 = diag_after_now(&diag);
     let s1 = state(&st_sub);
-    // 13 single refusals (12 by the node) + 2 refused atomic sets + dt alone
+    // 13 single refusals + 2 refused atomic sets + dt alone
     assert_eq!(
         d1.n("parameter_sets_rejected_total") - d0.n("parameter_sets_rejected_total"),
-        12 + 2 + 1,
-        "use_sim_time is refused by ros2-client itself, not counted"
+        13 + 2 + 1,
+        "every refusal counted, use_sim_time's too"
     );
     assert_eq!(s1.count, 500);
     assert!(s1.sim_time > s0.sim_time);
