@@ -3,9 +3,13 @@
 
 Run only inside a private network namespace (scripts/ros_tests.sh does):
 receives and decodes ~/particles and /diagnostics, publishes a tool pose,
-calls get_parameters and set_parameters (accepted and rejected values).
+calls get_parameters and set_parameters (accepted and rejected values),
+then every service of the node in both wire forms: bare (as rmw_fastrtps
+sends it) and after rmw_cyclonedds' request header, with the header echoed;
+malformed and truncated requests are dropped, counted, change nothing.
 Exit code 0 when every check passes.
 """
+import dataclasses
 import os
 import sys
 import time
@@ -59,8 +63,18 @@ def writer(name, typ, qos):
     return DataWriter(dp, Topic(dp, name, typ), qos=qos)
 
 
+def safe_take(r, n):
+    """Samples of `r`; a reply of the other wire form on the same topic
+    does not decode as this one's type and is skipped."""
+    try:
+        return r.take(N=n)
+    except Exception:  # noqa: BLE001 (cyclonedds raises plain exceptions)
+        return []
+
+
 class Service:
-    """Bare request/reply topics (ros2-client's Enhanced mapping, rmw_fastrtps)."""
+    """Bare request/reply topics (the Fast DDS form: rmw_fastrtps,
+    ros2-client's Enhanced mapping), sent from this Cyclone participant."""
 
     def __init__(self, srv, req, resp):
         self.w = writer(f"rq/{NODE}/{srv}Request", req, RELIABLE)
@@ -68,10 +82,40 @@ class Service:
 
     def call(self, req, timeout=5.0):
         wait(lambda: self.w.get_matched_subscriptions() and self.r.get_matched_publications(), 15.0)
-        self.r.take(N=100)
+        safe_take(self.r, 100)
         self.w.write(req)
-        got = wait(lambda: self.r.take(N=1), timeout)
+        got = wait(lambda: safe_take(self.r, 1), timeout)
         return got[0] if got else None
+
+
+# The Cyclone form lives on a participant of its own: the same topic names
+# with other layouts under the same type names.
+dp_cdds = DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
+
+
+class CycloneService:
+    """The rmw_cyclonedds form: cdds_request_header_t (guid, seq) before
+    the request, and a reply is this client's only when its header echoes
+    the request's (rmw_cyclonedds_cpp, rmw_take_response)."""
+
+    def __init__(self, srv, req, resp, guid):
+        self.req_t, self.resp_t = T.cyclone_form(req), T.cyclone_form(resp)
+        self.w = DataWriter(dp_cdds, Topic(dp_cdds, f"rq/{NODE}/{srv}Request", self.req_t), qos=RELIABLE)
+        self.r = DataReader(dp_cdds, Topic(dp_cdds, f"rr/{NODE}/{srv}Reply", self.resp_t), qos=RELIABLE)
+        self.guid, self.seq = guid, 0
+
+    def call(self, req, timeout=5.0):
+        wait(lambda: self.w.get_matched_subscriptions() and self.r.get_matched_publications(), 15.0)
+        self.seq += 1
+        fields = {f.name: getattr(req, f.name) for f in dataclasses.fields(req)}
+        self.w.write(self.req_t(cdds_guid=self.guid, cdds_seq=self.seq, **fields))
+
+        def mine():
+            for m in safe_take(self.r, 20):
+                if (m.cdds_guid, m.cdds_seq) == (self.guid, self.seq):
+                    return m
+            return None
+        return wait(mine, timeout)
 
 
 DTYPES = {7: "f4", 8: "f8"}
@@ -156,6 +200,147 @@ check("set_parameters_reject_read_only", res and not res[2][0] and "read-only" i
 g = get_s.call(T.GetParameters_Request(names=["transition_time", "viscosity"]))
 vals = [T.param_to_py(v) for v in g.values] if g else None
 check("get_after_set", vals and vals[0] == 0.75 and vals[1] > 0, f"{vals}")
+
+# 5. every service in both wire forms
+SERVICES = {
+    "get_parameters": (T.GetParameters_Request, T.GetParameters_Response),
+    "get_parameter_types": (T.GetParameterTypes_Request, T.GetParameterTypes_Response),
+    "set_parameters": (T.SetParameters_Request, T.SetParameters_Response),
+    "set_parameters_atomically": (T.SetParametersAtomically_Request, T.SetParametersAtomically_Response),
+    "list_parameters": (T.ListParameters_Request, T.ListParameters_Response),
+    "describe_parameters": (T.DescribeParameters_Request, T.DescribeParameters_Response),
+    "reset": (T.Trigger_Request, T.Trigger_Response),
+}
+events_r = reader("rt/parameter_events", T.ParameterEvent,
+                  Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(100), Policy.Durability.Volatile))
+
+
+def diag_now():
+    """The node's newest /diagnostics key/values, published after now."""
+    t = time.time() + 1.2
+    last = None
+    while time.time() < t + 5.0:
+        got = safe_take(diag_r, 50)
+        if got and time.time() > t:
+            last = got[-1]
+            break
+        time.sleep(0.05)
+    return {kv.key: kv.value for kv in last.status[0].values} if last else {}
+
+
+def n(d, k):
+    return int(d.get(k, "-1"))
+
+
+def dbl(x):
+    return T.ParameterValue(type=3, double_value=x)
+
+
+d0 = diag_now()
+bare = {k: get_s if k == "get_parameters" else set_s if k == "set_parameters" else Service(k, *v)
+        for k, v in SERVICES.items()}
+cdds = {k: CycloneService(k, *v, guid=0x0123456789ABCDEF) for k, v in SERVICES.items()}
+for form, s_ in (("bare", bare), ("cdds", cdds)):
+    g = s_["get_parameters"].call(T.GetParameters_Request(names=["frame_id", "nope", "viscosity"]))
+    got = [T.param_to_py(v) for v in g.values] if g else []
+    check(f"{form}_get", got[:2] == ["world", None] and got[2] > 0, f"{got}")
+    viscosity = got[2] if got else None
+    t = s_["get_parameter_types"].call(T.GetParameterTypes_Request(names=["dt", "gravity", "adaptive", "nope"]))
+    # ParameterType.msg: double 3, double[] 8, bool 1, not set 0
+    check(f"{form}_get_types", t and list(t.types) == [3, 8, 1, 0], f"{t and list(t.types)}")
+    lst = s_["list_parameters"].call(T.ListParameters_Request())
+    check(f"{form}_list", lst and "dt" in lst.result.names and "use_sim_time" in lst.result.names,
+          f"{lst and len(lst.result.names)} names")
+    d = s_["describe_parameters"].call(T.DescribeParameters_Request(names=["dt", "min_particles", "scene"]))
+    ds = d.descriptors if d else []
+    # dt: (0, 0.1] s, min_particles: [0, 1e8], scene read-only (src/live/params.rs, PARAMS)
+    check(f"{form}_describe", len(ds) == 3
+          and [(r.from_value, r.to_value) for r in ds[0].floating_point_range] == [(0.0, 0.1)]
+          and "(0, 0.1]" in ds[0].additional_constraints
+          and [(r.from_value, r.to_value) for r in ds[1].integer_range] == [(0, 100000000)]
+          and ds[2].read_only, f"{ds[:1]}")
+    tt = 0.6 if form == "bare" else 0.65
+    r = s_["set_parameters"].call(T.SetParameters_Request(parameters=[
+        T.Parameter(name="transition_time", value=dbl(tt)),
+        T.Parameter(name="viscosity", value=dbl(-3.0))]))
+    res = [(x.successful, x.reason) for x in r.results] if r else None
+    check(f"{form}_set", res and res[0][0] and not res[1][0] and "viscosity" in res[1][1], f"{res}")
+    a = s_["set_parameters_atomically"].call(T.SetParametersAtomically_Request(parameters=[
+        T.Parameter(name="viscosity", value=dbl(viscosity * 2 if viscosity else 0.05)),
+        T.Parameter(name="dt", value=T.ParameterValue(type=4, string_value="fast"))]))
+    check(f"{form}_atomic_refused", a and not a.result.successful and "dt" in a.result.reason,
+          f"{a and a.result}")
+    g = s_["get_parameters"].call(T.GetParameters_Request(names=["transition_time", "viscosity"]))
+    vals = [T.param_to_py(v) for v in g.values] if g else None
+    check(f"{form}_get_after_set", vals and vals[0] == tt and vals[1] == viscosity, f"{vals}")
+
+    def event():
+        for e in safe_take(events_r, 100):
+            for p in e.changed_parameters:
+                if e.node == f"/{NODE}" and p.name == "transition_time" and p.value.double_value == tt:
+                    return e
+        return None
+    check(f"{form}_parameter_event", wait(event, 5.0), f"transition_time {tt}")
+    z = s_["reset"].call(T.Trigger_Request())
+    check(f"{form}_reset", z and z.success and "restarted" in z.message, f"{z and z.message!r}")
+d1 = diag_now()
+check("forms_counted", n(d1, "service_requests_cyclone_total") - n(d0, "service_requests_cyclone_total") >= 8
+      and n(d1, "service_requests_fastdds_total") - n(d0, "service_requests_fastdds_total") >= 8,
+      f"fastdds {n(d0, 'service_requests_fastdds_total')} -> {n(d1, 'service_requests_fastdds_total')}, "
+      f"cyclone {n(d0, 'service_requests_cyclone_total')} -> {n(d1, 'service_requests_cyclone_total')}")
+
+# 6. malformed and truncated requests: dropped, counted, nothing changed.
+# Their layouts go on a third participant (the same type names again).
+dp_bad = DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
+
+
+def bad_type(name, tname, fields):
+    import types as pytypes
+
+    def body(ns):
+        ns["__annotations__"] = {f: t for f, t, _ in fields}
+        for f, _, v in fields:
+            ns[f] = v
+    return dataclasses.dataclass(pytypes.new_class(name, (T.IdlStruct,), {"typename": tname}, body))
+
+
+GID = 0x0BADBADBADBADBAD
+BAD = [
+    # a header, then a sequence of 3 names with no names
+    ("get_parameters", bad_type("TruncGet", T.typename_of(T.GetParameters_Request),
+                                [("g", T.uint64, GID), ("s", T.int64, 1), ("count", T.uint32, 3)])),
+    # a header cut short: 8 bytes, whose first 4 read as a length of 2^32-1
+    ("set_parameters", bad_type("ShortSet", T.typename_of(T.SetParameters_Request),
+                                [("half", T.uint64, 2**64 - 1)])),
+    # a header, one parameter whose name claims 1000 bytes
+    ("set_parameters_atomically", bad_type("JunkAtomic", T.typename_of(T.SetParametersAtomically_Request),
+                                           [("g", T.uint64, GID), ("s", T.int64, 2), ("count", T.uint32, 1),
+                                            ("name_len", T.uint32, 1000)])),
+]
+before = get_s.call(T.GetParameters_Request(names=["transition_time", "viscosity", "dt"]))
+before = [T.param_to_py(v) for v in before.values] if before else None
+d0 = diag_now()
+for srv, typ in BAD:
+    w = DataWriter(dp_bad, Topic(dp_bad, f"rq/{NODE}/{srv}Request", typ), qos=RELIABLE)
+    wait(lambda: w.get_matched_subscriptions(), 10.0)
+    time.sleep(0.3)
+    w.write(typ())
+
+
+def answered():
+    for m in safe_take(cdds["get_parameters"].r, 20) + safe_take(cdds["set_parameters_atomically"].r, 20):
+        if m.cdds_guid == GID:
+            return m
+    return None
+
+
+check("malformed_unanswered", not wait(answered, 2.0))
+d1 = diag_now()
+check("malformed_counted", n(d1, "service_requests_dropped_total") - n(d0, "service_requests_dropped_total") == 3,
+      f"{n(d0, 'service_requests_dropped_total')} -> {n(d1, 'service_requests_dropped_total')}")
+after = get_s.call(T.GetParameters_Request(names=["transition_time", "viscosity", "dt"]))
+after = [T.param_to_py(v) for v in after.values] if after else None
+check("malformed_changed_nothing", before and after == before, f"{before} -> {after}")
 
 print(f"{'OK' if not failures else 'FAILED'}: {len(failures)} failed {failures}", flush=True)
 sys.exit(1 if failures else 0)

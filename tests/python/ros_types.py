@@ -4,6 +4,8 @@ DDS type names follow the ROS 2 convention pkg::msg::dds_::Name_ (services:
 pkg::srv::dds_::Name_Request_ / Name_Response_). @dataclass is required for
 decoding nested structs.
 """
+import dataclasses
+import types
 from dataclasses import dataclass, field
 
 from cyclonedds.idl import IdlStruct
@@ -220,6 +222,115 @@ class Trigger_Request(IdlStruct, typename=dds("std_srvs", "srv", "Trigger_Reques
 class Trigger_Response(IdlStruct, typename=dds("std_srvs", "srv", "Trigger_Response")):
     success: bool = False
     message: str = ""
+
+
+@dataclass
+class GetParameterTypes_Request(IdlStruct, typename=dds("rcl_interfaces", "srv", "GetParameterTypes_Request")):
+    names: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+class GetParameterTypes_Response(IdlStruct, typename=dds("rcl_interfaces", "srv", "GetParameterTypes_Response")):
+    types: sequence[uint8] = field(default_factory=list)
+
+
+@dataclass
+class SetParametersAtomically_Request(IdlStruct,
+                                      typename=dds("rcl_interfaces", "srv", "SetParametersAtomically_Request")):
+    parameters: sequence[Parameter] = field(default_factory=list)
+
+
+@dataclass
+class SetParametersAtomically_Response(IdlStruct,
+                                       typename=dds("rcl_interfaces", "srv", "SetParametersAtomically_Response")):
+    result: SetParametersResult = field(default_factory=SetParametersResult)
+
+
+@dataclass
+class ListParametersResult(IdlStruct, typename=dds("rcl_interfaces", "msg", "ListParametersResult")):
+    names: sequence[str] = field(default_factory=list)
+    prefixes: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+class ListParameters_Request(IdlStruct, typename=dds("rcl_interfaces", "srv", "ListParameters_Request")):
+    prefixes: sequence[str] = field(default_factory=list)
+    depth: uint64 = 0
+
+
+@dataclass
+class ListParameters_Response(IdlStruct, typename=dds("rcl_interfaces", "srv", "ListParameters_Response")):
+    result: ListParametersResult = field(default_factory=ListParametersResult)
+
+
+@dataclass
+class FloatingPointRange(IdlStruct, typename=dds("rcl_interfaces", "msg", "FloatingPointRange")):
+    from_value: float64 = 0.0
+    to_value: float64 = 0.0
+    step: float64 = 0.0
+
+
+@dataclass
+class IntegerRange(IdlStruct, typename=dds("rcl_interfaces", "msg", "IntegerRange")):
+    from_value: int64 = 0
+    to_value: int64 = 0
+    step: uint64 = 0
+
+
+@dataclass
+class ParameterDescriptor(IdlStruct, typename=dds("rcl_interfaces", "msg", "ParameterDescriptor")):
+    name: str = ""
+    type: uint8 = 0
+    description: str = ""
+    additional_constraints: str = ""
+    read_only: bool = False
+    dynamic_typing: bool = False
+    floating_point_range: sequence[FloatingPointRange, 1] = field(default_factory=list)
+    integer_range: sequence[IntegerRange, 1] = field(default_factory=list)
+
+
+@dataclass
+class DescribeParameters_Request(IdlStruct, typename=dds("rcl_interfaces", "srv", "DescribeParameters_Request")):
+    names: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+class DescribeParameters_Response(IdlStruct, typename=dds("rcl_interfaces", "srv", "DescribeParameters_Response")):
+    descriptors: sequence[ParameterDescriptor] = field(default_factory=list)
+
+
+@dataclass
+class ParameterEvent(IdlStruct, typename=dds("rcl_interfaces", "msg", "ParameterEvent")):
+    stamp: Time = field(default_factory=Time)
+    node: str = ""
+    new_parameters: sequence[Parameter] = field(default_factory=list)
+    changed_parameters: sequence[Parameter] = field(default_factory=list)
+    deleted_parameters: sequence[Parameter] = field(default_factory=list)
+
+
+def typename_of(cls):
+    """The DDS type name a class above was declared with."""
+    return cls.__idl_typename__
+
+
+def cyclone_form(cls):
+    """`cls` as rmw_cyclonedds_cpp puts it on the wire: its
+    cdds_request_header_t (rmw_cyclonedds_cpp/src/serdata.hpp:
+    `typedef struct cdds_request_header { uint64_t guid; int64_t seq; }`),
+    serialised in the CDR stream before the message, then the message's
+    fields; the same DDS type name. Fields `cdds_guid`, `cdds_seq`."""
+    fields = [("cdds_guid", uint64, field(default=0)), ("cdds_seq", int64, field(default=0))]
+    for f in dataclasses.fields(cls):
+        d = (field(default_factory=f.default_factory) if f.default_factory is not dataclasses.MISSING
+             else field(default=f.default))
+        fields.append((f.name, f.type, d))
+
+    def body(ns):
+        ns["__annotations__"] = {n: t for n, t, _ in fields}
+        for n, _, d in fields:
+            ns[n] = d
+    c = types.new_class(cls.__name__ + "_Cdds", (IdlStruct,), {"typename": typename_of(cls)}, body)
+    return dataclass(c)
 
 
 def param_to_py(v):
