@@ -23,13 +23,14 @@ use adaptive_sph::ros::node::{run_with_security, TfMessage};
 use adaptive_sph::ros::security::{enclave_dir, secure_builder, Security, Strategy};
 use common::{
     latest, loopback, node_config, peer_on, pose, reliable, set_request, tf_sub, try_call,
-    try_cloud_sub, try_get_client, try_pose_pub, try_set_client, try_subscribe, wait_for,
-    GetClient, Peer, Running, Sub, TOOL_START, UNIT,
+    try_cloud_sub, try_get_client, try_pose_pub, try_service_client, try_set_client, try_subscribe,
+    wait_for, GetClient, Peer, Running, Sub, TOOL_START, UNIT,
 };
 use ros2_client::rcl_interfaces::GetParametersRequest;
-use ros2_client::ParameterValue;
+use ros2_client::{Client, ParameterValue, ServiceMapping};
 use ros2_interfaces_jazzy_serde::geometry_msgs::msg::PoseStamped;
 use ros2_interfaces_jazzy_serde::std_msgs::msg::UInt32;
+use ros2_interfaces_jazzy_serde::std_srvs::srv::{TriggerRequest, TriggerResponse};
 
 /// The keystores, made once per test process.
 struct Keystores {
@@ -196,6 +197,40 @@ fn authorised_client_receives_cloud_sets_parameter_and_moves_tool() {
     .expect("set_parameters reply");
     assert!(r.results[0].successful, "{:?}", r.results[0].reason);
     assert_eq!(get_param(&get, "pose_margin"), ParameterValue::Double(0.25));
+    // the Cyclone form (rmw_cyclonedds' cdds_request_header_t before the
+    // payload, ros2-client's Cyclone mapping) is answered by the secure node
+    // too, on the same rq/rr topics the permissions grant (from a participant
+    // of its own, as an rmw_cyclonedds process would be)
+    let mut pc = peer(60, ours("/teleop"), "teleop_cyclone");
+    let cget: GetClient = try_service_client(
+        &mut pc,
+        ServiceMapping::Cyclone,
+        "get_parameters",
+        ("rcl_interfaces", "GetParameters"),
+    )
+    .unwrap();
+    let r = try_call(
+        &cget,
+        GetParametersRequest {
+            names: vec!["pose_margin".into()],
+        },
+        Duration::from_secs(20),
+    )
+    .expect("get_parameters reply in the Cyclone form");
+    assert_eq!(
+        ParameterValue::from(r.values[0].clone()),
+        ParameterValue::Double(0.25)
+    );
+    let reset: Client<TriggerRequest, TriggerResponse> = try_service_client(
+        &mut pc,
+        ServiceMapping::Cyclone,
+        "reset",
+        ("std_srvs", "Trigger"),
+    )
+    .unwrap();
+    let r = try_call(&reset, TriggerRequest {}, Duration::from_secs(20))
+        .expect("reset reply in the Cyclone form");
+    assert!(r.success, "{r:?}");
     // the tool follows this client's poses
     let tf = tf_sub(&mut p, reliable(100));
     let w = try_pose_pub(&mut p, reliable(10)).unwrap();
