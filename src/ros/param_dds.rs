@@ -1,6 +1,7 @@
-//! ros2-client's `ParameterValue` to and from [`ParamValue`]: the one place
-//! the parameter module meets a DDS type, so that it can go behind the
-//! `ros` feature with the node.
+//! ros2-client's `ParameterValue` to and from [`ParamValue`], so that the
+//! parameter module meets no DDS type and can stay outside the `ros`
+//! feature (the rcl_interfaces messages of the services are converted in
+//! `services::params`).
 
 use crate::live::params::{ParamValue as P, ToParamValue};
 use ros2_client::ParameterValue as R;
@@ -22,8 +23,8 @@ impl From<R> for P {
     }
 }
 
-/// ros2-client's validator and set action hand the node references, which
-/// go to the parameter gate as they are.
+/// ros2-client's values (the tests' peers use them) go to the parameter
+/// checks as they are.
 impl ToParamValue for R {
     fn to_param_value(&self) -> P {
         self.clone().into()

@@ -138,8 +138,8 @@ pub fn readme_table() -> String {
             cell(&meaning),
         );
     }
-    // declared by ros2-client itself, listed so that the table is complete
-    out += "| `use_sim_time` | bool | `false` | – | – | ros2-client built-in | yes |\n";
+    // every ROS node's own, held by the parameter services (src/ros/services)
+    out += "| `use_sim_time` | bool | `false` | – | – | every ROS node's; held, the simulation keeps its own clock | yes |\n";
     out
 }
 
