@@ -333,7 +333,7 @@ pub fn run_with_security(
     // ---- parameters ----
     let hub = ParamHub::new(&params0);
     let (cmd_tx, cmd_rx) = mpsc::channel::<Command>();
-    let (log_tx, log_rx) = mpsc::channel::<String>();
+    let (log_tx, log_rx) = mpsc::channel::<(log::Level, String)>();
     // rosout; the parameter services are ours (`services`): ros2-client's
     // own (on by default) would answer every request too, from an empty
     // parameter store
@@ -499,7 +499,7 @@ impl ParamHub {
     fn service_wiring(
         &self,
         cmd_tx: &mpsc::Sender<Command>,
-        log_tx: mpsc::Sender<String>,
+        log_tx: mpsc::Sender<(log::Level, String)>,
         events: ros2_client::Publisher<ParameterEvent>,
         fqn: &str,
     ) -> services::Wiring {

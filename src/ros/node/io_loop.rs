@@ -22,7 +22,7 @@ pub(super) struct Wiring<'a> {
     pub ep: &'a mut Endpoints,
     pub shared: &'a Shared,
     /// Lines from the service thread (sets, resets) to log here.
-    pub log_rx: &'a mpsc::Receiver<String>,
+    pub log_rx: &'a mpsc::Receiver<LogLine>,
     pub current: &'a Mutex<NodeParams>,
     pub gate: &'a Mutex<ParamGate>,
     pub services: &'a ServiceStats,
@@ -70,10 +70,7 @@ impl<'a> IoLoop<'a> {
 
     fn pass(&mut self) {
         let p = self.w.current.lock().unwrap().clone();
-        for line in self.w.log_rx.try_iter() {
-            say!(self.w.node, Info, "{line}");
-        }
-        for (level, line) in self.w.haptic_log.try_iter() {
+        for (level, line) in self.w.log_rx.try_iter().chain(self.w.haptic_log.try_iter()) {
             match level {
                 log::Level::Warn | log::Level::Error => say!(self.w.node, Warn, "{line}"),
                 _ => say!(self.w.node, Info, "{line}"),

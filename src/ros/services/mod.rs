@@ -127,8 +127,9 @@ pub struct Wiring {
     /// The parameters in force, as the I/O loop reads them.
     pub current: Arc<Mutex<NodeParams>>,
     pub cmd_tx: mpsc::Sender<Command>,
-    /// Lines for the I/O loop to log (it owns the node and rosout).
-    pub log_tx: mpsc::Sender<String>,
+    /// Lines for the I/O loop to log, with their level (it owns the node
+    /// and rosout).
+    pub log_tx: mpsc::Sender<(log::Level, String)>,
     pub events: RosPublisher<ParameterEvent>,
     pub fqn: String,
     pub stats: Arc<ServiceStats>,
@@ -243,7 +244,10 @@ impl Layer {
         serve(&mut self.s.reset, &self.w.stats, |_: TriggerIn| {
             let scene = current.lock().unwrap().scene.clone();
             let _ = cmd_tx.send(Command::Reset);
-            let _ = log_tx.send(format!("reset requested: restarting scene `{scene}`"));
+            let _ = log_tx.send((
+                log::Level::Warn,
+                format!("reset requested: restarting scene `{scene}`"),
+            ));
             TriggerResponse {
                 success: true,
                 message: format!("scene `{scene}` restarted"),
@@ -258,10 +262,13 @@ impl Layer {
             let _ = self.w.cmd_tx.send(Command::Params(Box::new(next)));
         }
         for p in &a.changed {
-            let _ = self.w.log_tx.send(format!(
-                "parameter {} set to {:?}",
-                p.name,
-                params::from_msg(&p.value)
+            let _ = self.w.log_tx.send((
+                log::Level::Info,
+                format!(
+                    "parameter {} set to {:?}",
+                    p.name,
+                    params::from_msg(&p.value)
+                ),
             ));
         }
         let ev = ParameterEvent {
