@@ -351,6 +351,11 @@ impl Simulation {
         }
     }
 
+    /// Count transitions started since the simulation was built.
+    pub fn transitions_started(&self) -> u64 {
+        self.transitions_started
+    }
+
     /// Whether tool `i` follows its scripted path now.
     pub fn follows_path(&self, i: usize) -> bool {
         let has = self

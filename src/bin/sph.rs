@@ -706,8 +706,10 @@ fn main() -> anyhow::Result<()> {
 /// types and CDR).
 #[cfg(feature = "ros")]
 mod bag {
-    use adaptive_sph::ros::bag::{RecordOptions, Recorder};
+    use adaptive_sph::ros::bag::{RecordOptions, Recorder, Topics};
     use adaptive_sph::ros::cloud::CloudField;
+    use adaptive_sph::ros::names::NameResolver;
+    use adaptive_sph::ros::node::NODE_NAME;
     use adaptive_sph::{live::params::NodeParams, Scene, Simulation};
     use std::path::Path;
 
@@ -727,7 +729,11 @@ mod bag {
         let mut r = Recorder::create(
             path,
             RecordOptions {
-                prefix: "/adaptive_sph".into(),
+                // the names the node would publish under, without remapping
+                topics: Topics::new(
+                    &NameResolver::new(NODE_NAME, &[]).map_err(anyhow::Error::msg)?,
+                    sc,
+                ),
                 frame_id: p.frame_id,
                 cloud_fields: p
                     .cloud_fields

@@ -68,8 +68,7 @@ pub fn run_simulation(
     // the mass the fluid carries through transitions (Σm = m_max throughout)
     let m0 = sim.total_mass_target();
     let n0 = sim.solver().fluid().len();
-    let mut transitions = 0;
-    let mut was_in_transition = false;
+    let transitions0 = sim.transitions_started();
     let mut err_sum = 0.0;
     let mut err_max: f64 = 0.0;
     let mut psteps = 0.0;
@@ -80,11 +79,6 @@ pub fn run_simulation(
     let mut last = sim.solver().report();
     for _ in 0..steps {
         let sr = sim.step()?;
-        let in_transition = sim.transition().is_some();
-        if in_transition && !was_in_transition {
-            transitions += 1;
-        }
-        was_in_transition = in_transition;
         on_step(sim, &sr);
         let r = sr.step;
         err_sum += r.density_error_mean_pct;
@@ -104,7 +98,7 @@ pub fn run_simulation(
         scene: scene_name.to_string(),
         particles: solver.fluid().len(),
         particles_start: n0,
-        transitions,
+        transitions: sim.transitions_started() - transitions0,
         threads: rayon_threads(solver),
         steps,
         simulated_s: solver.time(),

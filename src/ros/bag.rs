@@ -22,8 +22,10 @@ use m::std_msgs::msg::Header;
 
 use super::cloud::{pack_cloud, CloudField};
 use super::msgs::FluidState;
+use super::names::NameResolver;
 use super::node::{cdr_le, TfMessage};
 use crate::sim::{SimReport, Simulation};
+use crate::Scene;
 
 // ------------------------------------------------------------ schemas
 
@@ -240,13 +242,60 @@ impl BagWriter {
     }
 }
 
+// ------------------------------------------------------------ names
+
+/// The names a bag files messages under: the node's resolved topics and
+/// its tools' TF frames (the node's recording and the offline one alike).
+#[derive(Debug, Clone)]
+pub struct Topics {
+    pub particles: String,
+    pub state: String,
+    pub tf: String,
+    /// Per tool, in the scene's order: (pose, wrench, state).
+    pub tools: Vec<(String, String, String)>,
+    /// Per tool: its TF child frame, `<node>_<tool>`.
+    pub frames: Vec<String>,
+}
+
+impl Topics {
+    pub fn new(r: &NameResolver, scene: &Scene) -> Topics {
+        Topics {
+            particles: r.resolve("~/particles"),
+            state: r.resolve("~/state"),
+            tf: r.resolve("/tf"),
+            tools: scene
+                .tools
+                .iter()
+                .map(|t| {
+                    let b = format!("~/tools/{}", t.name);
+                    (
+                        r.resolve(&format!("{b}/pose")),
+                        r.resolve(&format!("{b}/wrench")),
+                        r.resolve(&format!("{b}/state")),
+                    )
+                })
+                .collect(),
+            frames: scene
+                .tools
+                .iter()
+                .map(|t| tool_frame(r.node_name(), &t.name))
+                .collect(),
+        }
+    }
+}
+
+/// A tool's TF child frame (and the frame of its wrench).
+pub fn tool_frame(node_name: &str, tool: &str) -> String {
+    format!("{node_name}_{tool}")
+}
+
 // ------------------------------------------------------------ recorder
 
 /// What a [`Recorder`] writes, and under which names.
 #[derive(Debug, Clone)]
 pub struct RecordOptions {
-    /// Topic namespace of the node's own topics (`/adaptive_sph`).
-    pub prefix: String,
+    /// The names to write under (the node's defaults for the scene).
+    pub topics: Topics,
     /// Frame of the cloud and the poses.
     pub frame_id: String,
     /// Cloud fields beyond x, y, z (`speed`, `density`).
@@ -324,8 +373,7 @@ impl Recorder {
             stamp: time_of(ns),
             frame_id: self.o.frame_id.clone(),
         };
-        for t in s.tools() {
-            let base = format!("{}/tools/{}", self.o.prefix, t.spec.name);
+        for (t, (pose_topic, wrench_topic, _)) in s.tools().iter().zip(&self.o.topics.tools) {
             let pose = PoseStamped {
                 header: header.clone(),
                 pose: Pose {
@@ -337,12 +385,8 @@ impl Recorder {
                     orientation: quat(&t.pose.rotation),
                 },
             };
-            self.bag.write(
-                &format!("{base}/pose"),
-                "geometry_msgs/msg/PoseStamped",
-                ns,
-                &pose,
-            )?;
+            self.bag
+                .write(pose_topic, "geometry_msgs/msg/PoseStamped", ns, &pose)?;
             let wrench = WrenchStamped {
                 header: header.clone(),
                 wrench: Wrench {
@@ -350,12 +394,8 @@ impl Recorder {
                     torque: v3(&t.wrench.torque),
                 },
             };
-            self.bag.write(
-                &format!("{base}/wrench"),
-                "geometry_msgs/msg/WrenchStamped",
-                ns,
-                &wrench,
-            )?;
+            self.bag
+                .write(wrench_topic, "geometry_msgs/msg/WrenchStamped", ns, &wrench)?;
         }
         if self.steps.is_multiple_of(self.o.every) {
             self.frame(sim, Some(r), wall_s)?;
@@ -384,13 +424,9 @@ impl Recorder {
             &f.density,
             &self.o.cloud_fields,
         );
-        let p = &self.o.prefix;
-        self.bag.write(
-            &format!("{p}/particles"),
-            "sensor_msgs/msg/PointCloud2",
-            ns,
-            &cloud,
-        )?;
+        let names = &self.o.topics;
+        self.bag
+            .write(&names.particles, "sensor_msgs/msg/PointCloud2", ns, &cloud)?;
         let step = r.map_or_else(|| s.report(), |r| r.step.clone());
         let state = FluidState {
             header: header.clone(),
@@ -409,20 +445,15 @@ impl Recorder {
             // offline runs have no deadline
             deadline_misses: 0,
         };
-        self.bag.write(
-            &format!("{p}/state"),
-            "adaptive_sph/msg/FluidState",
-            ns,
-            &state,
-        )?;
-        let node = p.trim_start_matches('/').replace('/', "_");
+        self.bag
+            .write(&names.state, "adaptive_sph/msg/FluidState", ns, &state)?;
         let transforms: Vec<TransformStamped> = s
             .tools()
             .iter()
-            .map(|t| TransformStamped {
+            .zip(&names.frames)
+            .map(|(t, frame)| TransformStamped {
                 header: header.clone(),
-                // the node's TF frame of a tool: <node>_<tool>
-                child_frame_id: format!("{node}_{}", t.spec.name),
+                child_frame_id: frame.clone(),
                 transform: Transform {
                     translation: v3(&t.pose.translation.vector),
                     rotation: quat(&t.pose.rotation),
@@ -431,7 +462,7 @@ impl Recorder {
             .collect();
         if !transforms.is_empty() {
             self.bag.write(
-                "/tf",
+                &names.tf,
                 "tf2_msgs/msg/TFMessage",
                 ns,
                 &TfMessage { transforms },

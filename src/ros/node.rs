@@ -338,7 +338,7 @@ pub fn run_with_security(
             params0.record,
             params0.record_max_size_mb
         );
-        let topics = Arc::new(record::Topics::new(&resolver, &scene));
+        let topics = Arc::new(super::bag::Topics::new(&resolver, &scene));
         (Some(record::Recording { tx, topics }), Some(h))
     };
     if let Some(c) = engine.sim().calibration() {

@@ -197,7 +197,7 @@ impl Endpoints {
                 TOOL_STATE_TYPE,
                 &wq,
             )?;
-            let frame = format!("{}_{}", r.node_name(), spec.name);
+            let frame = super::super::bag::tool_frame(r.node_name(), &spec.name);
             tools_in.push(ToolIn {
                 name: spec.name.clone(),
                 pose_sub,

@@ -14,10 +14,8 @@ use std::thread::JoinHandle;
 use ros2_interfaces_jazzy_serde::builtin_interfaces::msg::Time;
 use serde::Serialize;
 
-use super::super::bag::{BagWriter, MESSAGE_OVERHEAD};
-use super::super::names::NameResolver;
+use super::super::bag::{BagWriter, Topics, MESSAGE_OVERHEAD};
 use super::cdr_le;
-use crate::Scene;
 
 /// Messages the recorder may fall behind by: about two seconds of the
 /// default scene's wrenches and states at dt = 1 ms.
@@ -63,38 +61,6 @@ impl RecordTx {
     /// Messages dropped so far because the recorder was behind.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
-    }
-}
-
-/// The resolved names the bag files messages under: the node's topics.
-#[derive(Debug, Clone)]
-pub(crate) struct Topics {
-    pub particles: String,
-    pub state: String,
-    pub tf: String,
-    /// Per tool, in the scene's order: (pose, wrench, state).
-    pub tools: Vec<(String, String, String)>,
-}
-
-impl Topics {
-    pub fn new(r: &NameResolver, scene: &Scene) -> Topics {
-        Topics {
-            particles: r.resolve("~/particles"),
-            state: r.resolve("~/state"),
-            tf: r.resolve("/tf"),
-            tools: scene
-                .tools
-                .iter()
-                .map(|t| {
-                    let b = format!("~/tools/{}", t.name);
-                    (
-                        r.resolve(&format!("{b}/pose")),
-                        r.resolve(&format!("{b}/wrench")),
-                        r.resolve(&format!("{b}/state")),
-                    )
-                })
-                .collect(),
-        }
     }
 }
 
