@@ -9,6 +9,15 @@
 //! executes the pool's pending jobs as they appear (`rayon::yield_now`),
 //! until the step ends.
 //!
+//! A poller waits by spinning, not by yielding the CPU (`sched_yield`) at
+//! every round as it first did: each yield could hand its core to any other
+//! runnable process for a whole time slice, and with a low-priority compile
+//! beside it a two-thread step then waited for its poller at every section
+//! (`sph bench --scene dam_break --threads 2`: 1.7 M particle-steps/s
+//! against 3.4 M spinning; docs/realtime.md). It yields only where spinning
+//! would hold up the step: on the op thread's CPU (a woken worker is often
+//! placed there), or once a wait without work has lasted `SPIN_BUDGET`.
+//!
 //! Safety against deadlock: a poller never starts inside the step's work.
 //! A worker that met its poller while it waited inside one of the step's
 //! sections would poll, nested, with that section unfinished below it on
@@ -16,15 +25,16 @@
 //! pollers are spawned first, and the step's work starts only once every
 //! one of them runs.
 
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicUsize, Ordering};
 
 /// Runs `op` on the current worker of a pool while the pool's other
 /// workers poll for `op`'s jobs, and returns its result. Outside a pool,
 /// or in a pool of one thread, it just runs `op`.
 ///
-/// An idle poller yields the CPU (`sched_yield`) at every round, so other
-/// runnable threads can run; the workers go back to rayon's sleep once
-/// `op` returns. Each call allocates rayon's broadcast job (one `Arc`).
+/// An idle poller spins, or yields the CPU where spinning would keep `op`
+/// or other threads from it (`yields`); the workers go back to rayon's
+/// sleep once `op` returns. Each call allocates rayon's broadcast job (one
+/// `Arc`).
 pub(crate) fn with_pollers<R>(op: impl FnOnce() -> R) -> R {
     with_counted_pollers(|_| op())
 }
@@ -40,6 +50,9 @@ fn with_counted_pollers<R>(op: impl FnOnce(&AtomicUsize) -> R) -> R {
         return op(&polling);
     }
     let done = AtomicBool::new(false);
+    // Where the op thread runs: a poller on the same CPU would keep it
+    // from running, so that poller yields instead of spinning.
+    let op_cpu = AtomicI32::new(this_cpu().unwrap_or(-1));
     /// Ends the polling however `op` returns (a panic included), so the
     /// scope never waits for a poller that waits for it.
     struct Done<'a>(&'a AtomicBool);
@@ -55,24 +68,88 @@ fn with_counted_pollers<R>(op: impl FnOnce(&AtomicUsize) -> R) -> R {
                 return;
             }
             polling.fetch_add(1, Ordering::SeqCst);
+            let mut idle = Idle::new();
             while !done.load(Ordering::SeqCst) {
-                idle();
+                idle.round(&op_cpu);
             }
             polling.fetch_sub(1, Ordering::SeqCst);
         });
+        // Waking a worker may need this CPU: yield while it starts.
         while polling.load(Ordering::SeqCst) < others {
-            idle();
+            if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                std::thread::yield_now();
+            }
+            op_cpu.store(this_cpu().unwrap_or(-1), Ordering::Relaxed);
         }
         op(&polling)
     })
 }
 
-/// One round of polling: a pending job of the pool, or else the CPU to
-/// whoever wants it.
-fn idle() {
-    if rayon::yield_now() != Some(rayon::Yield::Executed) {
-        std::thread::yield_now();
+/// Polling without work spins this long before it yields the CPU [s]: the
+/// serial stretches of a `dam_break` step outlast 50 µs (a 50-µs budget
+/// kept only half of the spinning's gain beside a compile), and a longer
+/// wait means the op thread is held up elsewhere.
+const SPIN_BUDGET: std::time::Duration = std::time::Duration::from_micros(500);
+
+/// The CPU this thread runs on now, if the platform says.
+fn this_cpu() -> Option<i32> {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: sched_getcpu takes no arguments and only reads.
+        let c = unsafe { libc::sched_getcpu() };
+        (c >= 0).then_some(c)
     }
+    #[cfg(not(target_os = "linux"))]
+    {
+        None
+    }
+}
+
+/// A poller's wait: spins while the wait is short, yields once it is long.
+struct Idle {
+    since: Option<std::time::Instant>,
+    rounds: u32,
+    yielding: bool,
+}
+
+impl Idle {
+    fn new() -> Idle {
+        Idle {
+            since: None,
+            rounds: 0,
+            yielding: false,
+        }
+    }
+
+    /// One round of polling: a pending job of the pool; else a spin, or,
+    /// once `SPIN_BUDGET` has passed without a job, the CPU to whoever
+    /// wants it.
+    fn round(&mut self, op_cpu: &AtomicI32) {
+        if rayon::yield_now() == Some(rayon::Yield::Executed) {
+            *self = Idle::new();
+            return;
+        }
+        if self.yielding {
+            std::thread::yield_now();
+            return;
+        }
+        // The clock is read every 32 rounds: a round is well under 1 µs.
+        self.rounds = self.rounds.wrapping_add(1);
+        if self.rounds % 32 == 1 {
+            let since = *self.since.get_or_insert_with(std::time::Instant::now);
+            self.yielding = yields(since.elapsed(), this_cpu(), op_cpu.load(Ordering::Relaxed));
+        }
+        std::hint::spin_loop();
+    }
+}
+
+/// Whether a poller that has waited `waited` without work, on CPU `mine`,
+/// yields instead of spinning, with the op thread last seen on `op_cpu`:
+/// on the op thread's CPU spinning would keep the op thread from running;
+/// past the budget the wait is not a short serial stretch; with the CPU
+/// unknown it cannot tell, and yields as rayon does.
+fn yields(waited: std::time::Duration, mine: Option<i32>, op_cpu: i32) -> bool {
+    waited > SPIN_BUDGET || mine.is_none_or(|c| c == op_cpu)
 }
 
 #[cfg(test)]
@@ -151,6 +228,39 @@ mod tests {
             assert!(r.is_err());
             assert_eq!(polling.load(Ordering::SeqCst), 1, "the other worker polled");
         });
+    }
+
+    /// A poller spins only while it waits briefly on a CPU of its own.
+    #[test]
+    fn a_poller_yields_on_the_op_threads_cpu_after_the_budget_or_blind() {
+        let short = SPIN_BUDGET / 10;
+        assert!(!yields(short, Some(1), 0), "own CPU, short wait: spin");
+        assert!(yields(short, Some(0), 0), "the op thread's CPU: yield");
+        assert!(
+            yields(SPIN_BUDGET * 2, Some(1), 0),
+            "past the budget: yield"
+        );
+        assert!(yields(short, None, 0), "CPU unknown: yield");
+        assert!(yields(short, Some(1), 1), "the op thread moved here: yield");
+    }
+
+    /// A poller on the op thread's CPU yields from its first round: a
+    /// woken worker often lands there, and one that spun its budget there
+    /// first made the calibration's 864-particle steps 0.5 ms dearer.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_poller_on_the_op_threads_cpu_yields_from_its_first_round() {
+        let here = this_cpu().expect("sched_getcpu works on Linux");
+        let op = AtomicI32::new(here);
+        let mut idle = Idle::new();
+        // Outside a pool rayon::yield_now executes nothing; the first round
+        // makes the check.
+        idle.round(&op);
+        // The thread may have moved between the two reads; then its CPU
+        // differs and it spins, which is also right.
+        if this_cpu() == Some(here) {
+            assert!(idle.yielding);
+        }
     }
 
     /// Outside a pool, and in a pool of one, `op` runs directly.
