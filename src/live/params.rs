@@ -765,8 +765,8 @@ pub const PARAMS: &[ParamInfo] = &[
         "auto: with the `model` controller, all cores or one, whichever measures faster now \
          (short probes; another process on a core makes one thread faster), else all cores. \
          While a step runs, every thread is busy: the idle ones poll for work instead of \
-         sleeping (yielding to any other runnable thread); give a core to a haptic loop with \
-         `threads:=1`",
+         sleeping (spinning, and yielding the CPU only where that would hold up the step or \
+         after 0.5 ms without work); give a core to a haptic loop with `threads:=1`",
     ),
     ParamInfo::new(
         "tick_rate",
