@@ -207,6 +207,14 @@ fn model_controller_follows_synthetic_cost() {
     let cost = Arc::new(AtomicU64::new(0));
     let clock = synthetic_clock(&cost);
     let mut sim = Simulation::with_clock(&sc, clock).unwrap();
+    // The machine's idle CPU would steer the thread choice's probes by what
+    // else runs on it: a source that never knows keeps the test its own.
+    let asked = Arc::new(AtomicU64::new(0));
+    let a = asked.clone();
+    sim.set_idle_source(Box::new(move || {
+        a.fetch_add(1, Ordering::SeqCst);
+        None
+    }));
     let mut counts = Vec::new();
     for _ in 0..40000 {
         cost.store(
@@ -226,6 +234,16 @@ fn model_controller_follows_synthetic_cost() {
         .map(|(k, w)| (k + 1, w[1]))
         .collect();
     assert!(changes.iter().all(|c| c.0 < 25000), "{changes:?}");
+    // The source is asked about once a second of the clock (with several
+    // cores, where the thread choice runs): the 40000 steps take 10–35 s
+    // of it (0.25–0.83 ms of cost per 1-ms step at 100–333 particles, more
+    // while the count is cut from 800).
+    let asked = asked.load(Ordering::SeqCst);
+    if std::thread::available_parallelism().map_or(1, |n| n.get()) > 1 {
+        assert!((8..=60).contains(&asked), "asked {asked} times");
+    } else {
+        assert_eq!(asked, 0, "one core: no thread choice");
+    }
 }
 
 /// `sph run` steps the whole simulation: with the scene's adaptation on and

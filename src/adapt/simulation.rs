@@ -14,7 +14,7 @@ use super::compensation::TransitionTerms;
 use super::planner::{
     transition_time, work, Coefficients, CostSample, PlanParams, Planner, ENVELOPE_WINDOWS,
 };
-use super::threads::{IdleMeter, ThreadChooser, ThreadEvent};
+use super::threads::{machine_idle, IdleSource, ThreadChooser, ThreadEvent};
 use super::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
 use crate::params::ParamError;
@@ -149,7 +149,7 @@ pub struct Simulation {
     planner: Planner,
     /// The thread choice (model controller, `threads` 0, several cores).
     chooser: Option<ThreadChooser>,
-    idle: IdleMeter,
+    idle: IdleSource,
     /// Clock time of the last idle sample.
     idle_at: f64,
     /// Compute time per step, every step (transitions too), over about 50
@@ -197,7 +197,7 @@ impl Simulation {
             n_authored: n0,
             planner: Planner::new(Coefficients::guess(), 1.0, 1, 0.0),
             chooser: None,
-            idle: IdleMeter::default(),
+            idle: machine_idle(),
             idle_at: f64::NEG_INFINITY,
             raw_cost: 0.0,
             last_time: 0.0,
@@ -331,6 +331,12 @@ impl Simulation {
             .as_ref()
             .map(|t| t.progress(self.solver.time()))
             .unwrap_or(1.0)
+    }
+
+    /// Replaces where the thread choice reads the machine's idle CPU
+    /// (`threads::machine_idle` by default).
+    pub fn set_idle_source(&mut self, idle: IdleSource) {
+        self.idle = idle;
     }
 
     /// Replaces the adaptation parameters between steps (validated against
@@ -531,7 +537,7 @@ impl Simulation {
         let mut choosing = probing;
         if t1 - self.idle_at >= 1.0 {
             self.idle_at = t1;
-            if let Some(idle) = self.idle.sample() {
+            if let Some(idle) = (self.idle)() {
                 c.idle_hint(idle, t1);
             }
         }

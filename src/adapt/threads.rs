@@ -36,6 +36,17 @@ pub const FAR_PROBE_MIN: f64 = 10.0;
 /// Idle-triggered probes come at most this often [s].
 pub const IDLE_PROBE_MIN: f64 = 5.0;
 
+/// Where the thread choice reads the machine's idle CPU [cores], about once
+/// a second: `machine_idle()` in a live run; tests on a synthetic clock give
+/// their own (the machine's real idle time would make them depend on it).
+pub type IdleSource = Box<dyn FnMut() -> Option<f64> + Send>;
+
+/// The machine's idle CPU since the last call, from /proc/stat.
+pub fn machine_idle() -> IdleSource {
+    let mut m = IdleMeter::default();
+    Box::new(move || m.sample())
+}
+
 /// The machine's idle CPU between two samples [cores], from /proc/stat
 /// (Linux; None elsewhere or before the second sample).
 #[derive(Debug, Default)]
