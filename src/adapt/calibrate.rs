@@ -12,7 +12,8 @@ use std::time::Instant;
 
 /// Steps before the timed ones at each count (caches, lists, the pool).
 const WARM_STEPS: usize = 5;
-/// Timed steps per count; their median is the count's cost.
+/// Timed steps per count, in bursts of `BURST`; the cheapest burst's
+/// median is the count's cost.
 const TIMED_STEPS: usize = 40;
 /// Simulated time of the motion preview [s]: the default scene's collapse
 /// reaches the far wall (the fastest, most sub-stepped flow) by about 0.4 s.
@@ -40,7 +41,7 @@ pub struct Calibration {
     /// Spacing and stiffness of the scene at that count [m], [Pa].
     pub spacing: f64,
     pub stiffness: f64,
-    /// (count, median cost per step [s]) at rest.
+    /// (count, cost per step [s]: the cheapest burst's median) at rest.
     pub timed: Vec<(usize, f64)>,
     /// Listed pairs per particle at rest, at each timed count.
     pub rest_pairs: Vec<f64>,
@@ -152,8 +153,11 @@ fn preview(scene: &Scene, n: usize, q_floor: f64) -> Result<(f64, f64, usize), P
 }
 
 /// Times `TIMED_STEPS` steps of each solver after a warm-up, one burst of
-/// each in turn (so that a burst of other load on a shared machine falls on
-/// every count alike, not on one), and returns each one's median [s].
+/// each in turn, and returns each one's cost [s]: the median of a burst,
+/// the cheapest burst's. Other load on a shared machine only ever slows a
+/// burst down, and it came in bursts that fell on one count more than the
+/// others (864 particles read 0.441 ms under one, 0.20 ms in the runs
+/// around it), which started the count 25 % low.
 fn timed_steps(solvers: &mut [Solver]) -> Result<Vec<f64>, ParamError> {
     let step = |s: &mut Solver| {
         s.step()
@@ -164,23 +168,33 @@ fn timed_steps(solvers: &mut [Solver]) -> Result<Vec<f64>, ParamError> {
             step(s)?;
         }
     }
-    let mut t: Vec<Vec<f64>> = vec![Vec::with_capacity(TIMED_STEPS); solvers.len()];
-    for _ in 0..TIMED_STEPS.div_ceil(BURST) {
+    let bursts = TIMED_STEPS.div_ceil(BURST);
+    let mut t: Vec<Vec<Vec<f64>>> = vec![Vec::with_capacity(bursts); solvers.len()];
+    for _ in 0..bursts {
         for (i, s) in solvers.iter_mut().enumerate() {
+            let mut burst = Vec::with_capacity(BURST);
             for _ in 0..BURST {
                 let t0 = Instant::now();
                 step(s)?;
-                t[i].push(t0.elapsed().as_secs_f64());
+                burst.push(t0.elapsed().as_secs_f64());
             }
+            t[i].push(burst);
             std::thread::sleep(BURST_PAUSE);
         }
     }
-    Ok(t.into_iter()
-        .map(|mut v| {
+    Ok(t.iter().map(|b| cheapest_burst(b)).collect())
+}
+
+/// The median of the burst whose median is least [s].
+fn cheapest_burst(bursts: &[Vec<f64>]) -> f64 {
+    bursts
+        .iter()
+        .map(|b| {
+            let mut v = b.clone();
             v.sort_by(f64::total_cmp);
             v[v.len() / 2]
         })
-        .collect())
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Calibrates `scene` (its adaptation parameters give the budget and the
@@ -332,6 +346,21 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_burst_of_other_load_does_not_raise_a_counts_cost() {
+        // Five bursts at 0.2 ms with a step of jitter; then the same with
+        // two of them slowed to 0.44 ms (the disturbed start-up that began
+        // 25 % low): the cost stays the quiet bursts' median.
+        let quiet = vec![vec![0.21e-3, 0.20e-3, 0.19e-3, 0.20e-3, 0.22e-3]; 5];
+        let mut loaded = quiet.clone();
+        loaded[1] = vec![0.44e-3; 5];
+        loaded[2] = vec![0.45e-3, 0.43e-3, 0.19e-3, 0.44e-3, 0.46e-3];
+        assert_eq!(cheapest_burst(&quiet), 0.20e-3);
+        assert_eq!(cheapest_burst(&loaded), 0.20e-3);
+        // One fast step in a slow burst does not count: a burst's median.
+        assert_eq!(cheapest_burst(&loaded[1..3]), 0.44e-3);
+    }
 
     /// The scaled scene holds at most the count asked for, within a few
     /// percent of it (the lattice's steps), with β scaled as h².
