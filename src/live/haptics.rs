@@ -2,8 +2,9 @@
 //! - [`ToolMotion`]: the tool's commanded motion from the poses' stamps,
 //!   not their arrival times, so uneven delivery does not become force noise;
 //! - [`WrenchFilter`]: a first-order low-pass and a saturation of the wrench;
-//! - [`LocalModel`]: force ≈ f0 + K·(x − x0) + D·(v − v0), fitted over the
-//!   recent steps, so a servo loop faster than the fluid can interpolate.
+//! - [`LocalModel`]: wrench ≈ w0 + K·(x − x0) + D·(v − v0) (force and
+//!   torque), fitted over the recent steps, so a servo loop faster than the
+//!   fluid can interpolate.
 //!
 //! Times are wall-clock seconds on one axis (ROS time, as the stamps).
 
@@ -223,44 +224,57 @@ const MODEL_RIDGE: f64 = 1e-3;
 const MIN_SPREAD_X: f64 = 1e-6;
 const MIN_SPREAD_V: f64 = 1e-5;
 
-/// The fitted model, at the newest sample (x0, v0).
+/// The fitted model of the wrench, at the newest sample (x0, v0): world
+/// frame, the torque about the tool origin. Only the tool's position and
+/// linear velocity are regressors (its orientation and angular velocity
+/// are not).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ForceModel {
+pub struct WrenchModel {
     /// The force the model gives at (x0, v0) [N].
     pub force: V3,
     /// ∂f/∂x [N/m].
     pub stiffness: Matrix3<f64>,
     /// ∂f/∂v [N·s/m].
     pub damping: Matrix3<f64>,
-    /// At least half a window of samples, a finite solution.
+    /// The torque the model gives at (x0, v0) [N·m].
+    pub torque: V3,
+    /// ∂τ/∂x [N·m/m].
+    pub torque_stiffness: Matrix3<f64>,
+    /// ∂τ/∂v [N·m·s/m].
+    pub torque_damping: Matrix3<f64>,
+    /// At least half a window of samples, a finite solution (force and
+    /// torque alike).
     pub valid: bool,
 }
 
-impl Default for ForceModel {
-    fn default() -> ForceModel {
-        ForceModel {
+impl Default for WrenchModel {
+    fn default() -> WrenchModel {
+        WrenchModel {
             force: V3::zeros(),
             stiffness: Matrix3::zeros(),
             damping: Matrix3::zeros(),
+            torque: V3::zeros(),
+            torque_stiffness: Matrix3::zeros(),
+            torque_damping: Matrix3::zeros(),
             valid: false,
         }
     }
 }
 
-/// Least squares of force against position and velocity over the last
-/// [`MODEL_WINDOW`] steps.
+/// Least squares of force and torque against position and velocity over
+/// the last [`MODEL_WINDOW`] steps.
 #[derive(Debug, Clone, Default)]
 pub struct LocalModel {
-    /// (x, v, f) per step, oldest first.
-    samples: VecDeque<(V3, V3, V3)>,
+    /// (x, v, wrench) per step, oldest first.
+    samples: VecDeque<(V3, V3, Wrench)>,
 }
 
 impl LocalModel {
-    pub fn push(&mut self, x: V3, v: V3, f: V3) {
+    pub fn push(&mut self, x: V3, v: V3, w: Wrench) {
         if self.samples.len() == MODEL_WINDOW {
             self.samples.pop_front();
         }
-        self.samples.push_back((x, v, f));
+        self.samples.push_back((x, v, w));
     }
 
     pub fn reset(&mut self) {
@@ -269,22 +283,27 @@ impl LocalModel {
 
     /// The fit at the newest sample. Regressors are centred and scaled to
     /// unit spread, so the ridge weight means the same for millimetres and
-    /// metres; slopes of a regressor that does not move are zero.
-    pub fn fit(&self) -> ForceModel {
+    /// metres; slopes of a regressor that does not move are zero. Force
+    /// and torque share the regressors, so one normal matrix serves both:
+    /// six right-hand sides, one solve.
+    pub fn fit(&self) -> WrenchModel {
         let n = self.samples.len();
         let Some(&(x0, v0, _)) = self.samples.back() else {
-            return ForceModel::default();
+            return WrenchModel::default();
         };
         let nf = n as f64;
-        let (mut mx, mut mv, mut mf) = (V3::zeros(), V3::zeros(), V3::zeros());
-        for (x, v, f) in &self.samples {
+        let (mut mx, mut mv) = (V3::zeros(), V3::zeros());
+        let (mut mf, mut mt) = (V3::zeros(), V3::zeros());
+        for (x, v, w) in &self.samples {
             mx += x;
             mv += v;
-            mf += f;
+            mf += w.force;
+            mt += w.torque;
         }
         mx /= nf;
         mv /= nf;
         mf /= nf;
+        mt /= nf;
         let mut spread = SVector::<f64, 6>::zeros();
         for (x, v, _) in &self.samples {
             for a in 0..3 {
@@ -307,38 +326,54 @@ impl LocalModel {
             r
         };
         let mut ata = SMatrix::<f64, 6, 6>::identity() * (MODEL_RIDGE * nf);
-        let mut atb = SMatrix::<f64, 6, 3>::zeros();
-        for (x, v, f) in &self.samples {
+        // right-hand sides: columns 0..3 the force, 3..6 the torque
+        let mut atb = SMatrix::<f64, 6, 6>::zeros();
+        for (x, v, w) in &self.samples {
             let r = row(x, v);
             ata += r * r.transpose();
-            atb += r * (f - mf).transpose();
+            let (df, dt) = (w.force - mf, w.torque - mt);
+            let b = SVector::<f64, 6>::new(df.x, df.y, df.z, dt.x, dt.y, dt.z);
+            atb += r * b.transpose();
         }
         let Some(chol) = ata.cholesky() else {
-            return ForceModel::default();
+            return WrenchModel::default();
         };
         // coefficients on the scaled regressors; slope = coef · scale
         let c = chol.solve(&atb);
-        let mut stiffness = Matrix3::zeros();
-        let mut damping = Matrix3::zeros();
-        for i in 0..3 {
-            for a in 0..3 {
-                stiffness[(i, a)] = c[(a, i)] * scale[a];
-                damping[(i, a)] = c[(3 + a, i)] * scale[3 + a];
+        // (∂/∂x, ∂/∂v) of the output components col..col + 3
+        let slopes = |col: usize| {
+            let mut kx = Matrix3::zeros();
+            let mut kv = Matrix3::zeros();
+            for i in 0..3 {
+                for a in 0..3 {
+                    kx[(i, a)] = c[(a, col + i)] * scale[a];
+                    kv[(i, a)] = c[(3 + a, col + i)] * scale[3 + a];
+                }
             }
-        }
+            (kx, kv)
+        };
+        let (stiffness, damping) = slopes(0);
+        let (torque_stiffness, torque_damping) = slopes(3);
         let force = mf + stiffness * (x0 - mx) + damping * (v0 - mv);
+        let torque = mt + torque_stiffness * (x0 - mx) + torque_damping * (v0 - mv);
         let ok = force
             .iter()
             .chain(stiffness.iter())
             .chain(damping.iter())
+            .chain(torque.iter())
+            .chain(torque_stiffness.iter())
+            .chain(torque_damping.iter())
             .all(|z| z.is_finite());
         if !ok {
-            return ForceModel::default();
+            return WrenchModel::default();
         }
-        ForceModel {
+        WrenchModel {
             force,
             stiffness,
             damping,
+            torque,
+            torque_stiffness,
+            torque_damping,
             valid: n >= MODEL_WINDOW / 2,
         }
     }
@@ -350,6 +385,29 @@ mod tests {
 
     fn at(x: f64) -> Isometry3<f64> {
         Isometry3::translation(x, 0.0, 0.0)
+    }
+
+    fn wrench(force: V3, torque: V3) -> Wrench {
+        Wrench { force, torque }
+    }
+
+    /// The exciting path of the model tests at step `i` (1 kHz): each axis
+    /// of x a 1-mm sine, each of v the speed of another axis, so position
+    /// and velocity regressors are not collinear.
+    fn exciting_path(i: usize) -> (V3, V3) {
+        let t = i as f64 * 1e-3;
+        let w = [200.0, 290.0, 410.0];
+        let x = V3::new(
+            1e-3 * (w[0] * t).sin(),
+            1e-3 * (w[1] * t).sin(),
+            1e-3 * (w[2] * t).sin(),
+        );
+        let v = V3::new(
+            1e-3 * w[1] * (w[1] * t).cos(),
+            1e-3 * w[2] * (w[2] * t).cos(),
+            1e-3 * w[0] * (w[0] * t).cos(),
+        );
+        (x, v)
     }
 
     /// A tool moving at 0.1 m/s, its 1 kHz poses delivered unevenly (in
@@ -470,23 +528,16 @@ mod tests {
         let mut m = LocalModel::default();
         let mut last = (V3::zeros(), V3::zeros());
         for i in 0..MODEL_WINDOW * 2 {
-            let t = i as f64 * 1e-3;
-            let w = [200.0, 290.0, 410.0];
-            let x = V3::new(
-                1e-3 * (w[0] * t).sin(),
-                1e-3 * (w[1] * t).sin(),
-                1e-3 * (w[2] * t).sin(),
-            );
-            let v = V3::new(
-                1e-3 * w[1] * (w[1] * t).cos(),
-                1e-3 * w[2] * (w[2] * t).cos(),
-                1e-3 * w[0] * (w[0] * t).cos(),
-            );
-            m.push(x, v, f0 + k * x + d * v);
+            let (x, v) = exciting_path(i);
+            m.push(x, v, wrench(f0 + k * x + d * v, V3::zeros()));
             last = (x, v);
         }
         let fit = m.fit();
         assert!(fit.valid);
+        // a torque that is zero throughout is modelled as zero, to round-off
+        assert!(fit.torque.norm() < 1e-12, "{}", fit.torque);
+        assert!(fit.torque_stiffness.abs().max() < 1e-9);
+        assert!(fit.torque_damping.abs().max() < 1e-12);
         // ridge bias ~1e-3 of each slope, plus what it shifts between
         // correlated regressors: 2 % of the largest entry
         assert!(
@@ -507,18 +558,106 @@ mod tests {
         );
     }
 
-    /// A still tool: no slope is invented, the force is the mean.
+    /// Torque generated from known A = ∂τ/∂x, B = ∂τ/∂v and τ at a
+    /// reference point, plus uniform noise, along the exciting path with a
+    /// force from other K, D beside it: the fit returns A, B and the torque
+    /// at the newest sample, and the force part is what it is without the
+    /// torque (the two share the normal matrix, not their solutions).
+    #[test]
+    fn local_model_recovers_torque_slopes() {
+        let k = Matrix3::new(-200.0, 10.0, 0.0, 0.0, -150.0, 5.0, 0.0, 0.0, -300.0);
+        let d = Matrix3::new(-2.0, 0.0, 0.0, 0.5, -3.0, 0.0, 0.0, 0.0, -1.0);
+        let f0 = V3::new(0.1, -0.2, 4.0);
+        // not symmetric, every entry non-zero: a transposed or misplaced
+        // entry of the solution cannot pass
+        let a = Matrix3::new(3.0, -12.0, 7.0, 15.0, 2.0, -9.0, -4.0, 11.0, -6.0);
+        let b = Matrix3::new(0.05, 0.3, -0.2, -0.25, 0.1, 0.15, 0.4, -0.35, -0.08);
+        let tau0 = V3::new(0.02, -0.05, 0.01);
+        // the reference point is off the path's centre, so τ0 is not the mean
+        let (xr, vr) = (V3::new(2e-3, -1e-3, 5e-4), V3::new(0.1, -0.05, 0.2));
+        let tau = |x: V3, v: V3| tau0 + a * (x - xr) + b * (v - vr);
+        let noise_amp = 1e-4; // N·m, uniform in ±noise_amp
+        let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut noise = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            noise_amp * ((seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0)
+        };
+        let mut m = LocalModel::default();
+        let mut force_only = LocalModel::default();
+        let mut last = (V3::zeros(), V3::zeros());
+        for i in 0..MODEL_WINDOW * 2 {
+            let (x, v) = exciting_path(i);
+            let f = f0 + k * x + d * v;
+            let n = V3::new(noise(), noise(), noise());
+            m.push(x, v, wrench(f, tau(x, v) + n));
+            force_only.push(x, v, wrench(f, V3::zeros()));
+            last = (x, v);
+        }
+        let fit = m.fit();
+        assert!(fit.valid);
+        // ∂τ/∂x: the ridge's bias (1e-3 per normalised slope, shifted
+        // between correlated regressors) gives 0.023 here without noise,
+        // 0.15 % of the largest entry: 0.5 % allowed; the noise (σ ≈ 6e-5
+        // N·m over a 0.7-mm spread and 64 samples) ~0.01 per entry: 0.05
+        let ea = (fit.torque_stiffness - a).abs().max();
+        assert!(ea < 0.005 * 15.0 + 0.05, "{ea}: {}", fit.torque_stiffness);
+        // ∂τ/∂v: the ridge gives 3.8e-4 without noise, 0.1 % of the
+        // largest entry: 0.5 % allowed; the noise over a ≥ 0.14-m/s spread
+        // ~5e-5 per entry: 2.5e-4
+        let eb = (fit.torque_damping - b).abs().max();
+        assert!(eb < 0.005 * 0.4 + 2.5e-4, "{eb}: {}", fit.torque_damping);
+        // τ at the newest sample: the slopes' bias over the newest sample's
+        // offset from the window's mean gives 1.1e-4 N·m without noise, the
+        // noise adds ~1e-5 to the mean: 1e-3 N·m (2 % of |τ0|) allowed
+        let want = tau(last.0, last.1);
+        let et = (fit.torque - want).norm();
+        assert!(et < 1e-3, "{et}: {} vs {want}", fit.torque);
+        // the force part does not see the torque: same normal matrix, its
+        // own right-hand sides (to round-off of the shared solve)
+        let alone = force_only.fit();
+        assert!((fit.stiffness - alone.stiffness).abs().max() < 1e-9);
+        assert!((fit.damping - alone.damping).abs().max() < 1e-12);
+        assert!((fit.force - alone.force).norm() < 1e-12);
+        assert!((fit.stiffness - k).abs().max() < 0.02 * 300.0);
+    }
+
+    /// A still tool: no slope is invented, force and torque are the means.
     #[test]
     fn local_model_of_a_still_tool_is_its_mean_force() {
         let mut m = LocalModel::default();
         for i in 0..MODEL_WINDOW {
-            let f = V3::new(0.0, 0.0, 1.0 + if i % 2 == 0 { 0.1 } else { -0.1 });
-            m.push(V3::new(0.2, 0.2, 0.3), V3::zeros(), f);
+            let s = if i % 2 == 0 { 0.1 } else { -0.1 };
+            let f = V3::new(0.0, 0.0, 1.0 + s);
+            let t = V3::new(0.05 - 0.1 * s, 0.0, -0.02);
+            m.push(V3::new(0.2, 0.2, 0.3), V3::zeros(), wrench(f, t));
         }
         let fit = m.fit();
         assert!(fit.valid);
         assert_eq!(fit.stiffness, Matrix3::zeros());
         assert_eq!(fit.damping, Matrix3::zeros());
         assert!((fit.force.z - 1.0).abs() < 1e-12);
+        assert_eq!(fit.torque_stiffness, Matrix3::zeros());
+        assert_eq!(fit.torque_damping, Matrix3::zeros());
+        assert!((fit.torque - V3::new(0.05, 0.0, -0.02)).norm() < 1e-12);
+    }
+
+    /// Fewer than half a window: a model, not valid; a non-finite torque
+    /// sample makes the whole model invalid and zero, as a non-finite
+    /// force does.
+    #[test]
+    fn local_model_validity_covers_the_torque() {
+        let mut m = LocalModel::default();
+        for i in 0..MODEL_WINDOW / 2 - 1 {
+            let (x, v) = exciting_path(i);
+            m.push(x, v, wrench(V3::new(0.0, 0.0, 1.0), V3::new(0.1, 0.0, 0.0)));
+        }
+        assert!(!m.fit().valid);
+        let (x, v) = exciting_path(MODEL_WINDOW / 2);
+        m.push(x, v, wrench(V3::new(0.0, 0.0, 1.0), V3::new(0.1, 0.0, 0.0)));
+        assert!(m.fit().valid);
+        m.push(x, v, wrench(V3::zeros(), V3::new(f64::NAN, 0.0, 0.0)));
+        assert_eq!(m.fit(), WrenchModel::default());
     }
 }

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 use nalgebra::{Isometry3, Vector3};
 
 use super::engine::{Engine, EngineReport};
-use super::haptics::{saturate, ForceModel, LocalModel, ToolMotion, WrenchFilter};
+use super::haptics::{saturate, LocalModel, ToolMotion, WrenchFilter, WrenchModel};
 use super::params::NodeParams;
 use crate::adapt::calibrate::Calibration;
 use crate::adapt::AdaptParams;
@@ -74,7 +74,7 @@ pub struct ToolSample {
     /// Low-passed over `wrench_filter_tau`, saturated the same way.
     pub filtered: Wrench,
     pub saturated: bool,
-    pub model: ForceModel,
+    pub model: WrenchModel,
     /// Stamp of the newest pose applied before this step ((0, 0): none).
     pub pose_stamp: (i32, u32),
 }
@@ -471,7 +471,7 @@ impl Loop {
             let filtered = h.filter.update(t.wrench, dt, p.wrench_filter_tau);
             let (filtered, cut_filtered) = saturate(filtered, p.max_force, p.max_torque);
             h.model
-                .push(t.pose.translation.vector, t.velocity, t.wrench.force);
+                .push(t.pose.translation.vector, t.velocity, t.wrench);
             if due {
                 tools.push(ToolSample {
                     pose: t.pose,
