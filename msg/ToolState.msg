@@ -26,5 +26,14 @@ geometry_msgs/Vector3 model_force
 float64[9] stiffness
 # d f / d v, row-major 3x3 [N*s/m].
 float64[9] damping
-# The model has at least 32 steps behind it.
+# Local model of the torque about the tool origin, the same fit:
+# tau(x, v) = model_torque + torque_stiffness (x - pose.position)
+# + torque_damping (v - twist.linear). (Here, not at the end, so the model's
+# fields stay together and model_valid follows all of them.)
+geometry_msgs/Vector3 model_torque
+# d tau / d x, row-major 3x3 [N*m/m].
+float64[9] torque_stiffness
+# d tau / d v, row-major 3x3 [N*m*s/m].
+float64[9] torque_damping
+# The model (force and torque) has at least 32 steps behind it.
 bool model_valid

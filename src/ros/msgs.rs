@@ -75,6 +75,12 @@ pub struct ToolState {
     pub stiffness: [f64; 9],
     /// Row-major 3×3 [N·s/m].
     pub damping: [f64; 9],
+    /// Torque about the tool origin the model gives at the pose [N·m].
+    pub model_torque: Vector3,
+    /// ∂τ/∂x, row-major 3×3 [N·m/m].
+    pub torque_stiffness: [f64; 9],
+    /// ∂τ/∂v, row-major 3×3 [N·m·s/m].
+    pub torque_damping: [f64; 9],
     pub model_valid: bool,
 }
 impl ros2_client::Message for ToolState {}

@@ -285,6 +285,10 @@ pub fn dump_cdr(dir: &str) -> anyhow::Result<()> {
             model_force: v(0.95, -1.95, 2.95),
             stiffness: [-100.0, 0.0, 0.0, 0.0, -100.0, 0.0, 0.0, 0.0, -250.0],
             damping: [-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -2.5],
+            model_torque: v(0.05, -0.15, 0.25),
+            // every entry distinct: a layout that moves one is seen
+            torque_stiffness: [1.0, -2.0, 3.0, -4.0, 5.0, -6.0, 7.0, -8.0, 9.0],
+            torque_damping: [0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, -0.09],
             model_valid: true,
         }),
     )?;

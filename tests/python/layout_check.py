@@ -46,8 +46,15 @@ if not (st.count == 4000 and st.target_count == 3000 and st.deadline_misses == 3
 ts_ = ts.deserialize_cdr((d / "ToolState.cdr").read_bytes(), "adaptive_sph/msg/ToolState")
 if not (ts_.step == 12345 and ts_.pose_stamp.nanosec == 100_000_000 and ts_.saturated and ts_.model_valid
         and list(ts_.stiffness) == [-100.0, 0, 0, 0, -100.0, 0, 0, 0, -250.0] and ts_.damping[8] == -2.5
-        and ts_.wrench_filtered.force.z == 2.9 and ts_.twist.angular.z == 0.5):
+        and ts_.wrench_filtered.force.z == 2.9 and ts_.twist.angular.z == 0.5
+        and (ts_.model_torque.x, ts_.model_torque.y, ts_.model_torque.z) == (0.05, -0.15, 0.25)
+        and list(ts_.torque_stiffness) == [1.0, -2.0, 3.0, -4.0, 5.0, -6.0, 7.0, -8.0, 9.0]
+        and list(ts_.torque_damping) == [0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, -0.09]):
     bad.append("ToolState values")
+cy = T.ToolState.deserialize((d / "ToolState.cdr").read_bytes())
+if not ((cy.model_torque.x, cy.model_torque.z) == (0.05, 0.25) and list(cy.torque_stiffness)[8] == 9.0
+        and list(cy.torque_damping)[8] == -0.09 and cy.model_valid):
+    bad.append("ToolState values (cyclonedds)")
 pc = ts.deserialize_cdr((d / "PointCloud2.cdr").read_bytes(), "sensor_msgs/msg/PointCloud2")
 if [f.name for f in pc.fields] != ["x", "y", "z", "speed", "density"] or pc.point_step != 20:
     bad.append("PointCloud2 fields")

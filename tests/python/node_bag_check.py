@@ -7,7 +7,7 @@ usage: node_bag_check.py BAG MAX_SIZE_MB NODE_LOG
   rotates them) opens with `mcap` (profile ros2) and every message decodes
   with `mcap-ros2-support` (the bag's schemas) and with `rosbags` (the
   official Jazzy definitions, FluidState and ToolState from msg/): the two
-  must agree;
+  must agree (the stamps; a tool state's torque model and model_valid);
 - rotation: more than one file, each file's message records within the
   cap, log times in order across the files;
 - what the node published is there: the cloud and ~/state at about
@@ -57,6 +57,12 @@ for path in files:
             hb = official.header if hasattr(official, "header") else official.transforms[0].header
             if (ha.stamp.sec, ha.stamp.nanosec) != (hb.stamp.sec, hb.stamp.nanosec):
                 mismatches += 1
+            # the tool state's last fields: the torque model, then model_valid
+            if schema.name == "adaptive_sph/msg/ToolState":
+                tq = [(s.model_torque.x, s.model_torque.y, s.model_torque.z, list(s.torque_stiffness),
+                       list(s.torque_damping), s.model_valid) for s in (decoded, official)]
+                if tq[0] != tq[1]:
+                    mismatches += 1
             # an MCAP Message record (31 bytes around the payload) and its
             # message-index entry (16 bytes)
             record_bytes += len(message.data) + 47

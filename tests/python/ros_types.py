@@ -115,6 +115,9 @@ class ToolState(IdlStruct, typename=dds("adaptive_sph", "msg", "ToolState")):
     model_force: Vector3 = field(default_factory=Vector3)
     stiffness: array[float64, 9] = field(default_factory=lambda: [0.0] * 9)
     damping: array[float64, 9] = field(default_factory=lambda: [0.0] * 9)
+    model_torque: Vector3 = field(default_factory=Vector3)
+    torque_stiffness: array[float64, 9] = field(default_factory=lambda: [0.0] * 9)
+    torque_damping: array[float64, 9] = field(default_factory=lambda: [0.0] * 9)
     model_valid: bool = False
 
 

@@ -281,6 +281,9 @@ fn publish_sample(tools: &[ToolOut], s: &HapticSample, frame_id: &str, record: O
             model_force: v3(&t.model.force),
             stiffness: row_major(&t.model.stiffness),
             damping: row_major(&t.model.damping),
+            model_torque: v3(&t.model.torque),
+            torque_stiffness: row_major(&t.model.torque_stiffness),
+            torque_damping: row_major(&t.model.torque_damping),
             model_valid: t.model.valid,
         };
         if let Some(rec) = record {
