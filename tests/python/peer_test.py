@@ -335,7 +335,13 @@ def answered():
 
 
 check("malformed_unanswered", not wait(answered, 2.0))
+# The drops are counted as the requests arrive; a reliable sample written as
+# soon as its writer matched may arrive only on a later resend (the node's
+# reader can match the writer after the writer matched it): up to 10 s.
 d1 = diag_now()
+end = time.time() + 10.0
+while n(d1, "service_requests_dropped_total") - n(d0, "service_requests_dropped_total") < 3 and time.time() < end:
+    d1 = diag_now()
 check("malformed_counted", n(d1, "service_requests_dropped_total") - n(d0, "service_requests_dropped_total") == 3,
       f"{n(d0, 'service_requests_dropped_total')} -> {n(d1, 'service_requests_dropped_total')}")
 after = get_s.call(T.GetParameters_Request(names=["transition_time", "viscosity", "dt"]))
