@@ -13,8 +13,7 @@
 //! every round as it first did: each yield could hand its core to any other
 //! runnable process for a whole time slice, and with a low-priority compile
 //! beside it a two-thread step then waited for its poller at every section
-//! (`sph bench --scene dam_break --threads 2`: 1.7 M particle-steps/s
-//! against 3.4 M spinning; docs/realtime.md). It yields only where spinning
+//! (docs/realtime.md, "Pollers that spin", has the runs). It yields only where spinning
 //! would hold up the step: on the op thread's CPU (a woken worker is often
 //! placed there), or once a wait without work has lasted `SPIN_BUDGET`.
 //!
@@ -85,10 +84,9 @@ fn with_counted_pollers<R>(op: impl FnOnce(&AtomicUsize) -> R) -> R {
     })
 }
 
-/// Polling without work spins this long before it yields the CPU [s]: the
-/// serial stretches of a `dam_break` step outlast 50 µs (a 50-µs budget
-/// kept only half of the spinning's gain beside a compile), and a longer
-/// wait means the op thread is held up elsewhere.
+/// Polling without work spins this long before it yields the CPU: some
+/// serial stretches of a `dam_break` step outlast 50 µs (docs/realtime.md),
+/// and a longer wait means the op thread is held up elsewhere.
 const SPIN_BUDGET: std::time::Duration = std::time::Duration::from_micros(500);
 
 /// The CPU this thread runs on now, if the platform says.
