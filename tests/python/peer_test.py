@@ -320,11 +320,18 @@ BAD = [
 before = get_s.call(T.GetParameters_Request(names=["transition_time", "viscosity", "dt"]))
 before = [T.param_to_py(v) for v in before.values] if before else None
 d0 = diag_now()
+# The writers stay alive until the node has acknowledged their samples: a
+# writer deleted (rebound in a loop) before the node's reader had matched it
+# takes its unacknowledged sample with it, and the drop is never counted.
+bad_writers = []
 for srv, typ in BAD:
     w = DataWriter(dp_bad, Topic(dp_bad, f"rq/{NODE}/{srv}Request", typ), qos=RELIABLE)
+    bad_writers.append(w)
     wait(lambda: w.get_matched_subscriptions(), 10.0)
     time.sleep(0.3)
     w.write(typ())
+acked = [w.wait_for_acks(duration(seconds=10)) for w in bad_writers]
+check("malformed_acknowledged", all(acked), f"{acked}")
 
 
 def answered():
@@ -335,9 +342,8 @@ def answered():
 
 
 check("malformed_unanswered", not wait(answered, 2.0))
-# The drops are counted as the requests arrive; a reliable sample written as
-# soon as its writer matched may arrive only on a later resend (the node's
-# reader can match the writer after the writer matched it): up to 10 s.
+# The drops are counted as the requests arrive; the acknowledgement above
+# means they have arrived, and the diagnostics publish once a second: 10 s.
 d1 = diag_now()
 end = time.time() + 10.0
 while n(d1, "service_requests_dropped_total") - n(d0, "service_requests_dropped_total") < 3 and time.time() < end:
