@@ -4,7 +4,7 @@
 //! steps hold the budget in that motion. The node then builds the fluid at
 //! that count directly, so no transition runs while the fluid settles.
 
-use super::planner::{work, Coefficients};
+use super::planner::{substeps_at, work, Coefficients};
 use crate::params::ParamError;
 use crate::scene::Scene;
 use crate::solver::Solver;
@@ -198,11 +198,8 @@ fn cheapest_burst(bursts: &[Vec<f64>]) -> f64 {
 }
 
 /// Calibrates `scene` (its adaptation parameters give the budget and the
-/// bounds) on this machine and returns what it chose.
-///
-/// Long (about 140 lines) on purpose: the rest timing, the choice, and up to
-/// three motion previews are one sequence whose later steps read the earlier
-/// ones' measurements; split, each part would take most of the state.
+/// bounds) on this machine and returns what it chose: the rest timings and
+/// their fit here, the previews and the choice in `choose_count`.
 pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
     let t0 = Instant::now();
     let p = &scene.adaptation;
@@ -254,93 +251,163 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
     let coefficients = Coefficients { a: 0.0, c: k, b };
     let budget_cost = p.budget * dt;
     let q_rest = rest_pairs.iter().sum::<f64>() / rest_pairs.len() as f64;
-    // The count a motion of s_m sub-steps and q_m pairs per particle holds:
-    // the cost at rest interpolated between the timed counts (piecewise
-    // linear, proportional below the smallest), scaled by the motion's work.
-    // Not the straight line through all three: the cost per particle rises
-    // with the count in places (measured 0.376 ms at 1800 and 1.262 ms at
-    // 4000 in one run), and a line through both under-counts in between.
     let mut table = timed.clone();
     table.sort_by_key(|t| t.0);
-    let rest_cost = |n: f64| -> f64 {
-        let (n0, c0) = (table[0].0 as f64, table[0].1);
-        if n <= n0 {
-            return c0 * n / n0.max(1.0);
-        }
-        for w in table.windows(2) {
-            let (a, ca, b2, cb) = (w[0].0 as f64, w[0].1, w[1].0 as f64, w[1].1);
-            if n <= b2 {
-                return ca + (cb - ca) * (n - a) / (b2 - a).max(1.0);
-            }
-        }
-        let (a, ca) = (table[table.len() - 1].0 as f64, table[table.len() - 1].1);
-        ca * n / a.max(1.0)
-    };
-    let count_for = |s_m: f64, q_m: f64| {
-        let scale = s_m * (1.0 + q_m) / (1.0 + q_rest);
-        let pred = |n: f64| rest_cost(n) * scale;
-        let hi = nmax as f64;
-        if pred(hi) <= budget_cost {
-            return hi;
-        }
-        let (mut lo, mut up) = (0.0, hi);
-        for _ in 0..60 {
-            let m = 0.5 * (lo + up);
-            if pred(m) <= budget_cost {
-                lo = m;
-            } else {
-                up = m;
-            }
-        }
-        lo
-    };
-    // The scene's own motion, previewed at the count rest timing suggests,
-    // then again at the count that preview gives while it is well below
-    // (the sub-steps depend on h: a preview at another count miscounts them).
-    let first = (count_for(1.0, q_rest).max(1.0) as usize).clamp(nmin, nmax);
-    // (count, sub-steps, pairs, count that preview says holds)
-    let run = |n: usize| -> Result<(usize, f64, f64, f64), ParamError> {
-        let (s_m, q_m, n_p) = preview(scene, n, q_rest)?;
-        Ok((n_p, s_m, q_m, count_for(s_m, q_m)))
-    };
-    let holds = |p: &(usize, f64, f64, f64)| p.3 >= 0.97 * p.0 as f64 || p.0 <= nmin;
-    let mut best = run(first)?;
-    if !holds(&best) {
-        // The motion needs more than rest: preview at what it says, then
-        // halfway back up if that held (3 previews at most).
-        let hi = best.0;
-        let lo = run(((best.3.max(1.0)) as usize).clamp(nmin, nmax))?;
-        best = lo;
-        if holds(&lo) {
-            let mid = run((lo.0 + hi) / 2)?;
-            if holds(&mid) && mid.0 > lo.0 {
-                best = mid;
-            }
-        }
-    }
-    let (preview_count, motion_substeps, motion_pairs, said) = best;
-    // A preview vouches for its own count at most: the sub-steps at a
-    // larger count are not known.
-    let ideal = said.min(preview_count as f64);
-    let want = (ideal.floor().max(0.0) as usize).clamp(nmin, nmax);
+    let choice = choose_count(&table, q_rest, budget_cost, nmin, nmax, |n| {
+        preview(scene, n, q_rest)
+    })?;
+    let want = (choice.ideal.floor().max(0.0) as usize).clamp(nmin, nmax);
     let sc = scene_at_count(scene, want);
     let count = sc.particle_count();
+    let m = choice.motion;
     Ok(Calibration {
         count,
-        ideal,
+        ideal: choice.ideal,
         spacing: sc.fluid.spacing,
         stiffness: sc.solver.stiffness,
         timed,
         rest_pairs,
-        motion_substeps,
-        motion_pairs,
-        preview_count,
+        motion_substeps: m.s,
+        motion_pairs: m.q,
+        preview_count: m.at as usize,
         coefficients,
-        predicted_cost: rest_cost(count as f64) * motion_substeps * (1.0 + motion_pairs)
-            / (1.0 + q_rest),
+        predicted_cost: motion_cost(&table, q_rest, Some(m), count as f64),
         budget_cost,
         wall_time: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// A motion a preview measured: its sub-steps `s` and listed pairs per
+/// particle `q` (the largest window means) at count `at`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    pub s: f64,
+    pub q: f64,
+    pub at: f64,
+}
+
+/// The cost per step at rest at count `n` [s], interpolated between the
+/// timed counts of `table` (sorted by count; piecewise linear,
+/// proportional below the smallest and above the largest). Not the straight
+/// line through all of them: the cost per particle rises with the count in
+/// places (measured 0.376 ms at 1800 and 1.262 ms at 4000 in one run), and a
+/// line through both under-counts in between.
+fn rest_cost(table: &[(usize, f64)], n: f64) -> f64 {
+    let (n0, c0) = (table[0].0 as f64, table[0].1);
+    if n <= n0 {
+        return c0 * n / n0.max(1.0);
+    }
+    for w in table.windows(2) {
+        let (a, ca, b, cb) = (w[0].0 as f64, w[0].1, w[1].0 as f64, w[1].1);
+        if n <= b {
+            return ca + (cb - ca) * (n - a) / (b - a).max(1.0);
+        }
+    }
+    let (a, ca) = (table[table.len() - 1].0 as f64, table[table.len() - 1].1);
+    ca * n / a.max(1.0)
+}
+
+/// The predicted cost per step at count `n` in `motion` (at rest when
+/// None) [s]: the rest cost scaled by the sub-steps (extrapolated from the
+/// preview's count with the planner's rule, `substeps_at`) and the work of
+/// the motion's pairs.
+fn motion_cost(table: &[(usize, f64)], q_rest: f64, motion: Option<Motion>, n: f64) -> f64 {
+    let Some(m) = motion else {
+        return rest_cost(table, n);
+    };
+    rest_cost(table, n) * substeps_at(m.s, m.at, n) * (1.0 + m.q) / (1.0 + q_rest)
+}
+
+/// The largest count up to `hi` whose predicted step holds `limit` [s]
+/// (bisection; the cost grows with the count).
+fn count_for(
+    table: &[(usize, f64)],
+    q_rest: f64,
+    motion: Option<Motion>,
+    limit: f64,
+    hi: f64,
+) -> f64 {
+    let pred = |n: f64| motion_cost(table, q_rest, motion, n);
+    if pred(hi) <= limit {
+        return hi;
+    }
+    let (mut lo, mut up) = (0.0, hi);
+    for _ in 0..60 {
+        let m = 0.5 * (lo + up);
+        if pred(m) <= limit {
+            lo = m;
+        } else {
+            up = m;
+        }
+    }
+    lo
+}
+
+/// What the previews chose: the count the model says holds the budget
+/// (before the lattice) and the motion it plans with.
+#[derive(Debug, Clone, Copy)]
+struct Choice {
+    ideal: f64,
+    motion: Motion,
+}
+
+/// Chooses the start count from the rest timings and up to three motion
+/// previews (`preview(n)` runs the scene's motion at the lattice count at
+/// most n). The first preview runs at the count rest timing suggests; while
+/// a preview's count does not hold the budget in its own motion, the next
+/// runs at the count it says holds, then halfway back up. A preview that
+/// holds vouches for larger counts by the planner's sub-step
+/// extrapolation, up to the smallest previewed count above it that did
+/// not hold: there the motion was measured, and more than it.
+fn choose_count(
+    table: &[(usize, f64)],
+    q_rest: f64,
+    budget: f64,
+    nmin: usize,
+    nmax: usize,
+    mut preview: impl FnMut(usize) -> Result<(f64, f64, usize), ParamError>,
+) -> Result<Choice, ParamError> {
+    let first =
+        (count_for(table, q_rest, None, budget, nmax as f64).max(1.0) as usize).clamp(nmin, nmax);
+    // (motion, the count that motion says holds)
+    let mut run = |n: usize| -> Result<(Motion, f64), ParamError> {
+        let (s, q, at) = preview(n)?;
+        let m = Motion {
+            s,
+            q,
+            at: at as f64,
+        };
+        Ok((m, count_for(table, q_rest, Some(m), budget, nmax as f64)))
+    };
+    let holds = |p: &(Motion, f64)| p.1 >= 0.97 * p.0.at || p.0.at as usize <= nmin;
+    let mut best = run(first)?;
+    // The smallest previewed count above `best` that did not hold; the rest
+    // timing's count bounds the first preview (a motion costs at least rest).
+    let mut ceiling = best.0.at;
+    if !holds(&best) {
+        let hi = best.0.at;
+        let lo = run((best.1.max(1.0) as usize).clamp(nmin, nmax))?;
+        best = lo;
+        if holds(&lo) {
+            ceiling = hi;
+            let mid = run(((lo.0.at + hi) / 2.0) as usize)?;
+            if holds(&mid) && mid.0.at > lo.0.at {
+                best = mid;
+            } else if mid.0.at > lo.0.at {
+                ceiling = mid.0.at;
+            }
+        } else {
+            ceiling = lo.0.at;
+        }
+    }
+    let (motion, said) = best;
+    let ideal = if holds(&best) && ceiling > motion.at {
+        // below the ceiling's lattice count, as far as the motion holds
+        said.min(ceiling - 1.0).max(motion.at)
+    } else {
+        said.min(motion.at)
+    };
+    Ok(Choice { ideal, motion })
 }
 
 #[cfg(test)]
@@ -360,6 +427,73 @@ mod tests {
         assert_eq!(cheapest_burst(&loaded), 0.20e-3);
         // One fast step in a slow burst does not count: a burst's median.
         assert_eq!(cheapest_burst(&loaded[1..3]), 0.44e-3);
+    }
+
+    /// A synthetic machine for `choose_count`: rest cost piecewise linear
+    /// through three timed counts, a lattice of 256-particle steps, pairs as
+    /// at rest, and the motion's sub-steps given by `subs(n)`.
+    fn synthetic_choice(subs: impl Fn(f64) -> f64) -> (Choice, Vec<(usize, bool)>, f64) {
+        let table = [(1000, 0.25e-3), (2000, 0.45e-3), (4000, 0.90e-3)];
+        let (q, budget) = (50.0, 0.7e-3);
+        let lattice = |n: usize| n / 256 * 256;
+        let mut seen = Vec::new();
+        let choice = choose_count(&table, q, budget, 500, 4000, |n| {
+            let at = lattice(n);
+            seen.push(at);
+            Ok((subs(at as f64), q, at))
+        })
+        .unwrap();
+        // the true largest count that holds, by bisection on the machine
+        let truth = |m: f64| rest_cost(&table, m) * subs(m) <= budget;
+        let (mut lo, mut hi) = (500.0, 4000.0);
+        for _ in 0..60 {
+            let m = 0.5 * (lo + hi);
+            if truth(m) {
+                lo = m;
+            } else {
+                hi = m;
+            }
+        }
+        let held = seen.iter().map(|&n| (n, truth(n as f64))).collect();
+        (choice, held, lo)
+    }
+
+    /// The sub-steps grow with the count as the planner extrapolates them
+    /// (1 + 0.24 (n/2048)^(1/3), the default scene's 1.24 at 2048): the
+    /// choice is the machine's true count, past the largest lattice count a
+    /// preview held at. Before, a preview vouched for its own count only,
+    /// and the calibration started one lattice step low (2048 where 2312
+    /// held; the planner grew there once the collapse had settled).
+    #[test]
+    fn a_held_preview_vouches_up_to_the_next_count_that_did_not_hold() {
+        let (c, seen, truth) = synthetic_choice(|n| 1.0 + 0.24 * (n / 2048.0).cbrt());
+        let best_held = seen.iter().filter(|p| p.1).map(|p| p.0).max().unwrap();
+        assert!(
+            truth > best_held as f64 + 50.0,
+            "the case needs a gap: {seen:?}, {truth}"
+        );
+        // the bisections stop within 1e-9 of the count
+        assert!(
+            (c.ideal - truth).abs() < 1e-6 * truth,
+            "{} vs {truth} ({seen:?})",
+            c.ideal
+        );
+        assert_eq!(c.motion.at as usize, best_held);
+    }
+
+    /// Sub-steps that grow faster than the extrapolation (∝ n²): the
+    /// choice stays below the smallest previewed count that did not hold.
+    #[test]
+    fn the_choice_stays_below_a_preview_that_did_not_hold() {
+        let (c, seen, _) = synthetic_choice(|n| 1.0 + 0.24 * (n / 2048.0).powi(2));
+        let failed_above = seen
+            .iter()
+            .filter(|p| !p.1 && p.0 as f64 > c.motion.at)
+            .map(|p| p.0)
+            .min()
+            .expect("a preview above the choice failed");
+        assert!(c.ideal < failed_above as f64, "{} vs {seen:?}", c.ideal);
+        assert!(c.ideal >= c.motion.at, "{} vs {seen:?}", c.ideal);
     }
 
     /// The scaled scene holds at most the count asked for, within a few

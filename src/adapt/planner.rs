@@ -25,8 +25,8 @@
 //!
 //! Sub-steps and neighbours are planned for the motion the scene has shown:
 //! the largest one-second means over the last `ENVELOPE_WINDOWS` seconds
-//! (the sub-steps seeded by the calibration's preview of the scene's
-//! motion), the sub-steps extrapolated to another count by the CFL's
+//! (a growth's sub-steps also at least the calibration's preview of the
+//! scene's motion, for the whole run), the sub-steps extrapolated to another count by the CFL's
 //! velocity part, which grows as 1/h ∝ n^(1/3) (the sound-speed part c/h
 //! is constant because β ∝ h²). A cut reacts to the level now; a growth
 //! plans with the highest level of the same windows, so a cost that wanders
@@ -61,6 +61,11 @@ pub const DEAD_BAND_SIGMAS: f64 = 3.0;
 /// Far behind: a filtered cost above this fraction of dt cannot hold real
 /// time. The planner then cuts at once, past `max_change`.
 pub const FAR_BEHIND: f64 = 1.0;
+/// Steady steps [s of dt] before far behind counts: a burst of other load
+/// over the first tens of steps after a change is not lost real time (one
+/// such burst, 1.9 ms steps for the first 40 of a run, made the thread
+/// choice keep one thread and the planner cut a 2312 start to 1081).
+pub const FAR_BEHIND_AFTER: f64 = 0.25;
 /// A transition's dearest step may use this fraction of dt (it lasts T_b;
 /// at 0.95 its steps' noise made a tenth of them late).
 pub const TRANSITION_BUDGET: f64 = 0.9;
@@ -121,6 +126,14 @@ pub struct Coefficients {
     pub c: f64,
     /// Per work unit (a particle or a listed pair) and sub-step [s].
     pub b: f64,
+}
+
+/// Sub-steps at count `m` when `s` were measured at count `n`: the
+/// velocity part of the CFL number grows as 1/h ∝ n^(1/3) (taken as the
+/// whole excess over one sub-step: an upper bound). The calibration and the
+/// planner extrapolate with this one rule.
+pub fn substeps_at(s: f64, n: f64, m: f64) -> f64 {
+    1.0 + (s - 1.0).max(0.0) * (m / n.max(1.0)).cbrt()
 }
 
 /// Work units of a step: each particle once and each listed pair.
@@ -512,6 +525,17 @@ impl Planner {
         self.filt_cost
     }
 
+    /// Real time is lost: the filtered cost is above `FAR_BEHIND`·dt over
+    /// at least `FAR_BEHIND_AFTER` of steady steps.
+    pub fn far_behind(&self, dt: f64) -> bool {
+        self.steady_steps >= Self::far_steps(dt)
+            && self.filt_cost.is_some_and(|f| f > FAR_BEHIND * dt)
+    }
+
+    fn far_steps(dt: f64) -> u64 {
+        (FAR_BEHIND_AFTER / dt).max(1.0) as u64
+    }
+
     /// Transition steps' cost over the model's steady cost [-].
     pub fn transition_ratio(&self) -> f64 {
         self.transition_ratio
@@ -532,9 +556,9 @@ impl Planner {
         for w in &self.windows {
             s = s.max(w.s);
         }
-        let mut s = Self::substeps_at(s, n as f64, m);
+        let mut s = substeps_at(s, n as f64, m);
         if seeded && now < self.seed_until {
-            s = s.max(Self::substeps_at(self.seed_s, self.seed_n, m));
+            s = s.max(substeps_at(self.seed_s, self.seed_n, m));
         }
         s.max(1.0)
     }
@@ -701,13 +725,6 @@ impl Planner {
         }
     }
 
-    /// Sub-steps at count `m` when `s` were measured at count `n`: the
-    /// velocity part of the CFL number grows as 1/h ∝ n^(1/3) (taken as
-    /// the whole excess over one sub-step: an upper bound).
-    fn substeps_at(s: f64, n: f64, m: f64) -> f64 {
-        1.0 + (s - 1.0).max(0.0) * (m / n.max(1.0)).cbrt()
-    }
-
     /// Predicted steady cost at count `m` [s] at the given level, for the
     /// motion seen (sub-steps and neighbours at their envelopes). The
     /// model's ratio between the two counts is used where it predicts more
@@ -813,11 +830,11 @@ impl Planner {
         let settled = self.settled_since.unwrap_or(last);
         let far = f > FAR_BEHIND * dt;
         let danger = f > DANGER * dt;
-        // Far behind: decide as soon as a quarter second of steps is in,
+        // Far behind: decide as soon as FAR_BEHIND_AFTER of steps is in,
         // dwell or not. Otherwise wait for the filter, the period and the
         // dwell.
         let steps_needed = if far {
-            (0.25 / dt).max(1.0) as u64
+            Self::far_steps(dt)
         } else {
             (p.filter_time / dt).max(1.0) as u64
         };
@@ -986,6 +1003,104 @@ impl Planner {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn plan() -> PlanParams {
+        PlanParams {
+            budget: 0.7,
+            decision_period: 1.0,
+            filter_time: 0.5,
+            max_change: 0.5,
+            dwell: 2.0,
+            min_particles: 100,
+            max_particles: 8000,
+        }
+    }
+
+    fn sample(cost: f64, n: usize, substeps: u32) -> CostSample {
+        CostSample {
+            cost,
+            n,
+            substeps,
+            pairs: 50 * n,
+            transition: false,
+            dt: 1e-3,
+        }
+    }
+
+    /// The start of the run that kept one thread and cut 2312 to 1081: the
+    /// first 40 steps at 1.9 ms (a burst of other load), then 0.6 ms. Not
+    /// lost real time: the running mean over a quarter second is 0.81 ms.
+    /// A quarter second at 1.2 ms is.
+    #[test]
+    fn a_burst_of_load_over_the_first_steps_is_not_lost_real_time() {
+        let p = plan();
+        let mut pl = Planner::new(Coefficients::guess(), 1.0, 2000, 0.0);
+        for k in 0..1000u32 {
+            let cost = if k < 40 { 1.9e-3 } else { 0.6e-3 };
+            pl.observe(sample(cost, 2000, 1), k as f64 * 1e-3, &p);
+            assert!(
+                !pl.far_behind(1e-3),
+                "step {k}: filtered {:?}",
+                pl.filtered()
+            );
+            assert_eq!(
+                pl.decide(2000, 1e-3, false, k as f64 * 1e-3, &p),
+                None,
+                "step {k}"
+            );
+        }
+        let mut pl = Planner::new(Coefficients::guess(), 1.0, 2000, 0.0);
+        for k in 0..250u32 {
+            pl.observe(sample(1.2e-3, 2000, 1), k as f64 * 1e-3, &p);
+            assert_eq!(pl.far_behind(1e-3), k + 1 >= 250, "step {k}");
+        }
+    }
+
+    /// A fluid come to rest (one sub-step) after a motion of 1.24 sub-steps
+    /// previewed at 2048: at the count the calibration chooses for that
+    /// motion (n*, where the motion's cost meets the budget) and at a
+    /// lattice step below it (0.95 n*), the seed for the whole run keeps the
+    /// count; the same planner seeded for 20 s only grows once it lapsed.
+    /// The cost is proportional to the count, 0.45 ms at rest at 2048 (the
+    /// default scene after its collapse on the 2-core VM). Margin: at
+    /// 0.95 n* the planner's count is 5 % above, half of `MIN_GROWTH`.
+    #[test]
+    fn a_fluid_at_rest_does_not_grow_past_the_calibrated_motion() {
+        let p = plan();
+        let per = 0.45e-3 / 2048.0;
+        let motion = |m: f64| per * m * (1.0 + 0.24 * (m / 2048.0).cbrt());
+        let (mut lo, mut hi) = (2048.0, 4000.0);
+        for _ in 0..60 {
+            let m = 0.5 * (lo + hi);
+            if motion(m) <= 0.7e-3 {
+                lo = m;
+            } else {
+                hi = m;
+            }
+        }
+        let n_star = lo;
+        let truth = Coefficients {
+            a: 0.0,
+            c: 0.0,
+            b: per / 51.0,
+        };
+        let run = |n: usize, seed_until: f64| {
+            let mut pl = Planner::new(truth, 1.24, 2048, seed_until);
+            for k in 0..60_000u32 {
+                let t = k as f64 * 1e-3;
+                pl.observe(sample(per * n as f64, n, 1), t, &p);
+                if let Some(to) = pl.decide(n, 1e-3, false, t, &p) {
+                    return Some((t, to));
+                }
+            }
+            None
+        };
+        for n in [n_star as usize, (0.95 * n_star) as usize] {
+            assert_eq!(run(n, f64::INFINITY), None, "at {n} (n* {n_star:.0})");
+            let (t, to) = run(n, 20.0).expect("grows once the seed has lapsed");
+            assert!(t >= 20.0 && to > n, "{t} s, {to}");
+        }
+    }
 
     /// The fit reproduces a noiseless cost seen at four (count, sub-steps)
     /// states, and predicts an unseen one. Tolerances: 1 % at the bins, 2 %

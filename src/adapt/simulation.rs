@@ -11,9 +11,7 @@
 
 use super::calibrate::{calibrate, scene_at_count, Calibration};
 use super::compensation::TransitionTerms;
-use super::planner::{
-    transition_time, work, Coefficients, CostSample, PlanParams, Planner, ENVELOPE_WINDOWS,
-};
+use super::planner::{transition_time, work, Coefficients, CostSample, PlanParams, Planner};
 use super::threads::{machine_idle, IdleSource, ThreadChooser, ThreadEvent};
 use super::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
@@ -233,11 +231,16 @@ impl Simulation {
         let mut sim = Simulation::starting_at(scene, start, clock)?;
         let now = (sim.clock)();
         sim.last_time = now;
+        // The seed lasts the whole run: the count was chosen for the
+        // scene's motion, and a fluid come to rest does not make room for
+        // more particles when the tool (or a reset) brings that motion back.
+        // Seeded for 20 s only, 5 of 6 quiet runs grew by 16-25 % once the
+        // collapse had settled (docs/realtime.md).
         sim.planner = Planner::new(
             cal.coefficients,
             cal.motion_substeps,
             cal.preview_count,
-            now + ENVELOPE_WINDOWS as f64,
+            f64::INFINITY,
         );
         sim.calibration = Some(cal);
         Ok(sim)
@@ -491,7 +494,7 @@ impl Simulation {
                 &plan,
             );
         }
-        let far_now = self.planner.filtered().is_some_and(|f| f > dt);
+        let far_now = self.planner.far_behind(dt);
         let units = work(n_stepped, pf + pb) * step.substeps.max(1) as f64;
         let choosing = self.choose_threads(dtc, t1, units, in_transition, far_now, probing);
         if self.transition.is_none() {
