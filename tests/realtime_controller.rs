@@ -314,3 +314,63 @@ fn count_regrows_within_10_s_after_the_load_that_forced_a_cut() {
         "not past the quiet count: {after:?}"
     );
 }
+
+/// The hog run where one thread under a busy process cost 1.1× the budget:
+/// cuts the budget asked for (no step lost real time), and after the load
+/// the count stayed 39 % low, since only forced cuts were remembered. Here
+/// two load levels (1.3×, then 1.5×) cut twice within the budget's reach;
+/// when the load goes, the count is back within 10 % of its quiet value in
+/// 10 s, without a step over dt and not past it.
+#[test]
+fn count_regrows_after_cuts_the_budget_asked_for() {
+    let mut p = Plant::new(2000, 0.05);
+    p.p.budget = 0.7;
+    p.run_until(60.0);
+    let quiet = p.n;
+    let t_load = p.t;
+    p.load = 1.3;
+    p.run_until(t_load + 20.0);
+    p.load = 1.5;
+    p.run_until(t_load + 40.0);
+    let cuts: Vec<_> = p
+        .planner
+        .decisions()
+        .iter()
+        .filter(|d| d.at >= t_load)
+        .cloned()
+        .collect();
+    assert!(
+        cuts.len() >= 2 && cuts.iter().all(|d| d.to < d.from),
+        "{cuts:?}"
+    );
+    // none forced: the filtered cost stayed below DANGER·dt (0.9 dt)
+    assert!(
+        cuts.iter().all(|d| !d.far_behind && d.cost < 0.9 * DT),
+        "{cuts:?}"
+    );
+    let low = p.n;
+    assert!((low as f64) < 0.8 * quiet as f64, "{low} vs {quiet}");
+    p.load = 1.0;
+    let t_free = p.t;
+    p.over = 0;
+    p.run_until(t_free + 30.0);
+    let after: Vec<_> = p
+        .changes
+        .iter()
+        .filter(|c| c.0 >= t_free)
+        .copied()
+        .collect();
+    let back = after
+        .iter()
+        .find(|c| c.1 as f64 >= 0.9 * quiet as f64)
+        .map(|c| c.0 - t_free);
+    assert!(
+        back.is_some_and(|s| s <= 10.0),
+        "back after {back:?} s (quiet {quiet}, low {low}): {after:?}"
+    );
+    assert_eq!(p.over, 0, "no step over dt while growing back: {after:?}");
+    assert!(
+        after.iter().all(|c| c.1 <= quiet),
+        "not past the quiet count: {after:?}"
+    );
+}

@@ -80,8 +80,8 @@ pub const TRANSITION_RATIO_MAX: f64 = 2.5;
 /// How long the memory of a cut forbids growing back over it [s] unless the
 /// cost level falls below what it was at the cut.
 pub const CUT_MEMORY: f64 = 60.0;
-/// After a cut that real time forced (lost, or a filtered cost above
-/// [`DANGER`]), growth back towards the count
+/// After a cut (one that real time forced, lost or a filtered cost above
+/// [`DANGER`], or one the budget asked for), growth back towards the count
 /// before it waits for this many one-second windows instead of
 /// [`GROWTH_WINDOWS`], needs no dwell, and may pass `max_change`: that count
 /// held real time before the load came, and the growth is capped at it, so
@@ -90,14 +90,14 @@ pub const CUT_MEMORY: f64 = 60.0;
 /// Measured before this rule: after a busy process left, the count stayed
 /// 18–24 % below its count before it to the end of the run.
 pub const RECOVERY_WINDOWS: usize = 2;
-/// The first growth back towards the count before a forced cut needs the
-/// model's count this far above the count [-]: such a cut goes to what
-/// holds the budget at the loaded level (when real time was lost, to 0.9 of
-/// it), so while the load stays the model's count is 1–1.11× the count,
+/// The first growth back towards the count before a cut needs the model's
+/// count this far above the count [-]: a cut goes to what holds the budget
+/// at the loaded level (when real time was lost, to 0.9 of it; at most
+/// `max_change` otherwise), so while the load stays the model's count is 1–1.11× the count,
 /// under this; when the load goes it is well above. Once one growth back has
 /// run, the load is taken as gone and the next ones need the dead band.
 pub const RECOVERY_MIN_GROWTH: f64 = 0.2;
-/// How long the count before a forced cut is remembered [s].
+/// How long the count before a cut is remembered [s].
 pub const RECOVERY_MEMORY: f64 = 120.0;
 
 /// One step as the planner sees it.
@@ -430,9 +430,9 @@ pub struct Planner {
     settled_since: Option<f64>,
     /// The last cut: (count it cut from, level then, clock time).
     last_cut: Option<(usize, f64, f64)>,
-    /// The count before the first cut that real time forced (a count that
+    /// The count before the first of a run of cuts (a count that
     /// held real time), until when it is remembered, and whether a
-    /// growth back towards it has run since the last forced cut.
+    /// growth back towards it has run since the last cut.
     recovery: Option<(usize, f64, bool)>,
     decisions: Vec<Decision>,
     decision_total: usize,
@@ -468,6 +468,11 @@ pub const MAX_DEAD_BAND: f64 = 0.25;
 /// busy process on one of two cores doubles the level or more; the level of
 /// a quiet 2-core machine wanders by ±25 % over tens of seconds.)
 const LOAD_DROP: f64 = 0.6;
+/// The same while a count before a cut is remembered [-]: a load of 1.5×
+/// that cut within the budget's reach falls to 0.67 when it goes, and its
+/// level, kept in the windows and in the dead band (3 σ of them, at its
+/// 25 % limit then), held the count low for 24 s after it left.
+const RECOVERY_LOAD_DROP: f64 = 0.8;
 
 impl Planner {
     /// A planner with the calibration's coefficients and the sub-steps of
@@ -607,6 +612,22 @@ impl Planner {
         Some(self.windows.iter().map(|w| w.level).fold(now, f64::max))
     }
 
+    /// The highest level of the last `RECOVERY_WINDOWS` windows and now:
+    /// what growth back towards a count that held plans with. The whole
+    /// envelope holds a load's level for its 20 s unless the level halves,
+    /// and a load of 1.45× had kept the count low for 24 s after it left.
+    fn level_recent(&self, n: usize) -> Option<f64> {
+        let now = self.level_now(n)?;
+        let k = self.windows.len().saturating_sub(RECOVERY_WINDOWS);
+        Some(
+            self.windows
+                .iter()
+                .skip(k)
+                .map(|w| w.level)
+                .fold(now, f64::max),
+        )
+    }
+
     /// The cost level changed for a reason of its own (another thread
     /// count): the windows, the bins and the memory of the last cut are
     /// forgotten, and the level is measured afresh.
@@ -700,11 +721,14 @@ impl Planner {
                 .take(k_old)
                 .map(|w| w.level)
                 .fold(0.0, f64::max);
-            let prev_low = self
-                .windows
-                .back()
-                .is_some_and(|w| w.level < LOAD_DROP * env);
-            if env > 0.0 && prev_low && level < LOAD_DROP * env {
+            // After a cut a smaller drop will do: the cut says a load came.
+            let drop = if self.recovery.is_some() {
+                RECOVERY_LOAD_DROP
+            } else {
+                LOAD_DROP
+            };
+            let prev_low = self.windows.back().is_some_and(|w| w.level < drop * env);
+            if env > 0.0 && prev_low && level < drop * env {
                 // The load went away: what it cost is no guide any more.
                 let last = self.windows.pop_back();
                 self.windows.clear();
@@ -756,8 +780,12 @@ impl Planner {
         let big = nf.max(m);
         let q = self.planned_pairs();
         let q_tr = q * (m / nf).max(nf / m);
-        let s_here = self.planned_substeps_at(n, nf, now);
-        let s = self.planned_substeps_at(n, m, now).max(s_here);
+        // The transition runs now, in the motion of the recent windows; the
+        // calibration's seed is for the count it leads to, not its own steps
+        // (seeded, a growth back from a fluid at rest after a busy process
+        // left was held to a few percent).
+        let s_here = self.substeps_for(n, nf, now, false);
+        let s = self.substeps_for(n, m, now, false).max(s_here);
         let here = level * self.model.cost(nf * (1.0 + q), s_here);
         let work_ratio = big * (1.0 + q_tr) / (nf * (1.0 + q));
         here * work_ratio * (s / s_here) * self.transition_ratio.max(1.0)
@@ -841,7 +869,7 @@ impl Planner {
         if self.steady_steps < steps_needed {
             return None;
         }
-        // Back at (or near) the count before a forced cut, or too long ago:
+        // Back at (or near) the count before a cut, or too long ago:
         // nothing to return to.
         if self.recovery.is_some_and(|(q, until, _)| {
             now >= until || n as f64 >= q as f64 * (1.0 - MIN_DEAD_BAND)
@@ -874,6 +902,12 @@ impl Planner {
         // level of the recent windows (growth).
         let ideal_now = self.largest_within(level, n, budget, nmin, nmax, now, false);
         let ideal_env = self.largest_within(envelope, n, budget, nmin, nmax, now, true);
+        let recent = self.level_recent(n)?;
+        let ideal_recent = if recovering.is_some() {
+            self.largest_within(recent, n, budget, nmin, nmax, now, true)
+        } else {
+            ideal_env
+        };
         if ideal_now < nmin && !self.warned_min {
             self.warned_min = true;
             self.warning = Some(format!(
@@ -893,7 +927,7 @@ impl Planner {
                 ideal_now.max(nf * (1.0 - p.max_change))
             };
             (ideal_now, t)
-        } else if ideal_env > nf * (1.0 + band)
+        } else if ideal_env.max(ideal_recent) > nf * (1.0 + band)
             && self.windows.len()
                 >= if recovering.is_some() {
                     RECOVERY_WINDOWS
@@ -906,10 +940,11 @@ impl Planner {
             // real time too, and not back over a recent cut unless the level
             // fell since.
             let tr_limit = TRANSITION_BUDGET * dt;
-            let by_transition = {
-                // the transition's dearest step grows with m: bisection
-                let (mut a, mut b) = (nf, ideal_env.max(nf));
-                if self.predict_transition(envelope, n, b, now) <= tr_limit {
+            // The largest count up to `upper` whose transition's dearest
+            // step at `level` holds tr_limit (it grows with m: bisection).
+            let by_transition = |level: f64, upper: f64| {
+                let (mut a, mut b) = (nf, upper.max(nf));
+                if self.predict_transition(level, n, b, now) <= tr_limit {
                     a = b;
                 }
                 for _ in 0..50 {
@@ -917,7 +952,7 @@ impl Planner {
                         break;
                     }
                     let m = 0.5 * (a + b);
-                    if self.predict_transition(envelope, n, m, now) <= tr_limit {
+                    if self.predict_transition(level, n, m, now) <= tr_limit {
                         a = m;
                     } else {
                         b = m;
@@ -925,7 +960,9 @@ impl Planner {
                 }
                 a
             };
-            let mut g = ideal_env.min(nf * (1.0 + p.max_change)).min(by_transition);
+            let mut g = ideal_env
+                .min(nf * (1.0 + p.max_change))
+                .min(by_transition(envelope, ideal_env));
             if let Some((n_cut, level_cut, t_cut)) = self.last_cut {
                 if now - t_cut < CUT_MEMORY && envelope > level_cut * (1.0 - band) {
                     g = g.min(n_cut as f64 * (1.0 - band));
@@ -934,26 +971,31 @@ impl Planner {
             if self.windows.len() < GROWTH_WINDOWS || g < nf * (1.0 + band.max(MIN_GROWTH)) {
                 g = nf;
             }
-            // Back towards the count before a forced cut: sooner, and past
-            // max_change, but not past that count.
+            used_level = envelope;
+            let mut ideal = ideal_env;
+            // Back towards the count before a cut: sooner, at the level of
+            // the last windows, and past max_change, but not past that count.
             if let Some((q, until, grown)) = self.recovery {
-                let r = ideal_env.min(q as f64).min(by_transition);
+                let r = ideal_recent
+                    .min(q as f64)
+                    .min(by_transition(recent, ideal_recent));
                 let evidence = if grown {
                     band
                 } else {
                     band.max(RECOVERY_MIN_GROWTH)
                 };
                 // at least MIN_GROWTH too: smaller steps creep (see there)
-                if ideal_env >= nf * (1.0 + evidence)
+                if ideal_recent >= nf * (1.0 + evidence)
                     && r >= nf * (1.0 + band.max(MIN_GROWTH))
                     && r > g
                 {
                     g = r;
+                    used_level = recent;
+                    ideal = ideal_recent;
                     self.recovery = Some((q, until, true));
                 }
             }
-            used_level = envelope;
-            (ideal_env, g)
+            (ideal, g)
         } else {
             (ideal_now, nf)
         };
@@ -963,19 +1005,18 @@ impl Planner {
         }
         if to < n {
             self.last_cut = Some((n, level, now));
-            // The count before the first of a run of cuts that real time
-            // forced (lost, or about to be: above 0.9 dt), if it had held
+            // The count before the first of a run of cuts, if it had held
             // for GROWTH_WINDOWS seconds: a count that never held (an
-            // authored start too large for the machine) is no goal.
+            // authored start too large for the machine) is no goal. Every
+            // cut, not only those real time forced: on one thread under a
+            // busy process the calibrated count cost 0.77 ms, a cut within
+            // the budget's reach, and the count stayed 39 % low after the
+            // load had gone.
             let held = now - settled >= GROWTH_WINDOWS as f64;
-            if far || danger {
-                match self.recovery {
-                    Some((q, _, _)) => {
-                        self.recovery = Some((q.max(n), now + RECOVERY_MEMORY, false))
-                    }
-                    None if held => self.recovery = Some((n, now + RECOVERY_MEMORY, false)),
-                    None => {}
-                }
+            match self.recovery {
+                Some((q, _, _)) => self.recovery = Some((q.max(n), now + RECOVERY_MEMORY, false)),
+                None if held => self.recovery = Some((n, now + RECOVERY_MEMORY, false)),
+                None => {}
             }
         }
         if self.decisions.len() >= 1024 {
