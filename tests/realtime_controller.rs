@@ -13,6 +13,7 @@ const DT: f64 = 1e-3;
 const TB: f64 = 2.0;
 /// Pairs per particle at rest (the default scene lists about 51).
 const Q: f64 = 50.0;
+const SEED: f64 = 1.3;
 
 struct Plant {
     n: usize,
@@ -373,4 +374,49 @@ fn count_regrows_after_cuts_the_budget_asked_for() {
         after.iter().all(|c| c.1 <= quiet),
         "not past the quiet count: {after:?}"
     );
+}
+
+/// After a busy process left, the thread choice went back to two threads,
+/// but the growth plan (its motion seed, proportional scaling) still put
+/// the count before the cut only 18 % above the count, under the 20 % that
+/// the first growth back asks for, and the count stayed 16 % low. Here the
+/// planner's seed (1.3 sub-steps at 2000, the plant steps one) plays that
+/// part: when the load (1.5×) goes, with the switch's `new_regime` and
+/// `load_gone`, as `Simulation` calls them, the count grows back within
+/// 10 s; without them it does not.
+#[test]
+fn a_thread_switch_back_lets_the_count_regrow_on_the_band() {
+    let run = |switch: bool| {
+        let mut p = Plant::new(1700, 0.05);
+        p.p.budget = 0.7;
+        p.planner = Planner::new(p.truth, SEED, 2000, f64::INFINITY);
+        p.run_until(60.0);
+        let quiet = p.n;
+        let t_load = p.t;
+        p.load = 1.5;
+        p.run_until(t_load + 30.0);
+        let cut = p.n;
+        assert!(cut < quiet, "cut under the load: {:?}", p.changes);
+        p.load = 1.0;
+        let t_free = p.t;
+        if switch {
+            p.planner.new_regime(t_free);
+            p.planner.load_gone();
+        }
+        p.run_until(t_free + 10.0);
+        let after: Vec<_> = p
+            .changes
+            .iter()
+            .filter(|c| c.0 >= t_free)
+            .copied()
+            .collect();
+        (quiet, cut, after)
+    };
+    let (quiet, cut, with) = run(true);
+    let (quiet2, cut2, without) = run(false);
+    assert!(
+        with.first().is_some_and(|c| c.1 as f64 >= 1.1 * cut as f64),
+        "{quiet} {cut}: {with:?}"
+    );
+    assert!(without.is_empty(), "{quiet2} {cut2}: {without:?}");
 }

@@ -639,6 +639,18 @@ impl Planner {
         self.restart(now);
     }
 
+    /// The load that the last cuts answered has gone (the thread choice
+    /// went back to more threads): growth back towards the count before
+    /// them needs only the dead band, not `RECOVERY_MIN_GROWTH`. (After a
+    /// busy process left, the growth plan's motion put the calibrated count
+    /// 18 % above a cut to 1942, under that evidence, and the count stayed
+    /// 16 % low.)
+    pub fn load_gone(&mut self) {
+        if let Some((q, until, _)) = self.recovery {
+            self.recovery = Some((q, until, true));
+        }
+    }
+
     /// Forgets the state at the current count (after a transition, a reset
     /// or a thread change); the windows' envelopes are kept.
     pub fn restart(&mut self, now: f64) {

@@ -560,8 +560,12 @@ impl Simulation {
                 choosing = c.probing();
             }
             Some(ThreadEvent::Switched(n)) => {
+                let more = n > self.solver.threads();
                 self.solver.use_threads(n);
                 self.planner.new_regime(t1);
+                if more {
+                    self.planner.load_gone();
+                }
                 choosing = true;
             }
             None => {}
