@@ -6,7 +6,8 @@
 //! longer (behind real time). Deterministic: the noise is a seeded LCG.
 
 use adaptive_sph::adapt::planner::{
-    transition_time, Coefficients, CostSample, PlanParams, Planner, INITIAL_TRANSITION_RATIO,
+    transition_time, Coefficients, CostSample, PlanParams, Planner, GROWTH_WINDOWS,
+    INITIAL_TRANSITION_RATIO,
 };
 
 const DT: f64 = 1e-3;
@@ -419,4 +420,57 @@ fn a_thread_switch_back_lets_the_count_regrow_on_the_band() {
         "{quiet} {cut}: {with:?}"
     );
     assert!(without.is_empty(), "{quiet2} {cut2}: {without:?}");
+}
+
+/// The hog runs' sequence with the thread choice, as `Simulation` drives
+/// the planner: a busy process comes, the choice goes to one thread
+/// (`load_came`, `new_regime`) and the count is cut 3 s later, then the
+/// process leaves and the choice goes back (`new_regime`, `load_gone`).
+/// Two bugs held the count low after it: the cut 3 s after the switch
+/// forgot that the count had held (the switch restarted its clock), and
+/// the growth plan (here the seed, 1.3 sub-steps at 2000 where the plant
+/// steps one) over-stated the count's cost. Now it goes back to the count
+/// it cost before the load, on the same threads: within 10 % of it in 10 s,
+/// no step over dt, never past it.
+#[test]
+fn count_returns_to_its_cost_before_the_load_after_a_thread_switch_back() {
+    let mut p = Plant::new(1700, 0.05);
+    p.p.budget = 0.7;
+    p.planner = Planner::new(p.truth, SEED, 2000, f64::INFINITY);
+    p.run_until(60.0);
+    let quiet = p.n;
+    let t_load = p.t;
+    p.planner.load_came();
+    p.planner.new_regime(t_load);
+    p.load = 1.5;
+    p.run_until(t_load + 30.0);
+    let cut = p.n;
+    let first_cut = p.changes.iter().find(|c| c.0 >= t_load).copied();
+    assert!(
+        cut < quiet && first_cut.is_some_and(|c| c.0 - t_load < GROWTH_WINDOWS as f64),
+        "a cut within 5 s of the switch: {:?}",
+        p.changes
+    );
+    p.load = 1.0;
+    let t_free = p.t;
+    p.planner.new_regime(t_free);
+    p.planner.load_gone();
+    p.over = 0;
+    p.run_until(t_free + 20.0);
+    let after: Vec<_> = p
+        .changes
+        .iter()
+        .filter(|c| c.0 >= t_free)
+        .copied()
+        .collect();
+    let back = after
+        .iter()
+        .find(|c| c.1 as f64 >= 0.9 * quiet as f64)
+        .map(|c| c.0 - t_free);
+    assert!(
+        back.is_some_and(|s| s <= 10.0),
+        "back after {back:?} s (quiet {quiet}, cut {cut}): {after:?}"
+    );
+    assert_eq!(p.over, 0, "no step over dt: {after:?}");
+    assert!(after.iter().all(|c| c.1 <= quiet), "not past it: {after:?}");
 }

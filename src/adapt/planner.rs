@@ -428,12 +428,22 @@ pub struct Planner {
     last_decision: Option<f64>,
     /// Clock time the last transition ended (or the planner started).
     settled_since: Option<f64>,
+    /// Clock time the current count began (a thread change keeps it).
+    count_since: Option<f64>,
     /// The last cut: (count it cut from, level then, clock time).
     last_cut: Option<(usize, f64, f64)>,
     /// The count before the first of a run of cuts (a count that
     /// held real time), until when it is remembered, and whether a
     /// growth back towards it has run since the last cut.
     recovery: Option<(usize, f64, bool)>,
+    /// The lowest filtered cost at the current count since the last
+    /// restart, once a filter time of steps is in: (count, cost [s]).
+    low: Option<(usize, f64)>,
+    /// `low` when the thread choice went to fewer threads (a load came),
+    /// and, once it went back (`load_gone`), the evidence a growth back
+    /// to that count plans with: what it cost on these threads before.
+    before_load: Option<(usize, f64)>,
+    held_before_load: Option<(usize, f64)>,
     decisions: Vec<Decision>,
     decision_total: usize,
     warned_min: bool,
@@ -502,8 +512,12 @@ impl Planner {
             seed_until,
             last_decision: None,
             settled_since: None,
+            count_since: None,
             last_cut: None,
             recovery: None,
+            low: None,
+            before_load: None,
+            held_before_load: None,
             decisions: Vec::new(),
             decision_total: 0,
             warned_min: false,
@@ -636,7 +650,9 @@ impl Planner {
         self.transition_ratio = INITIAL_TRANSITION_RATIO;
         self.model.clear();
         self.last_cut = None;
+        let since = self.count_since;
         self.restart(now);
+        self.count_since = since.or(Some(now));
     }
 
     /// The load that the last cuts answered has gone (the thread choice
@@ -649,18 +665,32 @@ impl Planner {
         if let Some((q, until, _)) = self.recovery {
             self.recovery = Some((q, until, true));
         }
+        self.held_before_load = self.before_load.take();
+    }
+
+    /// The thread choice went to fewer threads (a load came): the count
+    /// and its lowest cost so far are kept for `load_gone`. (Under a busy
+    /// process the count cut from had cost 0.53 ms on two threads; after
+    /// it, the growth plan's proportional scaling from the cut count put
+    /// it at 0.78 ms in the motion, and the count stayed 20 % low.)
+    pub fn load_came(&mut self) {
+        if self.before_load.is_none() {
+            self.before_load = self.low;
+        }
     }
 
     /// Forgets the state at the current count (after a transition, a reset
     /// or a thread change); the windows' envelopes are kept.
     pub fn restart(&mut self, now: f64) {
         self.filt_cost = None;
+        self.low = None;
         self.steady_steps = 0;
         self.win = [0.0; 4];
         self.win_steps = 0;
         self.win_start = None;
         self.last_decision = Some(now);
         self.settled_since = Some(now);
+        self.count_since = Some(now);
     }
 
     /// Feeds one step measured at clock time `now`.
@@ -713,9 +743,17 @@ impl Planner {
             self.filt_q += w * (q - self.filt_q);
         }
         self.steady_steps += 1;
+        let filtered_in = p.filter_time <= 0.0 || self.steady_steps as f64 * x.dt >= p.filter_time;
+        if let (Some(f), true) = (self.filt_cost, filtered_in) {
+            self.low = Some(match self.low {
+                Some((n, c)) if n == x.n => (n, c.min(f)),
+                _ => (x.n, f),
+            });
+        }
         if self.last_decision.is_none() {
             self.last_decision = Some(now);
             self.settled_since = Some(now);
+            self.count_since.get_or_insert(now);
         }
         let start = *self.win_start.get_or_insert(now);
         self.win[0] += x.cost;
@@ -887,6 +925,7 @@ impl Planner {
             now >= until || n as f64 >= q as f64 * (1.0 - MIN_DEAD_BAND)
         }) {
             self.recovery = None;
+            self.held_before_load = None;
         }
         let recovering = self.recovery.map(|(q, _, _)| q as f64);
         let dwell = if recovering.is_some() { 0.0 } else { p.dwell };
@@ -991,6 +1030,15 @@ impl Planner {
                 let r = ideal_recent
                     .min(q as f64)
                     .min(by_transition(recent, ideal_recent));
+                // The load has gone and that count's own cost on these
+                // threads before it held the budget: back to it, as far as
+                // the transition holds.
+                let direct = match self.held_before_load {
+                    Some((nq, cq)) if nq == q && cq <= budget => {
+                        (q as f64).min(by_transition(recent, q as f64))
+                    }
+                    _ => 0.0,
+                };
                 let evidence = if grown {
                     band
                 } else {
@@ -1005,6 +1053,11 @@ impl Planner {
                     used_level = recent;
                     ideal = ideal_recent;
                     self.recovery = Some((q, until, true));
+                }
+                if direct >= nf * (1.0 + MIN_GROWTH) && direct > g {
+                    g = direct;
+                    used_level = recent;
+                    ideal = q as f64;
                 }
             }
             (ideal, g)
@@ -1024,7 +1077,10 @@ impl Planner {
             // busy process the calibrated count cost 0.77 ms, a cut within
             // the budget's reach, and the count stayed 39 % low after the
             // load had gone.
-            let held = now - settled >= GROWTH_WINDOWS as f64;
+            // (since the count began: the thread choice's switch to one
+            // thread under a busy process restarts the rest, and a cut 3 s
+            // after it had forgotten the count held before)
+            let held = now - self.count_since.unwrap_or(settled) >= GROWTH_WINDOWS as f64;
             match self.recovery {
                 Some((q, _, _)) => self.recovery = Some((q.max(n), now + RECOVERY_MEMORY, false)),
                 None if held => self.recovery = Some((n, now + RECOVERY_MEMORY, false)),

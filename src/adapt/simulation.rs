@@ -561,6 +561,9 @@ impl Simulation {
             }
             Some(ThreadEvent::Switched(n)) => {
                 let more = n > self.solver.threads();
+                if !more {
+                    self.planner.load_came();
+                }
                 self.solver.use_threads(n);
                 self.planner.new_regime(t1);
                 if more {
