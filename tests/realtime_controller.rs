@@ -127,6 +127,42 @@ impl Plant {
         }
     }
 
+    /// The load goes: returns the clock time, the steps over dt counted
+    /// afresh from here.
+    fn release(&mut self) -> f64 {
+        self.load = 1.0;
+        self.over = 0;
+        self.t
+    }
+
+    /// The target after the load went at `t_free` (`release`): the
+    /// target back within 10 % of `quiet` within 10 s, no step over dt on
+    /// the way, never past `quiet`.
+    fn assert_back_within_10_s(&self, t_free: f64, quiet: usize) {
+        let after: Vec<_> = self
+            .changes
+            .iter()
+            .filter(|c| c.0 >= t_free)
+            .copied()
+            .collect();
+        let back = after
+            .iter()
+            .find(|c| c.1 as f64 >= 0.9 * quiet as f64)
+            .map(|c| c.0 - t_free);
+        assert!(
+            back.is_some_and(|s| s <= 10.0),
+            "back after {back:?} s (quiet {quiet}): {after:?}"
+        );
+        assert_eq!(
+            self.over, 0,
+            "no step over dt while growing back: {after:?}"
+        );
+        assert!(
+            after.iter().all(|c| c.1 <= quiet),
+            "not past the quiet count: {after:?}"
+        );
+    }
+
     fn changes_between(&self, a: f64, b: f64) -> usize {
         self.changes.iter().filter(|c| c.0 >= a && c.0 < b).count()
     }
@@ -291,30 +327,9 @@ fn count_regrows_within_10_s_after_the_load_that_forced_a_cut() {
     // after the first cut's transition and the dwell, nothing grows
     let grew = under.windows(2).any(|w| w[1].1 > w[0].1);
     assert!(!grew, "grew back under the load: {under:?}");
-    p.load = 1.0;
-    let t_free = p.t;
-    p.over = 0;
+    let t_free = p.release();
     p.run_until(t_free + 30.0);
-    let after: Vec<_> = p
-        .changes
-        .iter()
-        .filter(|c| c.0 >= t_free)
-        .copied()
-        .collect();
-    let back = after
-        .iter()
-        .find(|c| c.1 as f64 >= 0.9 * quiet as f64)
-        .map(|c| c.0 - t_free);
-    eprintln!("back after {back:?} s (quiet {quiet}): {after:?}");
-    assert!(
-        back.is_some_and(|s| s <= 10.0),
-        "back after {back:?} s (quiet {quiet}): {after:?}"
-    );
-    assert_eq!(p.over, 0, "no step over dt while growing back: {after:?}");
-    assert!(
-        after.iter().all(|c| c.1 <= quiet),
-        "not past the quiet count: {after:?}"
-    );
+    p.assert_back_within_10_s(t_free, quiet);
 }
 
 /// The hog run where one thread under a busy process cost 1.1× the budget:
@@ -352,29 +367,9 @@ fn count_regrows_after_cuts_the_budget_asked_for() {
     );
     let low = p.n;
     assert!((low as f64) < 0.8 * quiet as f64, "{low} vs {quiet}");
-    p.load = 1.0;
-    let t_free = p.t;
-    p.over = 0;
+    let t_free = p.release();
     p.run_until(t_free + 30.0);
-    let after: Vec<_> = p
-        .changes
-        .iter()
-        .filter(|c| c.0 >= t_free)
-        .copied()
-        .collect();
-    let back = after
-        .iter()
-        .find(|c| c.1 as f64 >= 0.9 * quiet as f64)
-        .map(|c| c.0 - t_free);
-    assert!(
-        back.is_some_and(|s| s <= 10.0),
-        "back after {back:?} s (quiet {quiet}, low {low}): {after:?}"
-    );
-    assert_eq!(p.over, 0, "no step over dt while growing back: {after:?}");
-    assert!(
-        after.iter().all(|c| c.1 <= quiet),
-        "not past the quiet count: {after:?}"
-    );
+    p.assert_back_within_10_s(t_free, quiet);
 }
 
 /// After a busy process left, the thread choice went back to two threads,
@@ -451,26 +446,9 @@ fn count_returns_to_its_cost_before_the_load_after_a_thread_switch_back() {
         "a cut within 5 s of the switch: {:?}",
         p.changes
     );
-    p.load = 1.0;
-    let t_free = p.t;
+    let t_free = p.release();
     p.planner.new_regime(t_free);
     p.planner.load_gone();
-    p.over = 0;
     p.run_until(t_free + 20.0);
-    let after: Vec<_> = p
-        .changes
-        .iter()
-        .filter(|c| c.0 >= t_free)
-        .copied()
-        .collect();
-    let back = after
-        .iter()
-        .find(|c| c.1 as f64 >= 0.9 * quiet as f64)
-        .map(|c| c.0 - t_free);
-    assert!(
-        back.is_some_and(|s| s <= 10.0),
-        "back after {back:?} s (quiet {quiet}, cut {cut}): {after:?}"
-    );
-    assert_eq!(p.over, 0, "no step over dt: {after:?}");
-    assert!(after.iter().all(|c| c.1 <= quiet), "not past it: {after:?}");
+    p.assert_back_within_10_s(t_free, quiet);
 }
