@@ -6,8 +6,7 @@
 //! longer (behind real time). Deterministic: the noise is a seeded LCG.
 
 use adaptive_sph::adapt::planner::{
-    transition_time, Coefficients, CostSample, PlanParams, Planner, GROWTH_WINDOWS,
-    INITIAL_TRANSITION_RATIO,
+    transition_time, Coefficients, CostSample, PlanParams, Planner, INITIAL_TRANSITION_RATIO,
 };
 
 const DT: f64 = 1e-3;
@@ -15,6 +14,8 @@ const TB: f64 = 2.0;
 /// Pairs per particle at rest (the default scene lists about 51).
 const Q: f64 = 50.0;
 const SEED: f64 = 1.3;
+/// The plant's `dwell` [s].
+const DWELL: f64 = 2.0;
 
 struct Plant {
     n: usize,
@@ -57,7 +58,7 @@ impl Plant {
                 decision_period: 1.0,
                 filter_time: 0.5,
                 max_change: 0.5,
-                dwell: 2.0,
+                dwell: DWELL,
                 min_particles: 100,
                 max_particles: 8000,
             },
@@ -422,7 +423,8 @@ fn a_thread_switch_back_lets_the_count_regrow_on_the_band() {
 /// (`load_came`, `new_regime`) and the count is cut 3 s later, then the
 /// process leaves and the choice goes back (`new_regime`, `load_gone`).
 /// Two bugs held the count low after it: the cut 3 s after the switch
-/// forgot that the count had held (the switch restarted its clock), and
+/// forgot that the count had held (the switch restarted its clock, and the
+/// dwell's, which also put the first cut 4.7 s after the load came), and
 /// the growth plan (here the seed, 1.3 sub-steps at 2000 where the plant
 /// steps one) over-stated the count's cost. Now it goes back to the count
 /// it cost before the load, on the same threads: within 10 % of it in 10 s,
@@ -442,8 +444,8 @@ fn count_returns_to_its_cost_before_the_load_after_a_thread_switch_back() {
     let cut = p.n;
     let first_cut = p.changes.iter().find(|c| c.0 >= t_load).copied();
     assert!(
-        cut < quiet && first_cut.is_some_and(|c| c.0 - t_load < GROWTH_WINDOWS as f64),
-        "a cut within 5 s of the switch: {:?}",
+        cut < quiet && first_cut.is_some_and(|c| c.0 - t_load < DWELL),
+        "a cut within the dwell after the switch (it does not restart it): {:?}",
         p.changes
     );
     let t_free = p.release();

@@ -650,9 +650,14 @@ impl Planner {
         self.transition_ratio = INITIAL_TRANSITION_RATIO;
         self.model.clear();
         self.last_cut = None;
-        let since = self.count_since;
+        // The count's clock and the dwell's carry over: a thread switch
+        // does not disturb the fluid the dwell lets settle (with the dwell
+        // restarted, the first cut under a busy process came 4.7 s after it
+        // began).
+        let (since, settled) = (self.count_since, self.settled_since);
         self.restart(now);
         self.count_since = since.or(Some(now));
+        self.settled_since = settled.or(Some(now));
     }
 
     /// The load that the last cuts answered has gone (the thread choice
