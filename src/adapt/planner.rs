@@ -973,6 +973,14 @@ impl Planner {
                 ideal_now.max(1.0).round()
             ));
         }
+        // The count before the load, when the load has gone and its own
+        // cost before it held the budget: a growth back needs no more
+        // evidence (the model's count, from the cut count, had stayed
+        // inside the dead band and kept the count 26 % low).
+        let direct_to = match (self.recovery, self.held_before_load) {
+            (Some((q, _, _)), Some((nq, cq))) if nq == q && cq <= budget && q > n => Some(q),
+            _ => None,
+        };
         let mut used_level = level;
         let (ideal, to) = if ideal_now < nf * (1.0 - band) || (danger && ideal_now < nf) {
             // Cut: at most max_change, unless real time is lost; then at once
@@ -983,7 +991,7 @@ impl Planner {
                 ideal_now.max(nf * (1.0 - p.max_change))
             };
             (ideal_now, t)
-        } else if ideal_env.max(ideal_recent) > nf * (1.0 + band)
+        } else if (ideal_env.max(ideal_recent) > nf * (1.0 + band) || direct_to.is_some())
             && self.windows.len()
                 >= if recovering.is_some() {
                     RECOVERY_WINDOWS
@@ -1038,12 +1046,8 @@ impl Planner {
                 // The load has gone and that count's own cost on these
                 // threads before it held the budget: back to it, as far as
                 // the transition holds.
-                let direct = match self.held_before_load {
-                    Some((nq, cq)) if nq == q && cq <= budget => {
-                        (q as f64).min(by_transition(recent, q as f64))
-                    }
-                    _ => 0.0,
-                };
+                let direct =
+                    direct_to.map_or(0.0, |q| (q as f64).min(by_transition(recent, q as f64)));
                 let evidence = if grown {
                     band
                 } else {
