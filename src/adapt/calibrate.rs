@@ -256,7 +256,8 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
     let choice = choose_count(&table, q_rest, budget_cost, nmin, nmax, |n| {
         preview(scene, n, q_rest)
     })?;
-    let sc = start_scene(scene, choice.ideal, nmin, nmax);
+    let want = (choice.ideal.floor().max(0.0) as usize).clamp(nmin, nmax);
+    let sc = scene_at_count(scene, want);
     let count = sc.particle_count();
     let m = choice.motion;
     Ok(Calibration {
@@ -274,22 +275,6 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
         budget_cost,
         wall_time: t0.elapsed().as_secs_f64(),
     })
-}
-
-/// How far above the model's count the start may be [-]: the lattice
-/// count just above it when that is this close. The default scene's
-/// lattice steps by 12–13 % (…, 2048, 2312, 2601, …); a start on the count
-/// below left up to that much room, and the planner grew into it once more
-/// than 10 % (`MIN_GROWTH`) and the dead band (one run: model 2600, start
-/// 2312, growth to 2586 at 23 s). Under the planner's smallest dead band
-/// (3 %), so the start is no cut either.
-pub const START_ABOVE_MODEL: f64 = 0.025;
-
-/// The scene at the start count for a model count `ideal`: the largest
-/// lattice count at most `START_ABOVE_MODEL` above it, within the bounds.
-fn start_scene(scene: &Scene, ideal: f64, nmin: usize, nmax: usize) -> Scene {
-    let want = ((ideal * (1.0 + START_ABOVE_MODEL)).floor().max(0.0) as usize).clamp(nmin, nmax);
-    scene_at_count(scene, want)
 }
 
 /// A motion a preview measured: its sub-steps `s` and listed pairs per
@@ -509,28 +494,6 @@ mod tests {
             .expect("a preview above the choice failed");
         assert!(c.ideal < failed_above as f64, "{} vs {seen:?}", c.ideal);
         assert!(c.ideal >= c.motion.at, "{} vs {seen:?}", c.ideal);
-    }
-
-    /// A model count just under a lattice count (2600, the default
-    /// scene's lattice has 2601) starts on that lattice count, not on the
-    /// one 12 % below; a model count between two lattice counts starts on
-    /// the lower one; never more than `START_ABOVE_MODEL` above the model.
-    #[test]
-    fn the_start_takes_the_lattice_count_just_above_the_model() {
-        let s = Scene::default_scene();
-        let n0 = s.particle_count();
-        let lattice = scene_at_count(&s, 2601).particle_count();
-        assert_eq!(lattice, 2601, "the default scene's lattice changed");
-        let below = scene_at_count(&s, 2600).particle_count();
-        // the lattice count below is more than MIN_GROWTH (10 %) under
-        assert!((below as f64) < 0.9 * 2600.0, "{below}");
-        assert_eq!(start_scene(&s, 2600.0, 500, n0).particle_count(), 2601);
-        assert_eq!(start_scene(&s, 2450.0, 500, n0).particle_count(), below);
-        for ideal in [900.0, 1500.0, 2000.0, 2600.0, 3100.0] {
-            let n = start_scene(&s, ideal, 500, n0).particle_count() as f64;
-            assert!(n <= ideal * (1.0 + START_ABOVE_MODEL), "{n} for {ideal}");
-            assert!(n >= 0.85 * ideal, "{n} for {ideal}");
-        }
     }
 
     /// The scaled scene holds at most the count asked for, within a few
