@@ -1220,6 +1220,60 @@ mod tests {
         }
     }
 
+    /// The hog run I 2: back on two threads at 1923 (0.46–0.54 ms, a dead
+    /// band of 24 % here), the count before the load 2601 had cost 0.62 ms
+    /// there; the model's count from 1923 with the motion seed (1.28
+    /// sub-steps at 2312) is inside the band. The growth back by that
+    /// count's own cost still comes; without that cost, nothing grows.
+    #[test]
+    fn growth_back_by_the_counts_own_cost_needs_no_model_evidence() {
+        let p = plan();
+        let run = |held: bool| {
+            let mut pl = Planner::new(Coefficients::guess(), 1.28, 2312, f64::INFINITY);
+            let cost = |k: u32| {
+                if (k / 1000) % 2 == 0 {
+                    0.46e-3
+                } else {
+                    0.54e-3
+                }
+            };
+            for k in 0..10_000u32 {
+                pl.observe(sample(cost(k), 1923, 1), k as f64 * 1e-3, &p);
+            }
+            pl.recovery = Some((2601, 1e9, true));
+            if held {
+                pl.held_before_load = Some((2601, 0.62e-3));
+            }
+            for k in 10_000..20_000u32 {
+                let t = k as f64 * 1e-3;
+                pl.observe(sample(cost(k), 1923, 1), t, &p);
+                if let Some(to) = pl.decide(1923, 1e-3, false, t, &p) {
+                    return Some(to);
+                }
+            }
+            None
+        };
+        let band = {
+            let mut pl = Planner::new(Coefficients::guess(), 1.28, 2312, f64::INFINITY);
+            for k in 0..10_000u32 {
+                let c = if (k / 1000) % 2 == 0 {
+                    0.46e-3
+                } else {
+                    0.54e-3
+                };
+                pl.observe(sample(c, 1923, 1), k as f64 * 1e-3, &p);
+            }
+            pl.dead_band()
+        };
+        assert!(band > 0.15, "the case needs a wide band: {band}");
+        let to = run(true);
+        assert!(
+            to.is_some_and(|m| m as f64 >= 1.1 * 1923.0 && m <= 2601),
+            "{to:?}"
+        );
+        assert_eq!(run(false), None);
+    }
+
     /// The fit reproduces a noiseless cost seen at four (count, sub-steps)
     /// states, and predicts an unseen one. Tolerances: 1 % at the bins, 2 %
     /// at the unseen state. The ridge towards a wrong prior (20 steps'
