@@ -1231,7 +1231,7 @@ mod tests {
         let run = |held: bool| {
             let mut pl = Planner::new(Coefficients::guess(), 1.28, 2312, f64::INFINITY);
             let cost = |k: u32| {
-                if (k / 1000) % 2 == 0 {
+                if (k / 1000).is_multiple_of(2) {
                     0.46e-3
                 } else {
                     0.54e-3
@@ -1256,7 +1256,7 @@ mod tests {
         let band = {
             let mut pl = Planner::new(Coefficients::guess(), 1.28, 2312, f64::INFINITY);
             for k in 0..10_000u32 {
-                let c = if (k / 1000) % 2 == 0 {
+                let c = if (k / 1000).is_multiple_of(2) {
                     0.46e-3
                 } else {
                     0.54e-3
