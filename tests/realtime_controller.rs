@@ -377,16 +377,22 @@ fn count_regrows_after_cuts_the_budget_asked_for() {
 /// but the growth plan (its motion seed, proportional scaling) still put
 /// the count before the cut only 18 % above the count, under the 20 % that
 /// the first growth back asks for, and the count stayed 16 % low. Here the
-/// planner's seed (1.3 sub-steps at 2000, the plant steps one) plays that
+/// planner's seed (`SWITCH_SEED` sub-steps at 2000, the plant steps one) plays that
 /// part: when the load (1.5×) goes, with the switch's `new_regime` and
 /// `load_gone`, as `Simulation` calls them, the count grows back within
 /// 10 s; without them it does not.
+/// The seed of the test below: high enough that the model's evidence alone
+/// stays under `RECOVERY_MIN_GROWTH` after the load goes (since cuts aim 3 %
+/// below the budget, 1.3 no longer did: the count grew back without the
+/// switch), low enough that the band lets it grow with it (1.5 did not).
+const SWITCH_SEED: f64 = 1.4;
+
 #[test]
 fn a_thread_switch_back_lets_the_count_regrow_on_the_band() {
     let run = |switch: bool| {
         let mut p = Plant::new(1700, 0.05);
         p.p.budget = 0.7;
-        p.planner = Planner::new(p.truth, SEED, 2000, f64::INFINITY);
+        p.planner = Planner::new(p.truth, SWITCH_SEED, 2000, f64::INFINITY);
         p.run_until(60.0);
         let quiet = p.n;
         let t_load = p.t;
@@ -453,4 +459,53 @@ fn count_returns_to_its_cost_before_the_load_after_a_thread_switch_back() {
     p.planner.load_gone();
     p.run_until(t_free + 20.0);
     p.assert_back_within_10_s(t_free, quiet);
+}
+
+/// The hog runs' cut (2026-12-22): a busy process comes, the thread choice
+/// goes to one thread (`load_came`, `new_regime`), and the level at the
+/// calibrated count is 1.2× (0.80 ms against a 0.70 ms budget, as measured).
+/// The planner's model has no fixed part where the plant's steps have
+/// 0.14 ms, so a cut lands above its prediction (by 3.6 % under the hog;
+/// here by 4 %). Two faults made that two cuts, each a transition at the old
+/// count on one thread: the first cut waited a decision period after the
+/// switch (1.16 s behind real time), and it aimed at the budget itself, so
+/// the model's error cut again 3 s later. Now: one cut, within 0.8 s of the
+/// switch (0.5 s of filter at about 1 ms per step; the period alone is 1 s).
+/// Checked: without the margin two cuts (the second at 3.4 s), without the
+/// period's skip the cut at 1.0 s.
+#[test]
+fn a_load_after_a_thread_switch_is_answered_by_one_cut() {
+    let truth = Coefficients {
+        a: 140e-6,
+        c: 30e-6,
+        b: 6e-9,
+    };
+    let prior = Coefficients { a: 0.0, ..truth };
+    let mut p = Plant::new(1700, 0.05);
+    p.truth = truth;
+    p.p.budget = 0.7;
+    p.planner = Planner::new(prior, 1.0, 1700, 0.0);
+    p.run_until(60.0);
+    let quiet = p.n;
+    let t_load = p.t;
+    p.planner.load_came();
+    p.planner.new_regime(t_load);
+    p.load = 1.2;
+    p.run_until(t_load + 30.0);
+    let under: Vec<_> = p
+        .changes
+        .iter()
+        .filter(|c| c.0 >= t_load)
+        .copied()
+        .collect();
+    assert_eq!(under.len(), 1, "one cut (quiet {quiet}): {under:?}");
+    assert!(under[0].1 < quiet, "{under:?}");
+    assert!(
+        under[0].0 - t_load <= 0.8,
+        "cut after the switch: {under:?}"
+    );
+    // it holds the budget within the narrowest dead band (3 %), which a
+    // cost inside does not cut again
+    let c = p.steady_cost();
+    assert!(c <= 0.7 * DT * 1.03, "steady cost {c} at {}", p.n);
 }

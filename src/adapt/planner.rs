@@ -376,11 +376,14 @@ pub struct Decision {
 }
 
 /// The simulated duration of the transition a decision starts [s]: T_b,
-/// or for a cut that real time forced, T_b scaled by the real-time factor
-/// its dearest steps will run at, so that it takes at most about T_b of
-/// wall time; at least T_b/4.
+/// or for a cut whose dearest steps cannot hold real time, T_b scaled by
+/// the real-time factor they will run at, so that it takes at most about
+/// T_b of wall time; at least T_b/4. (Not only cuts that lost real time:
+/// under a busy process the calibrated count on one thread cost 0.80 ms, a
+/// cut within the budget's reach, yet its transition's steps at the old
+/// count cost 1.1 ms, and all 2200 of them ran late.)
 pub fn transition_time(t_b: f64, d: &Decision, dt: f64) -> f64 {
-    if !d.far_behind || d.transition_cost <= 0.0 {
+    if d.to >= d.from || d.transition_cost <= 0.0 {
         return t_b;
     }
     t_b * (dt / d.transition_cost).clamp(0.25, 1.0)
@@ -444,6 +447,10 @@ pub struct Planner {
     /// to that count plans with: what it cost on these threads before.
     before_load: Option<(usize, f64)>,
     held_before_load: Option<(usize, f64)>,
+    /// The thread choice just went to fewer threads (a load came) and the
+    /// planner has not looked since: its first look waits only for the
+    /// filter, not for the decision period the switch restarted.
+    load_arrived: bool,
     decisions: Vec<Decision>,
     decision_total: usize,
     warned_min: bool,
@@ -456,6 +463,10 @@ pub struct Planner {
 /// the timing noise, and late steps begin (measured: at 0.97 ms per 1 ms
 /// step a fifth of the steps ran late).
 pub const DANGER: f64 = 0.9;
+/// A cut the budget asks for aims this far below the budget [-]: the
+/// narrowest dead band, so that the model's error at the new count must
+/// pass twice that band before it cuts again.
+const CUT_MARGIN: f64 = MIN_DEAD_BAND;
 /// A cut that real time forces may go this far below the budget's count
 /// (the level just measured is the worst one yet).
 const FAR_MARGIN: f64 = 0.9;
@@ -518,6 +529,7 @@ impl Planner {
             low: None,
             before_load: None,
             held_before_load: None,
+            load_arrived: false,
             decisions: Vec::new(),
             decision_total: 0,
             warned_min: false,
@@ -671,6 +683,7 @@ impl Planner {
             self.recovery = Some((q, until, true));
         }
         self.held_before_load = self.before_load.take();
+        self.load_arrived = false;
     }
 
     /// The thread choice went to fewer threads (a load came): the count
@@ -682,6 +695,7 @@ impl Planner {
         if self.before_load.is_none() {
             self.before_load = self.low;
         }
+        self.load_arrived = true;
     }
 
     /// Forgets the state at the current count (after a transition, a reset
@@ -934,10 +948,20 @@ impl Planner {
         }
         let recovering = self.recovery.map(|(q, _, _)| q as f64);
         let dwell = if recovering.is_some() { 0.0 } else { p.dwell };
-        if !far && (now - last < p.decision_period || now - settled < dwell) {
+        // Just after a switch to fewer threads the cost is known once the
+        // filter is in: the period the switch restarted would only delay
+        // the cut (measured: the cut came 1.16 s after the switch to one
+        // thread under a busy process, all of it spent behind real time).
+        let period = if self.load_arrived {
+            0.0
+        } else {
+            p.decision_period
+        };
+        if !far && (now - last < period || now - settled < dwell) {
             return None;
         }
         self.last_decision = Some(now);
+        self.load_arrived = false;
         if far {
             // A load arrived: the bins and windows hold the cost without
             // it, and the filter lags. Plan with the last steps.
@@ -985,10 +1009,24 @@ impl Planner {
         let (ideal, to) = if ideal_now < nf * (1.0 - band) || (danger && ideal_now < nf) {
             // Cut: at most max_change, unless real time is lost; then at once
             // to what holds the budget with a margin.
+            // Otherwise to what holds the budget less CUT_MARGIN: landed on
+            // the budget itself, a model error of the narrowest band's size
+            // cuts again (measured under a busy process: a cut to 0.700 ms
+            // predicted cost 0.725 ms, and a second cut of 4 % followed
+            // 3 s later, another transition on one thread).
             let t = if far {
                 (ideal_now * FAR_MARGIN).max(nmin)
             } else {
-                ideal_now.max(nf * (1.0 - p.max_change))
+                let inside = self.largest_within(
+                    level,
+                    n,
+                    budget * (1.0 - CUT_MARGIN),
+                    nmin,
+                    nmax,
+                    now,
+                    false,
+                );
+                inside.max(nf * (1.0 - p.max_change))
             };
             (ideal_now, t)
         } else if (ideal_env.max(ideal_recent) > nf * (1.0 + band) || direct_to.is_some())
@@ -1281,6 +1319,40 @@ mod tests {
     /// part per step and per sub-step loose (they differ only through
     /// s ∈ {1, 2}, and together are 5 % of the cost), so the coefficients
     /// themselves are not asserted; the costs are what the planner uses.
+    /// Regression (hog runs, 2026-12-22): a cut the budget asked for, not
+    /// real time, whose transition steps at the old count cost 1.1 ms per
+    /// 1 ms step ran its whole T_b late. Any cut whose dearest step is dearer
+    /// than dt now runs over T_b·dt/cost (here 1.25 dt: 0.8·T_b, the same
+    /// wall time as T_b at real time); a growth or a cut that holds keeps T_b.
+    #[test]
+    fn a_cut_whose_transition_cannot_hold_real_time_is_shortened() {
+        let d = |from: usize, to: usize, far: bool, tc: f64| Decision {
+            at: 0.0,
+            from,
+            to,
+            ideal: to as f64,
+            cost: 0.8e-3,
+            substeps: 1.0,
+            dead_band: 0.03,
+            far_behind: far,
+            transition_ratio: 1.3,
+            transition_cost: tc,
+            predicted: 0.7e-3,
+            fit_error: 0.0,
+        };
+        let dt = 1e-3;
+        // exact: 2 · (1e-3 / 1.25e-3) = 1.6, to rounding
+        assert!((transition_time(2.0, &d(2312, 1967, false, 1.25e-3), dt) - 1.6).abs() < 1e-12);
+        assert!((transition_time(2.0, &d(2312, 1967, true, 1.25e-3), dt) - 1.6).abs() < 1e-12);
+        assert_eq!(transition_time(2.0, &d(2312, 1967, false, 0.9e-3), dt), 2.0);
+        assert_eq!(
+            transition_time(2.0, &d(1886, 2312, false, 1.25e-3), dt),
+            2.0
+        );
+        // at most four times shorter
+        assert_eq!(transition_time(2.0, &d(2312, 500, true, 10e-3), dt), 0.5);
+    }
+
     #[test]
     fn fit_reproduces_costs_from_several_counts() {
         let truth = Coefficients {

@@ -261,6 +261,28 @@ fn window_rtf(win: &[(f64, f64)], t: f64) -> f64 {
     }
 }
 
+/// Real time regained under a hog over [a, b) [s after a]: the first sample
+/// at or after a + 1 s from which, until min(b, t + SETTLE_TIME), every
+/// sample's rtf is ≥ 0.98 and no target change follows. (One sample at
+/// 0.98 is not enough: a transition that starts while the loop catches up
+/// falls behind again.)
+fn hog_regained(s: &[Sample], changes: &[(f64, usize)], a: f64, b: f64) -> Option<f64> {
+    for (i, x) in s.iter().enumerate() {
+        if x.t < a + 1.0 || x.t >= b || x.rtf < 0.98 {
+            continue;
+        }
+        let until = (x.t + SETTLE_TIME).min(b);
+        let held = s[i..]
+            .iter()
+            .take_while(|y| y.t < until)
+            .all(|y| y.rtf >= 0.98);
+        if held && !changes.iter().any(|c| c.0 > x.t && c.0 < until) {
+            return Some(x.t - a);
+        }
+    }
+    None
+}
+
 fn quantile(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -335,17 +357,7 @@ fn report(
     if let Some((a, b)) = o.hog {
         before = s.iter().rev().find(|x| x.t < a).map(|x| x.target);
         under = s.iter().rev().find(|x| x.t < b).map(|x| x.target);
-        // regained: the first sample at or after `a` with rtf ≥ 0.98 from
-        // which no target change follows until min(b, t + SETTLE_TIME)
-        for x in s.iter().filter(|x| x.t >= a + 1.0 && x.t < b) {
-            if x.rtf >= 0.98 {
-                let until = (x.t + SETTLE_TIME).min(b);
-                if !changes.iter().any(|c| c.0 > x.t && c.0 < until) {
-                    regained = Some(x.t - a);
-                    break;
-                }
-            }
-        }
+        regained = hog_regained(s, &changes, a, b);
         if let Some(nb) = before {
             recovered = s
                 .iter()
@@ -617,5 +629,43 @@ mod tests {
             .count();
         assert!(!samples.is_empty());
         assert_eq!(notes, samples.len());
+    }
+
+    fn sample(t: f64, rtf: f64) -> Sample {
+        Sample {
+            t,
+            count: 1000,
+            target: 1000,
+            rtf,
+            step_cost: 0.0,
+            predicted: 0.0,
+            substeps: 1,
+            transition: false,
+            hog: true,
+            late_steps: 0,
+            steps: 0,
+            threads: 1,
+        }
+    }
+
+    /// Regression (hog runs, 2026-12-22): one sample at rtf ≥ 0.98 while
+    /// the loop caught up, before its cut's transition fell behind again,
+    /// counted as real time regained. Now the rtf must hold from there on.
+    /// Hog from 10 s to 40 s; rtf 0.9 at 12–14 s, 0.99 elsewhere, no
+    /// change: regained at 14 s, 4 s after the hog came.
+    #[test]
+    fn real_time_regained_needs_the_rtf_to_hold_not_one_sample() {
+        let s: Vec<_> = (0..800)
+            .map(|k| {
+                let t = k as f64 * 0.05;
+                sample(t, if (12.0..14.0).contains(&t) { 0.9 } else { 0.99 })
+            })
+            .collect();
+        let r = hog_regained(&s, &[], 10.0, 40.0).unwrap();
+        // the first sample at or after 14 s (the grid's 0.05 s)
+        assert!((r - 4.0).abs() < 0.051, "{r}");
+        // and a change 5 s later moves it past the change
+        let r = hog_regained(&s, &[(19.0, 900)], 10.0, 40.0).unwrap();
+        assert!((r - 9.0).abs() < 0.051, "{r}");
     }
 }
