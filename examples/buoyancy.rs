@@ -2,6 +2,8 @@
 //! Archimedes (issue 16): every tool shape, at the given spacings and
 //! depths, in a 0.4 × 0.4 m box with a 0.6 m column, averaged over 1 s
 //! after 2 s of settling. Prints one row per case: vertical force / ρ0·g·V,
+//! its standard deviation over the steps of the average (the force noise)
+//! and over 10-ms block means (after a 100 Hz low-pass),
 //! horizontal force / ρ0·g·V, |torque about the centre of buoyancy| /
 //! (ρ0·g·V·L), the effective radius excess in spacings, and the cost.
 //!
@@ -95,8 +97,18 @@ fn main() {
     let average = num(&args, "--average", "1")[0];
     let inset = num(&args, "--inset", "0.25")[0];
     println!(
-        "{:15} {:>6} {:>6} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7}",
-        "shape", "dx", "depth", "Fz/ρgV", "Fxy/ρgV", "τ/ρgVL", "excess", "n", "wall_s"
+        "{:15} {:>6} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7}",
+        "shape",
+        "dx",
+        "depth",
+        "Fz/ρgV",
+        "σFz/ρgV",
+        "σ10ms",
+        "Fxy/ρgV",
+        "τ/ρgVL",
+        "excess",
+        "n",
+        "wall_s"
     );
     for name in &shapes {
         for &dx in &dxs {
@@ -109,11 +121,13 @@ fn main() {
                 case.tool_inset = inset;
                 let r = submerged_force(&case);
                 println!(
-                    "{:15} {:6.3} {:6.3} {:9.4} {:9.4} {:9.4} {:8.3} {:7} {:7.1}",
+                    "{:15} {:6.3} {:6.3} {:9.4} {:9.4} {:9.4} {:9.4} {:9.4} {:8.3} {:7} {:7.1}",
                     name,
                     dx,
                     depth,
                     r.vertical,
+                    r.noise,
+                    r.noise_10ms,
                     r.horizontal,
                     r.torque,
                     r.excess_spacings,

@@ -123,6 +123,14 @@ pub struct SubmergedForce {
     pub horizontal: f64,
     /// |torque about the centre of buoyancy| / (ρ0·g·V·L) [-]; reference 0.
     pub torque: f64,
+    /// Standard deviation of the vertical force over the window's steps /
+    /// (ρ0·g·V) [-]: the noise a haptic device rendering every step's
+    /// wrench passes on to the hand of a user holding the tool still.
+    pub noise: f64,
+    /// The same of the force averaged over 10-ms blocks of steps / (ρ0·g·V)
+    /// [-]: what is left after a 100 Hz low-pass, as a device's or a
+    /// controller's filter would give.
+    pub noise_10ms: f64,
     /// Effective radius excess: the R + e·dx whose volume the vertical
     /// force is, (vertical^(1/3) − 1)·R_eq/dx, R_eq = (3V/4π)^(1/3) [-].
     pub excess_spacings: f64,
@@ -142,10 +150,12 @@ pub fn submerged_force(case: &SubmergedCase) -> SubmergedForce {
     }
     let n_avg = ((case.average / dt).round() as usize).max(1);
     let (mut f, mut tq) = (Vector3::zeros(), Vector3::zeros());
+    let mut fz = Vec::with_capacity(n_avg);
     for _ in 0..n_avg {
         s.step().expect("stable");
         let t = &s.tools()[0];
         f += t.wrench.force;
+        fz.push(t.wrench.force.z);
         // The tool's frame origin is its centre of volume, which is the
         // centre of buoyancy of a fully submerged tool.
         tq += t.wrench.torque;
@@ -157,12 +167,44 @@ pub fn submerged_force(case: &SubmergedCase) -> SubmergedForce {
     let l = smallest_half_size(&case.shape);
     let r_eq = (3.0 * v / (4.0 * PI)).cbrt();
     let vertical = f.z / arch;
+    // two passes: the spread is a few percent of a force of order ρ0·g·V
+    let var = fz.iter().map(|x| (x - f.z).powi(2)).sum::<f64>() / (fz.len().max(2) - 1) as f64;
     SubmergedForce {
         vertical,
         horizontal: (f.x * f.x + f.y * f.y).sqrt() / arch,
         torque: tq.norm() / (arch * l),
+        noise: var.sqrt() / arch,
+        noise_10ms: block_std(&fz, ((0.01 / dt).round() as usize).max(1)) / arch,
         excess_spacings: (vertical.max(0.0).cbrt() - 1.0) * r_eq / case.dx,
         particles: s.fluid().len(),
         wall_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
+/// Standard deviation of the means of consecutive blocks of `k` values
+/// (the incomplete last block left out); 0 with fewer than two blocks.
+fn block_std(x: &[f64], k: usize) -> f64 {
+    let means: Vec<f64> = x
+        .chunks_exact(k)
+        .map(|c| c.iter().sum::<f64>() / k as f64)
+        .collect();
+    if means.len() < 2 {
+        return 0.0;
+    }
+    let m = means.iter().sum::<f64>() / means.len() as f64;
+    (means.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (means.len() - 1) as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::block_std;
+
+    /// Blocks of two of 1, 3, 5, 7 have means 2 and 6: standard deviation
+    /// 2·√2 (sample, n − 1); the odd value left over is not a block.
+    #[test]
+    fn block_std_of_known_blocks() {
+        let s = block_std(&[1.0, 3.0, 5.0, 7.0, 100.0], 2);
+        assert!((s - 8f64.sqrt()).abs() < 1e-12, "{s}");
+        assert_eq!(block_std(&[1.0, 2.0], 2), 0.0);
     }
 }

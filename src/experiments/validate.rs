@@ -453,7 +453,10 @@ pub fn submerged_tool(
             1.0,
             force_tolerance,
             "-",
-            "Archimedes; dx 0.03 m, 0.6 m column, settled 1.5 s, mean over 0.5 s",
+            &format!(
+                "Archimedes; dx 0.03 m, 0.6 m column, settled 1.5 s, mean over 0.5 s; force noise (std) {:.3} per step, {:.3} of 10-ms means",
+                r.noise, r.noise_10ms
+            ),
         ),
         Check::new(
             &format!("submerged {label} at {depth} m: torque / (rho0 g V L)"),
