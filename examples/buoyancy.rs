@@ -8,12 +8,21 @@
 //! (ρ0·g·V·L), the effective radius excess in spacings, and the cost.
 //!
 //! `cargo run --release --example buoyancy [-- --dx 0.03,0.02 --depth 0.3,0.15
-//!  --shape sphere,box,cylinder,capsule --settle 2 --average 1 --inset 0.25]`
+//!  --shape sphere,box,cylinder,capsule --settle 2 --average 1 --inset 0.25
+//!  --ratio 1]`
+//!
+//! (`--ratio r` ≠ 1: after settling, a transition over T_b to r times the
+//! count, then `--settle` more seconds before the average: the force after
+//! the adaptive count moved h by r^(−1/3), with the tools still sampled for
+//! the first spacing; `--ratio 0.7:1` a cut to 0.7, then back to 1, each
+//! followed by `--settle`; a comma separates cases.)
 //!
 //! (`--inset` is `solver.tool_inset` in spacings; 0 samples the tools on
 //! their surface, as before issue 16.)
 
-use adaptive_sph::experiments::forces::{submerged_force, SubmergedCase};
+use adaptive_sph::experiments::forces::{
+    submerged_force, submerged_force_after_transition, SubmergedCase,
+};
 use adaptive_sph::scene::ToolShape;
 
 fn list(args: &[String], key: &str, default: &str) -> Vec<String> {
@@ -96,11 +105,18 @@ fn main() {
     let settle = num(&args, "--settle", "2")[0];
     let average = num(&args, "--average", "1")[0];
     let inset = num(&args, "--inset", "0.25")[0];
+    // each a sequence of count ratios separated by ':' (0.7:1 = a cut to
+    // 0.7 of the count, then back)
+    let ratios: Vec<Vec<f64>> = list(&args, "--ratio", "1")
+        .iter()
+        .map(|r| r.split(':').map(|x| x.parse().expect("a number")).collect())
+        .collect();
     println!(
-        "{:15} {:>6} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7}",
+        "{:15} {:>6} {:>6} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7}",
         "shape",
         "dx",
         "depth",
+        "ratio",
         "Fz/ρgV",
         "σFz/ρgV",
         "σ10ms",
@@ -119,12 +135,23 @@ fn main() {
                 case.settle = settle;
                 case.average = average;
                 case.tool_inset = inset;
-                let r = submerged_force(&case);
-                println!(
-                    "{:15} {:6.3} {:6.3} {:9.4} {:9.4} {:9.4} {:9.4} {:9.4} {:8.3} {:7} {:7.1}",
+                for seq in &ratios {
+                    let r = if seq.iter().all(|&x| x == 1.0) {
+                        submerged_force(&case)
+                    } else {
+                        submerged_force_after_transition(&case, seq)
+                    };
+                    let ratio = seq
+                        .iter()
+                        .map(|x| x.to_string())
+                        .collect::<Vec<_>>()
+                        .join(":");
+                    println!(
+                    "{:15} {:6.3} {:6.3} {:>8} {:9.4} {:9.4} {:9.4} {:9.4} {:9.4} {:8.3} {:7} {:7.1}",
                     name,
                     dx,
                     depth,
+                    ratio,
                     r.vertical,
                     r.noise,
                     r.noise_10ms,
@@ -134,6 +161,7 @@ fn main() {
                     r.particles,
                     r.wall_s
                 );
+                }
             }
         }
     }

@@ -181,6 +181,68 @@ pub fn submerged_force(case: &SubmergedCase) -> SubmergedForce {
     }
 }
 
+/// The static force after the adaptive count moved: the case settles at its
+/// authored count, then for each of `ratios` in turn a transition (T_b as
+/// the scene says) takes the fluid to that ratio times the authored count
+/// (h by ratio^(−1/3)) and `settle` more seconds pass; then the wrench is
+/// averaged over `average`, as in `submerged_force`. The tools keep the
+/// boundary sampling of the initial spacing, so this measures what count
+/// changes do to the force a still tool feels.
+pub fn submerged_force_after_transition(case: &SubmergedCase, ratios: &[f64]) -> SubmergedForce {
+    use crate::adapt::simulation::Simulation;
+    let mut scene = case.scene();
+    scene.adaptation.enabled = false;
+    scene.adaptation.calibrate = false;
+    let t0 = std::time::Instant::now();
+    let n0 = Solver::new(&scene).expect("valid scene").fluid().len();
+    let top = ratios.iter().copied().fold(1.0, f64::max);
+    scene.adaptation.max_particles = ((n0 as f64 * top).ceil() as usize).max(n0);
+    let mut sim = Simulation::new(&scene).expect("valid scene");
+    let dt = sim.solver().params().dt;
+    let tb = sim.adapt_params().transition_time;
+    for _ in 0..(case.settle / dt).round() as usize {
+        sim.step().expect("stable");
+    }
+    for &ratio in ratios {
+        let target = ((n0 as f64) * ratio).round() as usize;
+        sim.request_count(target).expect("a count in range");
+        for _ in 0..((tb + case.settle) / dt).round() as usize {
+            sim.step().expect("stable");
+        }
+    }
+    let n_avg = ((case.average / dt).round() as usize).max(1);
+    let (mut f, mut tq) = (Vector3::zeros(), Vector3::zeros());
+    let mut fz = Vec::with_capacity(n_avg);
+    for _ in 0..n_avg {
+        sim.step().expect("stable");
+        let t = &sim.solver().tools()[0];
+        f += t.wrench.force;
+        fz.push(t.wrench.force.z);
+        tq += t.wrench.torque;
+    }
+    f /= n_avg as f64;
+    tq /= n_avg as f64;
+    let s = sim.solver();
+    let v = shape_volume(&case.shape);
+    let arch = s.params().rest_density * s.gravity().norm() * v;
+    let l = smallest_half_size(&case.shape);
+    let r_eq = (3.0 * v / (4.0 * PI)).cbrt();
+    let vertical = f.z / arch;
+    let var = fz.iter().map(|x| (x - f.z).powi(2)).sum::<f64>() / (fz.len().max(2) - 1) as f64;
+    // the spacing now: h = 2·dx at every count (the scene's h/dx)
+    let dx_now = case.dx * (n0 as f64 / s.fluid().len() as f64).cbrt();
+    SubmergedForce {
+        vertical,
+        horizontal: (f.x * f.x + f.y * f.y).sqrt() / arch,
+        torque: tq.norm() / (arch * l),
+        noise: var.sqrt() / arch,
+        noise_10ms: block_std(&fz, ((0.01 / dt).round() as usize).max(1)) / arch,
+        excess_spacings: (vertical.max(0.0).cbrt() - 1.0) * r_eq / dx_now,
+        particles: s.fluid().len(),
+        wall_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
 /// Standard deviation of the means of consecutive blocks of `k` values
 /// (the incomplete last block left out); 0 with fewer than two blocks.
 fn block_std(x: &[f64], k: usize) -> f64 {
