@@ -83,3 +83,29 @@ fn every_scene_runs_five_seconds() {
         assert_pass(&validate::scene_survives(name, 5.0));
     }
 }
+
+/// Regression (2026-12-22): a growth transition's new particles start at
+/// mass 0, and the fluid around pushed them through a tool's boundary
+/// layer: after a cut to 0.7 of the count and the growth back, 9 of them
+/// stayed inside a submerged sphere (R = 2 dx) and its force fell to 0.84
+/// of Archimedes; after a growth to 1.5× (a fluid finer than the tool's
+/// sampling), 17 and 0.77. New particles now start at least h from a tool,
+/// and a fluid refined past the tools' sampling has them sampled afresh.
+/// Tolerance 10 %: issue 16's for shapes of half-size 2 dx, which the
+/// sphere meets before the count moves (1.05, `submerged_tools_feel_archimedes`).
+#[test]
+fn a_tool_keeps_its_buoyancy_when_the_count_moves() {
+    use adaptive_sph::experiments::forces::{submerged_force_after_transition, SubmergedCase};
+    use adaptive_sph::scene::ToolShape;
+    let mut case = SubmergedCase::issue16(ToolShape::Sphere { radius: 0.06 }, 0.03, 0.3);
+    case.settle = 2.0;
+    case.average = 0.5;
+    for ratios in [&[0.7, 1.0][..], &[1.5][..]] {
+        let r = submerged_force_after_transition(&case, ratios);
+        assert!(
+            (r.vertical - 1.0).abs() <= 0.1,
+            "after {ratios:?}: vertical force {} of rho0 g V",
+            r.vertical
+        );
+    }
+}

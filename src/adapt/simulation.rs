@@ -674,6 +674,10 @@ impl Simulation {
         let (vanishing, new, n_to) = if n_to < n {
             (self.choose(n - n_to, &mut rng), Vec::new(), n_to)
         } else {
+            // The tools sampled for the finer fluid first.
+            let dx_to =
+                self.solver.h() / self.solver.params().h_factor * (n as f64 / n_to as f64).cbrt();
+            self.solver.resample_tools(dx_to);
             let new = self.place_particles(n_to - n, &mut rng);
             let n_to = n + new.len();
             (Vec::new(), new, n_to)
@@ -771,10 +775,16 @@ impl Simulation {
         let min_d_target = min_d * (n as f64 / (n + k) as f64).cbrt();
         let (lo, hi) = self.solver.container();
         let margin = 0.25 * dx;
-        // Half a current spacing beyond the tools' boundary layers, which
-        // sit `tool_inset` initial spacings below their surfaces.
-        let tool_margin =
-            boundary::tool_seed_margin(dx, self.solver.params().tool_inset * self.solver.spacing());
+        // At least h from a tool's surface (and half a current spacing
+        // beyond its boundary layer, `tool_inset` spacings of its sampling
+        // below the surface): a particle inserted at mass 0 pushes nothing,
+        // and nearer the tool the fluid pushed it through the layer, where
+        // it stayed (9 in a sphere of R = 2 dx after a cut and a growth
+        // back, its buoyancy 0.84 of Archimedes).
+        let tool_margin = self.solver.h().max(boundary::tool_seed_margin(
+            dx,
+            self.solver.params().tool_inset * self.solver.tool_spacing(),
+        ));
         let tools: Vec<_> = self
             .solver
             .tools()

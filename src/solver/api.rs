@@ -93,6 +93,11 @@ impl Solver {
     pub fn spacing(&self) -> f64 {
         self.spacing
     }
+
+    /// The spacing the tools' boundary particles are sampled at [m].
+    pub fn tool_spacing(&self) -> f64 {
+        self.tool_spacing
+    }
     /// Mass of an initial lattice particle, ρ0 / Σ_lattice w [kg].
     pub fn rest_mass(&self) -> f64 {
         self.rest_mass

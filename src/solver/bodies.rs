@@ -98,15 +98,17 @@ impl Solver {
     /// layer (the initial lattice then has ρ0 next to flat walls, instead of
     /// ~8 % over-density and a pressure burst at t = 0).
     pub(super) fn refresh_psi(&mut self) {
-        let kappa = kernel::plane_lattice_sum(self.spacing, self.h)
-            / kernel::lattice_sum(self.spacing, self.h);
-        let rho0 = self.params.rest_density * kappa;
+        // A layer's density gain depends on its spacing against h: the
+        // walls keep the initial spacing, the tools have their own.
+        let kappa = |d: f64| kernel::plane_lattice_sum(d, self.h) / kernel::lattice_sum(d, self.h);
+        let rho0 = self.params.rest_density * kappa(self.spacing);
+        let tool_rho0 = self.params.rest_density * kappa(self.tool_spacing);
         self.bnd_gen += 1;
         self.bnd.wall_rho0 = rho0;
         let mut k = 0;
         for t in &self.tools {
             for v in &t.volumes {
-                self.bnd.psi[k] = rho0 * v;
+                self.bnd.psi[k] = tool_rho0 * v;
                 k += 1;
             }
         }

@@ -80,6 +80,10 @@ pub struct Solver {
     lo: V3,
     hi: V3,
     spacing: f64,
+    /// The spacing the tools' boundary particles are sampled at [m]: the
+    /// initial spacing, or the finest a transition has gone to since
+    /// (`resample_tools`).
+    tool_spacing: f64,
     h: f64,
     stiffness: f64,
     rest_mass: f64,
@@ -185,6 +189,7 @@ impl Solver {
             lo,
             hi,
             spacing: dx,
+            tool_spacing: dx,
             h,
             stiffness: p.stiffness,
             rest_mass,

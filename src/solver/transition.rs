@@ -68,6 +68,25 @@ impl Solver {
         self.transition = Some(RunningTransition { terms, ramp_rate });
     }
 
+    /// Samples the tools' boundary particles afresh at spacing `dx` (their
+    /// inset `tool_inset`·dx) if `dx` is finer than their sampling now, so
+    /// that a fluid refined past it meets a layer as dense as itself.
+    /// Coarser fluid keeps the finer sampling. Their volumes follow at the
+    /// next step.
+    pub(crate) fn resample_tools(&mut self, dx: f64) {
+        if self.tools.is_empty() || !(dx > 0.0) || dx >= self.tool_spacing * (1.0 - 1e-9) {
+            return;
+        }
+        let inset = self.params.tool_inset * dx;
+        for t in &mut self.tools {
+            t.local_points = super::boundary::sample_tool(&t.spec.shape, dx, inset);
+        }
+        self.tool_spacing = dx;
+        // the volumes, the boundary layout and Ψ are rebuilt at the next step
+        self.bnd.volumes_h = f64::NAN;
+        self.nl.valid = false;
+    }
+
     /// Ends the running transition: masses at their targets exactly, the
     /// vanished particles removed, h and β at their final values, and
     /// density, pressure and accelerations recomputed for that state.
