@@ -453,7 +453,7 @@ pub fn submerged_tool(
             1.0,
             force_tolerance,
             "-",
-            &format!(
+            format!(
                 "Archimedes; dx 0.03 m, 0.6 m column, settled 1.5 s, mean over 0.5 s; force noise (std) {:.3} per step, {:.3} of 10-ms means",
                 r.noise, r.noise_10ms
             ),

@@ -74,7 +74,11 @@ impl Solver {
     /// Coarser fluid keeps the finer sampling. Their volumes follow at the
     /// next step.
     pub(crate) fn resample_tools(&mut self, dx: f64) {
-        if self.tools.is_empty() || !(dx > 0.0) || dx >= self.tool_spacing * (1.0 - 1e-9) {
+        if self.tools.is_empty()
+            || !dx.is_finite()
+            || dx <= 0.0
+            || dx >= self.tool_spacing * (1.0 - 1e-9)
+        {
             return;
         }
         let inset = self.params.tool_inset * dx;
