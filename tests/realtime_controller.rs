@@ -140,12 +140,7 @@ impl Plant {
     /// target back within 10 % of `quiet` within 10 s, no step over dt on
     /// the way, never past `quiet`.
     fn assert_back_within_10_s(&self, t_free: f64, quiet: usize) {
-        let after: Vec<_> = self
-            .changes
-            .iter()
-            .filter(|c| c.0 >= t_free)
-            .copied()
-            .collect();
+        let after = self.changes_since(t_free);
         let back = after
             .iter()
             .find(|c| c.1 as f64 >= 0.9 * quiet as f64)
@@ -162,6 +157,11 @@ impl Plant {
             after.iter().all(|c| c.1 <= quiet),
             "not past the quiet count: {after:?}"
         );
+    }
+
+    /// The decisions at or after clock time `t`: (time, new target).
+    fn changes_since(&self, t: f64) -> Vec<(f64, usize)> {
+        self.changes.iter().filter(|c| c.0 >= t).copied().collect()
     }
 
     fn changes_between(&self, a: f64, b: f64) -> usize {
@@ -318,12 +318,7 @@ fn count_regrows_within_10_s_after_the_load_that_forced_a_cut() {
     p.load = 2.0;
     let t_load = p.t;
     p.run_until(t_load + 40.0);
-    let under: Vec<_> = p
-        .changes
-        .iter()
-        .filter(|c| c.0 >= t_load)
-        .copied()
-        .collect();
+    let under = p.changes_since(t_load);
     assert!(!under.is_empty() && under[0].1 < quiet, "{under:?}");
     // after the first cut's transition and the dwell, nothing grows
     let grew = under.windows(2).any(|w| w[1].1 > w[0].1);
@@ -407,12 +402,7 @@ fn a_thread_switch_back_lets_the_count_regrow_on_the_band() {
             p.planner.load_gone();
         }
         p.run_until(t_free + 10.0);
-        let after: Vec<_> = p
-            .changes
-            .iter()
-            .filter(|c| c.0 >= t_free)
-            .copied()
-            .collect();
+        let after = p.changes_since(t_free);
         (quiet, cut, after)
     };
     let (quiet, cut, with) = run(true);
@@ -492,12 +482,7 @@ fn a_load_after_a_thread_switch_is_answered_by_one_cut() {
     p.planner.new_regime(t_load);
     p.load = 1.2;
     p.run_until(t_load + 30.0);
-    let under: Vec<_> = p
-        .changes
-        .iter()
-        .filter(|c| c.0 >= t_load)
-        .copied()
-        .collect();
+    let under = p.changes_since(t_load);
     assert_eq!(under.len(), 1, "one cut (quiet {quiet}): {under:?}");
     assert!(under[0].1 < quiet, "{under:?}");
     assert!(

@@ -148,46 +148,20 @@ pub fn submerged_force(case: &SubmergedCase) -> SubmergedForce {
     for _ in 0..(case.settle / dt).round() as usize {
         s.step().expect("stable");
     }
-    let n_avg = ((case.average / dt).round() as usize).max(1);
-    let (mut f, mut tq) = (Vector3::zeros(), Vector3::zeros());
-    let mut fz = Vec::with_capacity(n_avg);
-    for _ in 0..n_avg {
+    let w = average_wrench(case, dt, || {
         s.step().expect("stable");
         let t = &s.tools()[0];
-        f += t.wrench.force;
-        fz.push(t.wrench.force.z);
-        // The tool's frame origin is its centre of volume, which is the
-        // centre of buoyancy of a fully submerged tool.
-        tq += t.wrench.torque;
-    }
-    f /= n_avg as f64;
-    tq /= n_avg as f64;
-    let v = shape_volume(&case.shape);
-    let arch = s.params().rest_density * s.gravity().norm() * v;
-    let l = smallest_half_size(&case.shape);
-    let r_eq = (3.0 * v / (4.0 * PI)).cbrt();
-    let vertical = f.z / arch;
-    // two passes: the spread is a few percent of a force of order ρ0·g·V
-    let var = fz.iter().map(|x| (x - f.z).powi(2)).sum::<f64>() / (fz.len().max(2) - 1) as f64;
-    SubmergedForce {
-        vertical,
-        horizontal: (f.x * f.x + f.y * f.y).sqrt() / arch,
-        torque: tq.norm() / (arch * l),
-        noise: var.sqrt() / arch,
-        noise_10ms: block_std(&fz, ((0.01 / dt).round() as usize).max(1)) / arch,
-        excess_spacings: (vertical.max(0.0).cbrt() - 1.0) * r_eq / case.dx,
-        particles: s.fluid().len(),
-        wall_s: t0.elapsed().as_secs_f64(),
-    }
+        (t.wrench.force, t.wrench.torque)
+    });
+    figures(case, &w, &s, case.dx, t0)
 }
 
 /// The static force after the adaptive count moved: the case settles at its
 /// authored count, then for each of `ratios` in turn a transition (T_b as
 /// the scene says) takes the fluid to that ratio times the authored count
 /// (h by ratio^(−1/3)) and `settle` more seconds pass; then the wrench is
-/// averaged over `average`, as in `submerged_force`. The tools keep the
-/// boundary sampling of the initial spacing, so this measures what count
-/// changes do to the force a still tool feels.
+/// averaged over `average`, as in `submerged_force`. What count changes do
+/// to the force a still tool feels.
 pub fn submerged_force_after_transition(case: &SubmergedCase, ratios: &[f64]) -> SubmergedForce {
     use crate::adapt::simulation::Simulation;
     let mut scene = case.scene();
@@ -210,34 +184,76 @@ pub fn submerged_force_after_transition(case: &SubmergedCase, ratios: &[f64]) ->
             sim.step().expect("stable");
         }
     }
+    let w = average_wrench(case, dt, || {
+        sim.step().expect("stable");
+        let t = &sim.solver().tools()[0];
+        (t.wrench.force, t.wrench.torque)
+    });
+    let s = sim.solver();
+    // the spacing now: h / dx is the scene's at every count
+    let dx_now = case.dx * (n0 as f64 / s.fluid().len() as f64).cbrt();
+    figures(case, &w, s, dx_now, t0)
+}
+
+/// The tool's wrench over the averaging window: mean force and torque, and
+/// every step's vertical force.
+struct Averaged {
+    force: Vector3<f64>,
+    torque: Vector3<f64>,
+    fz: Vec<f64>,
+    dt: f64,
+}
+
+/// Steps `case.average` of simulated time; `step` steps once and returns
+/// the tool's (force, torque).
+fn average_wrench(
+    case: &SubmergedCase,
+    dt: f64,
+    mut step: impl FnMut() -> (Vector3<f64>, Vector3<f64>),
+) -> Averaged {
     let n_avg = ((case.average / dt).round() as usize).max(1);
     let (mut f, mut tq) = (Vector3::zeros(), Vector3::zeros());
     let mut fz = Vec::with_capacity(n_avg);
     for _ in 0..n_avg {
-        sim.step().expect("stable");
-        let t = &sim.solver().tools()[0];
-        f += t.wrench.force;
-        fz.push(t.wrench.force.z);
-        tq += t.wrench.torque;
+        let (force, torque) = step();
+        f += force;
+        fz.push(force.z);
+        // The tool's frame origin is its centre of volume, which is the
+        // centre of buoyancy of a fully submerged tool.
+        tq += torque;
     }
-    f /= n_avg as f64;
-    tq /= n_avg as f64;
-    let s = sim.solver();
+    Averaged {
+        force: f / n_avg as f64,
+        torque: tq / n_avg as f64,
+        fz,
+        dt,
+    }
+}
+
+/// The figures of an averaged wrench against Archimedes, `dx` the spacing
+/// the excess is counted in.
+fn figures(
+    case: &SubmergedCase,
+    w: &Averaged,
+    s: &Solver,
+    dx: f64,
+    t0: std::time::Instant,
+) -> SubmergedForce {
+    let (f, tq, fz) = (w.force, w.torque, &w.fz);
     let v = shape_volume(&case.shape);
     let arch = s.params().rest_density * s.gravity().norm() * v;
     let l = smallest_half_size(&case.shape);
     let r_eq = (3.0 * v / (4.0 * PI)).cbrt();
     let vertical = f.z / arch;
+    // two passes: the spread is a few percent of a force of order ρ0·g·V
     let var = fz.iter().map(|x| (x - f.z).powi(2)).sum::<f64>() / (fz.len().max(2) - 1) as f64;
-    // the spacing now: h = 2·dx at every count (the scene's h/dx)
-    let dx_now = case.dx * (n0 as f64 / s.fluid().len() as f64).cbrt();
     SubmergedForce {
         vertical,
         horizontal: (f.x * f.x + f.y * f.y).sqrt() / arch,
         torque: tq.norm() / (arch * l),
         noise: var.sqrt() / arch,
-        noise_10ms: block_std(&fz, ((0.01 / dt).round() as usize).max(1)) / arch,
-        excess_spacings: (vertical.max(0.0).cbrt() - 1.0) * r_eq / dx_now,
+        noise_10ms: block_std(fz, ((0.01 / w.dt).round() as usize).max(1)) / arch,
+        excess_spacings: (vertical.max(0.0).cbrt() - 1.0) * r_eq / dx,
         particles: s.fluid().len(),
         wall_s: t0.elapsed().as_secs_f64(),
     }
