@@ -159,6 +159,16 @@ impl Plant {
         );
     }
 
+    /// A load of `load` comes and the thread choice goes to fewer threads,
+    /// as `Simulation` tells the planner (`load_came`, `new_regime`);
+    /// returns the clock time.
+    fn load_with_thread_switch(&mut self, load: f64) -> f64 {
+        self.planner.load_came();
+        self.planner.new_regime(self.t);
+        self.load = load;
+        self.t
+    }
+
     /// The decisions at or after clock time `t`: (time, new target).
     fn changes_since(&self, t: f64) -> Vec<(f64, usize)> {
         self.changes.iter().filter(|c| c.0 >= t).copied().collect()
@@ -432,10 +442,7 @@ fn count_returns_to_its_cost_before_the_load_after_a_thread_switch_back() {
     p.planner = Planner::new(p.truth, SEED, 2000, f64::INFINITY);
     p.run_until(60.0);
     let quiet = p.n;
-    let t_load = p.t;
-    p.planner.load_came();
-    p.planner.new_regime(t_load);
-    p.load = 1.5;
+    let t_load = p.load_with_thread_switch(1.5);
     p.run_until(t_load + 30.0);
     let cut = p.n;
     let first_cut = p.changes.iter().find(|c| c.0 >= t_load).copied();
@@ -477,10 +484,7 @@ fn a_load_after_a_thread_switch_is_answered_by_one_cut() {
     p.planner = Planner::new(prior, 1.0, 1700, 0.0);
     p.run_until(60.0);
     let quiet = p.n;
-    let t_load = p.t;
-    p.planner.load_came();
-    p.planner.new_regime(t_load);
-    p.load = 1.2;
+    let t_load = p.load_with_thread_switch(1.2);
     p.run_until(t_load + 30.0);
     let under = p.changes_since(t_load);
     assert_eq!(under.len(), 1, "one cut (quiet {quiet}): {under:?}");
