@@ -89,7 +89,7 @@ fn every_scene_runs_five_seconds() {
 /// layer: after a cut to 0.7 of the count and the growth back, 9 of them
 /// stayed inside a submerged sphere (R = 2 dx) and its force fell to 0.84
 /// of Archimedes; after a growth to 1.5× (a fluid finer than the tool's
-/// sampling), 17 and 0.77. New particles now start at least h from a tool,
+/// sampling), 15 and 0.77. New particles now start at least h from a tool,
 /// and a fluid refined past the tools' sampling has them sampled afresh.
 /// Tolerance 10 %: issue 16's for shapes of half-size 2 dx, which the
 /// sphere meets before the count moves (1.05, `submerged_tools_feel_archimedes`).

@@ -381,7 +381,7 @@ pub struct Decision {
 /// T_b of wall time; at least T_b/4. (Not only cuts that lost real time:
 /// under a busy process the calibrated count on one thread cost 0.80 ms, a
 /// cut within the budget's reach, yet its transition's steps at the old
-/// count cost 1.1 ms, and all 2200 of them ran late.)
+/// count cost 1.1 ms, and 1930 of its 1960 steps ran late.)
 pub fn transition_time(t_b: f64, d: &Decision, dt: f64) -> f64 {
     if d.to >= d.from || d.transition_cost <= 0.0 {
         return t_b;

@@ -98,8 +98,9 @@ pub struct RealtimeReport {
     pub windows: usize,
     /// Wall time spent in transitions [s].
     pub transition_time_s: f64,
-    /// Under the hog: seconds from its start until a 1-s window at ≥ 0.98
-    /// after which the target stayed unchanged for 10 s (or to the hog's end).
+    /// Under the hog: seconds from its start until the first sample (1 s
+    /// or more after it) from which every 1-s window stays at ≥ 0.98 and
+    /// the target unchanged for 10 s (or to the hog's end).
     pub hog_regained_s: Option<f64>,
     /// After the hog: seconds from its end until the target is within 10 %
     /// of the count before it.
