@@ -104,9 +104,11 @@ fn snapshot_writes_svg() {
     assert!(svg.starts_with("<svg") && svg.matches("<circle").count() >= 800);
 }
 
-/// `sph tradeoff` writes its four files, 12 points, and at least one Pareto
+/// `sph tradeoff` writes its four files, 13 points, and at least one Pareto
 /// point per scene; the accuracy columns match the validation cases (the
-/// shipped hydrostatic point is the validation's hydrostatic run).
+/// shipped hydrostatic point is the validation's hydrostatic run); the
+/// tools' boundary handling changes the sphere's buoyancy and nothing of
+/// the tool-less column.
 #[test]
 fn tradeoff_writes_table_and_plot() {
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
@@ -127,7 +129,7 @@ fn tradeoff_writes_table_and_plot() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("tradeoff.json")).unwrap()).unwrap();
     let pts = v.as_array().unwrap();
-    assert_eq!(pts.len(), 12);
+    assert_eq!(pts.len(), 13);
     for scene in ["hydrostatic", "dam_break_tall"] {
         assert!(pts
             .iter()
@@ -140,6 +142,17 @@ fn tradeoff_writes_table_and_plot() {
     let hydro = adaptive_sph::experiments::validate::hydrostatic_run();
     let e = shipped["hydrostatic_error_pct"].as_f64().unwrap();
     assert!((e - 100.0 * hydro.worst_rel).abs() < 0.01, "{e}");
+    let surface = pts
+        .iter()
+        .find(|p| p["scene"] == "hydrostatic" && p["variant"] == "tool inset 0")
+        .unwrap();
+    for column in ["hydrostatic_error_pct", "wall_pressure_error_pct"] {
+        assert_eq!(shipped[column], surface[column], "{column}");
+    }
+    // Both measured; sampled on the surface, the sphere displaces more
+    // than its volume (docs/forces.md: +33 % against +0.4 %).
+    let b = |p: &serde_json::Value| p["buoyancy_error_pct"].as_f64().unwrap();
+    assert!(b(surface) > b(shipped) + 10.0, "{surface} {shipped}");
 }
 
 /// Regression (2026-12-13): the README's example scene named the removed

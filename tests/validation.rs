@@ -84,6 +84,17 @@ fn every_scene_runs_five_seconds() {
     }
 }
 
+/// Tools half-submerged at the free surface (sphere, box): the fluid weighs
+/// the volume below the measured surface, to within
+/// `validate::HALF_SUBMERGED_OFFSET_TOLERANCE` spacings of waterline
+/// (the reason beside it).
+#[test]
+fn half_submerged_tools_weigh_the_volume_below_the_surface() {
+    for c in validate::half_submerged_tools() {
+        assert_pass(&c);
+    }
+}
+
 /// Regression (2026-12-22): a growth transition's new particles start at
 /// mass 0, and the fluid around pushed them through a tool's boundary
 /// layer: after a cut to 0.7 of the count and the growth back, 9 of them

@@ -81,6 +81,18 @@ impl SubmergedCase {
         }
     }
 
+    /// A tool crossing the surface (`floating_force`): `depth` of its
+    /// centre below the initial surface (negative: above), in a 0.6 × 0.6 m
+    /// box (wide enough to see the surface beyond the tool) with a 0.3 m
+    /// column, 2 s of settling, 1 s of averaging.
+    pub fn floating(shape: ToolShape, dx: f64, depth: f64) -> SubmergedCase {
+        SubmergedCase {
+            column: 0.3,
+            width: 0.6,
+            ..SubmergedCase::issue16(shape, dx, depth)
+        }
+    }
+
     /// The scene: fluid seeded everywhere outside the tool (the solver
     /// leaves out what would start inside it).
     pub fn scene(&self) -> Scene {
@@ -141,9 +153,14 @@ pub struct SubmergedForce {
 
 /// Runs a submerged-tool case.
 pub fn submerged_force(case: &SubmergedCase) -> SubmergedForce {
-    let scene = case.scene();
+    submerged_force_in(case, &case.scene())
+}
+
+/// Runs a submerged-tool case on `scene`: `case.scene()` with other solver
+/// settings (`sph tradeoff` sweeps β and dt).
+pub fn submerged_force_in(case: &SubmergedCase, scene: &Scene) -> SubmergedForce {
     let t0 = std::time::Instant::now();
-    let mut s = Solver::new(&scene).expect("valid scene");
+    let mut s = Solver::new(scene).expect("valid scene");
     let dt = s.params().dt;
     for _ in 0..(case.settle / dt).round() as usize {
         s.step().expect("stable");
@@ -193,6 +210,166 @@ pub fn submerged_force_after_transition(case: &SubmergedCase, ratios: &[f64]) ->
     // the spacing now: h / dx is the scene's at every count
     let dx_now = case.dx * (n0 as f64 / s.fluid().len() as f64).cbrt();
     figures(case, &w, s, dx_now, t0)
+}
+
+/// Volume of an upright tool (its own axes along the world's, centre at
+/// height `centre`) below the horizontal plane z = `level` [m³]: what
+/// Archimedes weighs for a tool that crosses the free surface.
+pub fn volume_below(shape: &ToolShape, centre: f64, level: f64) -> f64 {
+    // a sphere of radius r centred at c, below z: the cap of height r + d
+    let sphere = |r: f64, c: f64| {
+        let hc = (level - c).clamp(-r, r) + r;
+        PI * hc * hc * (3.0 * r - hc) / 3.0
+    };
+    let slab = |half: f64| (level - (centre - half)).clamp(0.0, 2.0 * half);
+    match *shape {
+        ToolShape::Sphere { radius } => sphere(radius, centre),
+        ToolShape::Box { half_extents: e } => 4.0 * e[0] * e[1] * slab(e[2]),
+        ToolShape::Cylinder {
+            radius,
+            half_length,
+        } => PI * radius * radius * slab(half_length),
+        ToolShape::Capsule {
+            radius,
+            half_length,
+        } => {
+            let half_ball = 2.0 / 3.0 * PI * radius.powi(3);
+            let lower = sphere(radius, centre - half_length).min(half_ball);
+            let upper = (sphere(radius, centre + half_length) - half_ball).max(0.0);
+            lower + PI * radius * radius * slab(half_length) + upper
+        }
+    }
+}
+
+/// Area of an upright tool's section by the plane `d` above its centre
+/// [m²] (its waterplane when the surface is there).
+pub fn waterplane_area(shape: &ToolShape, d: f64) -> f64 {
+    let disc = |r: f64, off: f64| PI * (r * r - off * off).max(0.0);
+    match *shape {
+        ToolShape::Sphere { radius } => disc(radius, d),
+        ToolShape::Box { half_extents: e } if d.abs() < e[2] => 4.0 * e[0] * e[1],
+        ToolShape::Box { .. } => 0.0,
+        ToolShape::Cylinder {
+            radius,
+            half_length,
+        } if d.abs() < half_length => PI * radius * radius,
+        ToolShape::Cylinder { .. } => 0.0,
+        ToolShape::Capsule {
+            radius,
+            half_length,
+        } => disc(radius, (d.abs() - half_length).max(0.0)),
+    }
+}
+
+/// Radius of the smallest vertical cylinder about an upright tool's axis
+/// that holds it [m].
+fn horizontal_radius(shape: &ToolShape) -> f64 {
+    match *shape {
+        ToolShape::Box { half_extents: e } => e[0].hypot(e[1]),
+        ToolShape::Sphere { radius }
+        | ToolShape::Cylinder { radius, .. }
+        | ToolShape::Capsule { radius, .. } => radius,
+    }
+}
+
+/// The free surface of the fluid away from a tool [m]: the mean height of
+/// the top layer (particles within half a spacing of the highest) among the
+/// particles more than `clear` from the vertical line through `axis`
+/// (x, y) and at least h from the side walls, plus half a spacing (a
+/// particle stands for a cube of side dx), as `validate`'s free surface.
+pub fn surface_away_from(s: &Solver, axis: (f64, f64), clear: f64) -> f64 {
+    let (lo, hi) = s.container();
+    let (dx, h) = (s.spacing(), s.h());
+    let away = |p: &Vector3<f64>| {
+        let (x, y) = (p.x - axis.0, p.y - axis.1);
+        (x * x + y * y).sqrt() > clear
+            && p.x > lo.x + h
+            && p.x < hi.x - h
+            && p.y > lo.y + h
+            && p.y < hi.y - h
+    };
+    let f = s.fluid();
+    let top = f
+        .pos
+        .iter()
+        .filter(|p| away(p))
+        .map(|p| p.z)
+        .fold(f64::MIN, f64::max);
+    let (sum, k) = f
+        .pos
+        .iter()
+        .filter(|p| away(p) && p.z > top - 0.5 * dx)
+        .fold((0.0, 0usize), |(a, k), p| (a + p.z, k + 1));
+    sum / k.max(1) as f64 + 0.5 * dx
+}
+
+/// A floating measurement: an upright tool crossing the free surface.
+#[derive(Debug, Clone, Serialize)]
+pub struct FloatingForce {
+    /// Vertical force / (ρ0·g·V_below) [-]; Archimedes: 1.
+    pub vertical: f64,
+    /// The free surface away from the tool, averaged over the window,
+    /// minus the tool's centre [m].
+    pub level_above_centre: f64,
+    /// V_below / V at that level [-].
+    pub submerged_fraction: f64,
+    /// Mean vertical force / (ρ0·g) [m³]: the volume the fluid weighs.
+    pub weighed_volume: f64,
+    /// (weighed − V_below) / (waterplane area · dx) [-]: how far above the
+    /// measured surface (in spacings) the fluid weighs the tool as if the
+    /// surface were. An SPH free surface is defined to about half a
+    /// spacing, so this, not the force ratio, is the figure that does not
+    /// grow as the submerged part shrinks.
+    pub surface_offset_spacings: f64,
+    /// Standard deviation of the vertical force over the steps /
+    /// (ρ0·g·V_below) [-].
+    pub noise: f64,
+    pub particles: usize,
+    pub wall_s: f64,
+}
+
+/// Runs `case` with its tool crossing the surface (`case.depth` small or
+/// negative) and weighs the force against the volume below the measured
+/// free surface (`volume_below`, `surface_away_from` beyond the tool's
+/// bounding radius plus h). The tool must be upright.
+pub fn floating_force(case: &SubmergedCase) -> FloatingForce {
+    assert_eq!(
+        case.orientation,
+        [0.0, 0.0, 0.0, 1.0],
+        "volume_below weighs upright tools"
+    );
+    let scene = case.scene();
+    let t0 = std::time::Instant::now();
+    let mut s = Solver::new(&scene).expect("valid scene");
+    let dt = s.params().dt;
+    for _ in 0..(case.settle / dt).round() as usize {
+        s.step().expect("stable");
+    }
+    let centre = scene.tools[0].position;
+    let clear = horizontal_radius(&case.shape) + s.h();
+    let mut level = 0.0;
+    let w = average_wrench(case, dt, || {
+        s.step().expect("stable");
+        level += surface_away_from(&s, (centre[0], centre[1]), clear);
+        let t = &s.tools()[0];
+        (t.wrench.force, t.wrench.torque)
+    });
+    let level = level / w.fz.len() as f64;
+    let below = volume_below(&case.shape, centre[2], level);
+    let weight = s.params().rest_density * s.gravity().norm();
+    let var =
+        w.fz.iter().map(|x| (x - w.force.z).powi(2)).sum::<f64>() / (w.fz.len().max(2) - 1) as f64;
+    FloatingForce {
+        vertical: w.force.z / (weight * below),
+        level_above_centre: level - centre[2],
+        submerged_fraction: below / shape_volume(&case.shape),
+        weighed_volume: w.force.z / weight,
+        surface_offset_spacings: (w.force.z / weight - below)
+            / (waterplane_area(&case.shape, level - centre[2]) * case.dx),
+        noise: var.sqrt() / (weight * below),
+        particles: s.fluid().len(),
+        wall_s: t0.elapsed().as_secs_f64(),
+    }
 }
 
 /// The tool's wrench over the averaging window: mean force and torque, and

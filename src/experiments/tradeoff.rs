@@ -3,7 +3,8 @@
 //! each point, the cost (compute seconds per simulated second, and the
 //! real-time capacity it implies) and the accuracy (density error,
 //! hydrostatic pressure error or dam-break front error, mechanical energy
-//! change).
+//! change; on `hydrostatic` also the pressure near the floor and the force
+//! on a submerged sphere, with the tools' boundary handling as a variant).
 
 use super::progress::Progress;
 use super::validate::{self, RunStats};
@@ -38,10 +39,21 @@ pub struct Point {
     pub hydrostatic_error_pct: Option<f64>,
     /// Worst dam-break front error against the reference data [%] (dam_break_tall only).
     pub front_error_pct: Option<f64>,
+    /// Pressure one kernel radius above the floor (the deepest plane of
+    /// `validate::hydrostatic_profile_scene`, 3 × 3 points) against
+    /// ρ0·g·depth, signed [%] (hydrostatic only): what the walls' boundary
+    /// handling gives the fluid beside them.
+    pub wall_pressure_error_pct: Option<f64>,
+    /// Vertical force on a still sphere (radius 0.08 m) at mid-depth of the
+    /// column against ρ0·g·V, signed [%] (hydrostatic only; settled 1.5 s,
+    /// mean over 0.5 s): what the tools' boundary handling gives a haptic
+    /// user.
+    pub buoyancy_error_pct: Option<f64>,
     /// (E_end − E_start) / (M·g·H) with E = kinetic + gravitational energy,
     /// H the container height: the energy viscosity and the scheme removed.
     pub energy_change_rel: f64,
-    /// Not dominated in (cost, mean density error) within its scene.
+    /// Not dominated in (cost, mean density error, |buoyancy error| where
+    /// measured) within its scene.
     pub pareto: bool,
 }
 
@@ -65,13 +77,16 @@ fn variants(base: &Scene, coarse: [f64; 2]) -> Vec<(String, Scene)> {
     out
 }
 
-fn point(
-    scene: &Scene,
-    variant: &str,
-    stats: &RunStats,
-    hydro: Option<f64>,
+/// The accuracy figures of one point beyond the density error.
+#[derive(Default)]
+struct Accuracy {
+    hydrostatic: Option<f64>,
     front: Option<f64>,
-) -> Point {
+    wall_pressure: Option<f64>,
+    buoyancy: Option<f64>,
+}
+
+fn point(scene: &Scene, variant: &str, stats: &RunStats, acc: Accuracy) -> Point {
     let m = scene.particle_count();
     let cost = stats.wall_s / stats.sim_s.max(1e-12);
     let mass_scale = {
@@ -90,8 +105,10 @@ fn point(
         realtime_capacity: m as f64 / cost.max(1e-12),
         density_error_mean_pct: stats.density_error_mean_pct,
         density_error_max_pct: stats.density_error_max_pct,
-        hydrostatic_error_pct: hydro,
-        front_error_pct: front,
+        hydrostatic_error_pct: acc.hydrostatic,
+        front_error_pct: acc.front,
+        wall_pressure_error_pct: acc.wall_pressure,
+        buoyancy_error_pct: acc.buoyancy,
         energy_change_rel: (stats.energy_end - stats.energy_start) / mass_scale,
         pareto: false,
     }
@@ -116,6 +133,15 @@ fn cases(threads: usize) -> Vec<Case> {
             hydrostatic: true,
         });
     }
+    // The tools' boundary handling: sampled on their surface, as before
+    // issue 16 (only the buoyancy column can differ).
+    let mut surface = hydro.clone();
+    surface.solver.tool_inset = 0.0;
+    out.push(Case {
+        variant: "tool inset 0".into(),
+        scene: surface,
+        hydrostatic: true,
+    });
     let mut tall = Scene::builtin("dam_break_tall").expect("built-in");
     tall.solver.threads = threads;
     for (variant, mut scene) in variants(&tall, [2.0, 4.0 / 3.0]) {
@@ -137,18 +163,47 @@ fn cases(threads: usize) -> Vec<Case> {
 fn measure(c: &Case) -> Point {
     if c.hydrostatic {
         let r = validate::hydrostatic_run_scene(&c.scene);
-        point(
-            &c.scene,
-            &c.variant,
-            &r.stats,
-            Some(100.0 * r.worst_rel),
-            None,
-        )
+        let profile = validate::hydrostatic_profile_scene(&c.scene);
+        let floor = profile
+            .probes
+            .last()
+            .map(|&(_, measured, reference)| 100.0 * (measured / reference - 1.0));
+        let acc = Accuracy {
+            hydrostatic: Some(100.0 * r.worst_rel),
+            wall_pressure: floor,
+            buoyancy: Some(100.0 * (buoyancy(&c.scene) - 1.0)),
+            ..Accuracy::default()
+        };
+        point(&c.scene, &c.variant, &r.stats, acc)
     } else {
         let (curve, stats) = validate::dam_break_front_stats(&c.scene, 3.0);
         let (worst, _) = validate::front_error(&curve, 3.0);
-        point(&c.scene, &c.variant, &stats, None, Some(100.0 * worst))
+        let acc = Accuracy {
+            front: Some(100.0 * worst),
+            ..Accuracy::default()
+        };
+        point(&c.scene, &c.variant, &stats, acc)
     }
+}
+
+/// Vertical force / ρ0·g·V on a still sphere of radius 0.08 m (2 spacings
+/// of the shipped `hydrostatic`) at mid-depth of a variant of the
+/// `hydrostatic` column: its spacing, solver and threads.
+fn buoyancy(hydro: &Scene) -> f64 {
+    use super::forces::{submerged_force_in, SubmergedCase};
+    let column = hydro.fluid.blocks[0].max[2] - hydro.fluid.blocks[0].min[2];
+    let mut case = SubmergedCase::issue16(
+        crate::scene::ToolShape::Sphere { radius: 0.08 },
+        hydro.fluid.spacing,
+        0.5 * column,
+    );
+    case.column = column;
+    case.width = hydro.container.max[0] - hydro.container.min[0];
+    case.settle = 1.5;
+    case.average = 0.5;
+    let mut scene = case.scene();
+    scene.solver = hydro.solver.clone();
+    submerged_force_in(&case, &scene).vertical
 }
 
 /// Runs the sweep once (threads as given: 0 = all cores), advancing
@@ -165,13 +220,23 @@ pub fn sweep(threads: usize, progress: &dyn Progress) -> Vec<Point> {
 }
 
 fn mark_pareto(pts: &mut [Point]) {
+    // what is minimised: cost, mean density error and, where measured,
+    // |buoyancy error| (so a cheaper boundary handling that gets the force
+    // wrong is not dominated by one that gets it right, nor the reverse)
+    let key = |p: &Point| {
+        [
+            p.cost_s_per_s,
+            p.density_error_mean_pct,
+            p.buoyancy_error_pct.map_or(0.0, f64::abs),
+        ]
+    };
     for i in 0..pts.len() {
+        let mine = key(&pts[i]);
         let dominated = pts.iter().any(|q| {
+            let other = key(q);
             q.scene == pts[i].scene
-                && q.cost_s_per_s <= pts[i].cost_s_per_s
-                && q.density_error_mean_pct <= pts[i].density_error_mean_pct
-                && (q.cost_s_per_s < pts[i].cost_s_per_s
-                    || q.density_error_mean_pct < pts[i].density_error_mean_pct)
+                && other.iter().zip(&mine).all(|(a, b)| a <= b)
+                && other.iter().zip(&mine).any(|(a, b)| a < b)
         });
         pts[i].pareto = !dominated;
     }
@@ -181,21 +246,25 @@ fn opt(v: Option<f64>) -> String {
     v.map(|x| format!("{x:.2}")).unwrap_or_default()
 }
 
+fn signed(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:+.2}")).unwrap_or_default()
+}
+
 /// The Markdown table.
 pub fn table(pts: &[Point]) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "| scene | variant | particles | dx [m] | β [Pa] | dt [s] | sub-steps | cost [s/s] | real-time capacity | mean / max density error [%] | hydrostatic error [%] | front error [%] | energy change | Pareto |"
+        "| scene | variant | particles | dx [m] | β [Pa] | dt [s] | sub-steps | cost [s/s] | real-time capacity | mean / max density error [%] | hydrostatic error [%] | pressure at the floor [%] | sphere's buoyancy [%] | front error [%] | energy change | Pareto |"
     );
     let _ = writeln!(
         md,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for p in pts {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {:.4} | {:.0} | {:.5} | {} | {:.3} | {:.0} | {:.2} / {:.1} | {} | {} | {:+.3} | {} |",
+            "| {} | {} | {} | {:.4} | {:.0} | {:.5} | {} | {:.3} | {:.0} | {:.2} / {:.1} | {} | {} | {} | {} | {:+.3} | {} |",
             p.scene,
             p.variant,
             p.particles,
@@ -208,6 +277,8 @@ pub fn table(pts: &[Point]) -> String {
             p.density_error_mean_pct,
             p.density_error_max_pct,
             opt(p.hydrostatic_error_pct),
+            signed(p.wall_pressure_error_pct),
+            signed(p.buoyancy_error_pct),
             opt(p.front_error_pct),
             p.energy_change_rel,
             if p.pareto { "yes" } else { "" }
@@ -296,12 +367,12 @@ pub fn run(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let pts = sweep_repeated(threads, repeats, progress);
     let mut csv = String::from(
-        "scene,variant,particles,spacing_m,stiffness_pa,dt_s,substeps_max,cost_s_per_s,realtime_capacity,density_error_mean_pct,density_error_max_pct,hydrostatic_error_pct,front_error_pct,energy_change_rel,pareto\n",
+        "scene,variant,particles,spacing_m,stiffness_pa,dt_s,substeps_max,cost_s_per_s,realtime_capacity,density_error_mean_pct,density_error_max_pct,hydrostatic_error_pct,wall_pressure_error_pct,buoyancy_error_pct,front_error_pct,energy_change_rel,pareto\n",
     );
     for p in &pts {
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{:.6},{:.1},{:.4},{:.4},{},{},{:.6},{}",
+            "{},{},{},{},{},{},{},{:.6},{:.1},{:.4},{:.4},{},{},{},{},{:.6},{}",
             p.scene,
             p.variant,
             p.particles,
@@ -314,6 +385,8 @@ pub fn run(
             p.density_error_mean_pct,
             p.density_error_max_pct,
             opt(p.hydrostatic_error_pct),
+            opt(p.wall_pressure_error_pct),
+            opt(p.buoyancy_error_pct),
             opt(p.front_error_pct),
             p.energy_change_rel,
             p.pareto
@@ -348,6 +421,8 @@ mod tests {
             density_error_max_pct: 0.0,
             hydrostatic_error_pct: None,
             front_error_pct: None,
+            wall_pressure_error_pct: None,
+            buoyancy_error_pct: None,
             energy_change_rel: 0.0,
             pareto: false,
         }
@@ -367,5 +442,21 @@ mod tests {
         mark_pareto(&mut v);
         let flags: Vec<bool> = v.iter().map(|x| x.pareto).collect();
         assert_eq!(flags, vec![true, true, false, false, true]);
+    }
+
+    /// The buoyancy error counts by its size: a point as cheap and as
+    /// dense as another but with a worse force is dominated, a cheaper one
+    /// with a worse force is not; points without the column compare as
+    /// before.
+    #[test]
+    fn pareto_front_weighs_the_buoyancy_error() {
+        let with = |cost: f64, b: f64| Point {
+            buoyancy_error_pct: Some(b),
+            ..p("a", cost, 1.0)
+        };
+        let mut v = vec![with(1.0, 0.4), with(1.0, -33.0), with(0.9, 33.0)];
+        mark_pareto(&mut v);
+        let flags: Vec<bool> = v.iter().map(|x| x.pareto).collect();
+        assert_eq!(flags, vec![true, false, true]);
     }
 }

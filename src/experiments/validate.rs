@@ -517,6 +517,53 @@ pub fn submerged_tools() -> Vec<Check> {
         .collect()
 }
 
+/// A half-submerged tool (issue 16): an upright sphere or box (half-size
+/// 0.06 m = 2 dx at dx 0.03 m) with its centre at the settled free surface
+/// (`forces::SubmergedCase::floating`; the surface settles about half a
+/// spacing below the seeded column top, so the centre is seeded 0.015 m
+/// below it), settled 2 s, mean over 1 s, against Archimedes for the volume
+/// below the measured surface. Checked as the surface offset: the height
+/// above the measured surface, in spacings, at which the fluid weighs the
+/// tool (`FloatingForce::surface_offset_spacings`).
+pub fn half_submerged_tool(label: &str, shape: crate::scene::ToolShape) -> Check {
+    let r =
+        super::forces::floating_force(&super::forces::SubmergedCase::floating(shape, 0.03, 0.015));
+    Check::new(
+        &format!("half-submerged {label}: surface offset of the weighed volume"),
+        r.surface_offset_spacings,
+        0.0,
+        HALF_SUBMERGED_OFFSET_TOLERANCE,
+        "dx",
+        format!(
+            "Archimedes for the volume below the measured surface; {:.0} % submerged, force {:.3} of rho0 g V_below, noise (std) {:.3}",
+            100.0 * r.submerged_fraction,
+            r.vertical,
+            r.noise
+        ),
+    )
+}
+
+/// Tolerance on the surface offset of a half-submerged tool [spacings]:
+/// measured +0.18 (sphere) and +0.41 (box) here, −0.29 to +0.43 over four
+/// shapes, two spacings and three depths (docs/forces.md), the deep tools'
+/// excess over a waterplane; 0.6 leaves 0.17 of margin and fails the
+/// sampling before issue 16 (`tool_inset: 0`: +0.76 and +1.18).
+pub const HALF_SUBMERGED_OFFSET_TOLERANCE: f64 = 0.6;
+
+/// The half-submerged checks: sphere and box.
+pub fn half_submerged_tools() -> Vec<Check> {
+    use crate::scene::ToolShape;
+    vec![
+        half_submerged_tool("sphere", ToolShape::Sphere { radius: 0.06 }),
+        half_submerged_tool(
+            "box",
+            ToolShape::Box {
+                half_extents: [0.06, 0.06, 0.06],
+            },
+        ),
+    ]
+}
+
 /// Tolerance on the vertical force / ρ0·g·V of each shape at dx 0.03 m
 /// (smallest half-size 2 dx) [-]. Sphere, cylinder, capsule: issue 16's
 /// 10 %, measured +2 to +8 % (its 5 % is not met). Box: measured +11 %,
@@ -736,6 +783,10 @@ pub fn all(scene_seconds: f64, progress: &dyn Progress) -> Vec<Check> {
             }),
         ));
     }
+    cases.push((
+        "half-submerged tools".into(),
+        Box::new(half_submerged_tools),
+    ));
     cases.push(("dam break".into(), Box::new(|| vec![dam_break().0])));
     cases.push(("conservation".into(), Box::new(conservation)));
     for (name, _) in crate::scene::BUILTIN_SCENES {

@@ -1,0 +1,115 @@
+//! The force on upright tools crossing the free surface of a resting
+//! column, against Archimedes for the volume below the measured surface
+//! (issue 16, "a half-submerged tool"): a 0.6 × 0.6 m box with a 0.3 m
+//! column, averaged over 1 s after 2 s of settling. Prints one row per
+//! case: the surface away from the tool minus its centre, the submerged
+//! fraction V_below / V, vertical force / ρ0·g·V_below, the surface offset
+//! (weighed volume − V_below) / (waterplane area · dx), the force's standard
+//! deviation over the steps, and, from the second depth of a shape and
+//! spacing on, the stiffness between consecutive depths ΔF / (ρ0·g·ΔV_below)
+//! (what a user pressing the tool into the surface feels; Archimedes: 1).
+//!
+//! `cargo run --release --example floating [-- --dx 0.03,0.02
+//!  --depth 0.03,0,-0.03 --shape sphere,box,cylinder,capsule --settle 2
+//!  --average 1 --inset 0.25]`
+//!
+//! (`--inset` is `solver.tool_inset` in spacings; 0 samples the tools on
+//! their surface, as before issue 16.)
+//!
+//! (`--depth` is the centre's depth below the initial surface; negative:
+//! above it.)
+
+use adaptive_sph::experiments::forces::{floating_force, SubmergedCase};
+use adaptive_sph::scene::ToolShape;
+
+fn list(args: &[String], key: &str, default: &str) -> Vec<String> {
+    args.iter()
+        .position(|a| a == key)
+        .and_then(|i| args.get(i + 1))
+        .map(|s| s.as_str())
+        .unwrap_or(default)
+        .split(',')
+        .map(str::to_string)
+        .collect()
+}
+
+fn num(args: &[String], key: &str, default: &str) -> Vec<f64> {
+    list(args, key, default)
+        .iter()
+        .map(|s| s.parse().expect("a number"))
+        .collect()
+}
+
+fn shape(name: &str) -> ToolShape {
+    match name {
+        "sphere" => ToolShape::Sphere { radius: 0.06 },
+        "box" => ToolShape::Box {
+            half_extents: [0.06, 0.06, 0.06],
+        },
+        "cylinder" => ToolShape::Cylinder {
+            radius: 0.06,
+            half_length: 0.08,
+        },
+        "capsule" => ToolShape::Capsule {
+            radius: 0.06,
+            half_length: 0.04,
+        },
+        other => panic!("unknown shape `{other}`"),
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let dxs = num(&args, "--dx", "0.03,0.02");
+    let depths = num(&args, "--depth", "0.03,0,-0.03");
+    let shapes = list(&args, "--shape", "sphere,box,cylinder,capsule");
+    let settle = num(&args, "--settle", "2")[0];
+    let average = num(&args, "--average", "1")[0];
+    let inset = num(&args, "--inset", "0.25")[0];
+    println!(
+        "{:10} {:>6} {:>7} {:>8} {:>7} {:>10} {:>8} {:>8} {:>10} {:>6} {:>7}",
+        "shape",
+        "dx",
+        "depth",
+        "level-c",
+        "V_b/V",
+        "Fz/ρgV_b",
+        "offset",
+        "σFz",
+        "ΔF/ρgΔV_b",
+        "n",
+        "wall_s"
+    );
+    for name in &shapes {
+        for &dx in &dxs {
+            let mut last: Option<(f64, f64)> = None;
+            for &depth in &depths {
+                let mut case = SubmergedCase::floating(shape(name), dx, depth);
+                case.settle = settle;
+                case.average = average;
+                case.tool_inset = inset;
+                let r = floating_force(&case);
+                let v = adaptive_sph::experiments::forces::shape_volume(&case.shape);
+                let below = r.submerged_fraction * v;
+                let stiffness = last
+                    .map(|(w, b)| format!("{:.3}", (r.weighed_volume - w) / (below - b)))
+                    .unwrap_or_else(|| "-".into());
+                last = Some((r.weighed_volume, below));
+                println!(
+                    "{:10} {:>6.3} {:>7.3} {:>8.4} {:>7.3} {:>10.3} {:>8.3} {:>8.3} {:>10} {:>6} {:>7.1}",
+                    name,
+                    dx,
+                    depth,
+                    r.level_above_centre,
+                    r.submerged_fraction,
+                    r.vertical,
+                    r.surface_offset_spacings,
+                    r.noise,
+                    stiffness,
+                    r.particles,
+                    r.wall_s
+                );
+            }
+        }
+    }
+}
