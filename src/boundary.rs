@@ -204,24 +204,38 @@ fn round_mantissa(x: f64) -> f64 {
 /// A grid of cell size `cell` over the bounding box of `points` (not
 /// empty), holding them.
 fn grid_over(points: &[Vector3<f64>], cell: f64) -> CellGrid {
+    let mut g = CellGrid::default();
+    fill_grid_over(&mut g, points, cell);
+    g
+}
+
+/// `grid_over` into `g`, keeping its allocations.
+fn fill_grid_over(g: &mut CellGrid, points: &[Vector3<f64>], cell: f64) {
     let (mut lo, mut hi) = (points[0], points[0]);
     for p in points {
         lo = lo.inf(p);
         hi = hi.sup(p);
     }
-    let mut g = CellGrid::new(lo, hi, cell);
+    g.reshape(lo, hi, cell);
     g.build(points);
-    g
 }
 
 /// Akinci volumes V_b = 1 / Σ_k w(|x_b − x_k|, h) over the given points (one
 /// object), k including b itself.
 pub fn akinci_volumes(points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
+    akinci_volumes_in(&mut CellGrid::default(), points, h, out);
+}
+
+/// `akinci_volumes` with `grid` as scratch: a caller that keeps it
+/// allocates nothing once the grid is large enough (the tools' volumes at
+/// every step of a transition). The same bits as `akinci_volumes`.
+pub fn akinci_volumes_in(grid: &mut CellGrid, points: &[Vector3<f64>], h: f64, out: &mut Vec<f64>) {
     out.clear();
     if points.is_empty() {
         return;
     }
-    let g = grid_over(points, h);
+    fill_grid_over(grid, points, h);
+    let g = &*grid;
     // In parallel (on the caller's rayon pool); each sum is serial, so the
     // result does not depend on the thread count.
     out.par_extend(points.par_iter().map(|p| {

@@ -65,6 +65,9 @@ pub(super) struct Boundary {
     pub(super) wall_pairs: boundary::StaticVolumes,
     pub(super) wall_grid: CellGrid,
     pub(super) tool_grid: CellGrid,
+    /// Scratch of the tools' volumes (kept: a transition computes them at
+    /// every step).
+    pub(super) volume_grid: CellGrid,
     /// h the volumes were computed for.
     pub(super) volumes_h: f64,
 }
@@ -133,7 +136,7 @@ impl Solver {
             }
             for t in tools.iter_mut() {
                 let mut v = std::mem::take(&mut t.volumes);
-                boundary::akinci_volumes(&t.local_points, h, &mut v);
+                boundary::akinci_volumes_in(&mut bnd.volume_grid, &t.local_points, h, &mut v);
                 t.volumes = v;
             }
         });

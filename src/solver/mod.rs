@@ -62,7 +62,7 @@ use api::build_pool;
 use bodies::Boundary;
 use compensation::RunningTransition;
 use nalgebra::Vector3;
-use neighbours::{ListState, NbrChunk};
+use neighbours::{ListScratch, ListState, NbrChunk};
 use pollers::with_pollers;
 use records::Soa;
 use std::time::Instant;
@@ -95,6 +95,7 @@ pub struct Solver {
     grid: CellGrid,
     nbrs: Vec<NbrChunk>,
     nl: ListState,
+    list_scratch: ListScratch,
     fsoa: Soa,
     bsoa: Soa,
     /// Bumped whenever boundary Ψ or wall data change.
@@ -199,6 +200,7 @@ impl Solver {
             bnd,
             nbrs: Vec::new(),
             nl: ListState::default(),
+            list_scratch: ListScratch::default(),
             fsoa: Soa::default(),
             bsoa: Soa::default(),
             bnd_gen: 1,

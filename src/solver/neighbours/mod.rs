@@ -33,8 +33,7 @@ pub(super) struct NbrChunk {
 
 /// One worker's 32-bit lists of the chunk it is building, before they are
 /// stored compactly: (fluid indices, fluid ends, boundary indices,
-/// boundary ends). Kept per thread, so a build allocates only while they
-/// grow to the largest chunk's size.
+/// boundary ends).
 #[derive(Default)]
 struct BuildScratch {
     f: Vec<u32>,
@@ -43,8 +42,50 @@ struct BuildScratch {
     b_end: Vec<u32>,
 }
 
-thread_local! {
-    static BUILD_SCRATCH: std::cell::RefCell<BuildScratch> = std::cell::RefCell::default();
+/// The workers' build scratch, one per thread index of the pool, all sized
+/// before each build for the largest chunk of the build before. A buffer
+/// of each thread's own (thread-local) grew the first time that thread
+/// built a large chunk, which depended on the scheduling: steps long into
+/// a run allocated, a different number in every run. Now a build allocates
+/// only when a chunk outgrows every chunk of the build before, the same in
+/// every run and for any thread count.
+#[derive(Default)]
+pub(in crate::solver) struct ListScratch {
+    per_thread: Vec<Padded>,
+    /// Entries of the largest chunk's fluid and boundary lists at the last
+    /// build.
+    need: (usize, usize),
+}
+
+/// A thread's scratch on cache lines of its own: the `Vec` lengths change
+/// at every push, and two threads' on one line would contend for it.
+#[derive(Default)]
+#[repr(align(128))]
+struct Padded(std::sync::Mutex<BuildScratch>);
+
+impl ListScratch {
+    /// Room a buffer keeps beyond the last build's largest chunk: an
+    /// eighth, and a scan's candidates (`scan::reserve_list` grows a buffer
+    /// that has less than a run of cells plus a SIMD block free).
+    fn room(need: usize) -> usize {
+        need + need / 8 + 4096
+    }
+
+    /// One buffer per thread of a pool of `threads`, each sized for the
+    /// last build's largest chunk.
+    fn prepare(&mut self, threads: usize) {
+        if self.per_thread.len() < threads {
+            self.per_thread.resize_with(threads, Default::default);
+        }
+        let (f, b) = (Self::room(self.need.0), Self::room(self.need.1));
+        for m in &mut self.per_thread {
+            let s = m.0.get_mut().unwrap_or_else(|e| e.into_inner());
+            s.f.reserve(f.saturating_sub(s.f.len()));
+            s.b.reserve(b.saturating_sub(s.b.len()));
+            s.f_end.reserve(CHUNK);
+            s.b_end.reserve(CHUNK);
+        }
+    }
 }
 
 /// What the current neighbour lists were built for.
@@ -253,13 +294,16 @@ impl Solver {
         let grid = &self.grid;
         let bnd = &self.bnd;
         let (isa, wide_lists) = (self.isa, self.wide_lists);
+        self.list_scratch.prepare(self.pool.current_num_threads());
+        let scratch = &self.list_scratch.per_thread;
         self.pool.install(|| {
             self.nbrs.par_iter_mut().enumerate().for_each(|(c, nc)| {
                 let start = c * CHUNK;
                 let end = (start + CHUNK).min(n);
                 nc.start = start;
-                BUILD_SCRATCH.with(|s| {
-                    let s = &mut *s.borrow_mut();
+                {
+                    let t = rayon::current_thread_index().unwrap_or(0);
+                    let s = &mut *scratch[t].0.lock().unwrap_or_else(|e| e.into_inner());
                     s.f.clear();
                     s.f_end.clear();
                     s.b.clear();
@@ -289,8 +333,11 @@ impl Solver {
                     }
                     nc.f.set(&s.f, &s.f_end, !wide_lists);
                     nc.b.set(&s.b, &s.b_end, !wide_lists);
-                });
+                }
             });
+        });
+        self.list_scratch.need = self.nbrs.iter().fold((0, 0), |(f, b), c| {
+            (f.max(c.f.entries()), b.max(c.b.entries()))
         });
         let nl = &mut self.nl;
         nl.extent = extent;
