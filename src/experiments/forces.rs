@@ -372,6 +372,125 @@ pub fn floating_force(case: &SubmergedCase) -> FloatingForce {
     }
 }
 
+/// Drag on a submerged sphere moved at constant speed (issue 16): a sphere
+/// of `radius` at mid-depth of a column `column` deep in a `width` ×
+/// `width` box (β = 50 kPa, γ = 7, h = 2 dx, α = `alpha`), settled
+/// `settle`, then moved along +x at `speed` over `travel` centred in the
+/// box; the force against the motion is averaged over the middle half of
+/// the travel.
+#[derive(Debug, Clone, Serialize)]
+pub struct DragCase {
+    pub radius: f64,
+    pub dx: f64,
+    pub speed: f64,
+    pub travel: f64,
+    pub column: f64,
+    pub width: f64,
+    pub settle: f64,
+    /// Artificial viscosity α of the fluid [-].
+    pub alpha: f64,
+    /// `solver.boundary_friction`: α between fluid and boundary particles
+    /// [-] (0: the tool slips).
+    pub friction: f64,
+}
+
+impl DragCase {
+    /// R 0.06 m at dx 0.03 m in a 0.6 × 0.6 m box, a 0.4 m column, settled
+    /// 1.5 s, 0.3 m of travel, the `hydrostatic` scene's α = 0.1, the
+    /// default boundary friction.
+    pub fn new(speed: f64) -> DragCase {
+        DragCase {
+            radius: 0.06,
+            dx: 0.03,
+            speed,
+            travel: 0.3,
+            column: 0.4,
+            width: 0.6,
+            settle: 1.5,
+            alpha: 0.1,
+            friction: crate::params::SolverParams::default().boundary_friction,
+        }
+    }
+}
+
+/// What a drag run measured, beside the Schiller–Naumann correlation
+/// (Schiller & Naumann 1933; Clift, Grace & Weber 1978, valid for
+/// Re < 800): C_D = 24/Re·(1 + 0.15·Re^0.687) for a no-slip sphere in
+/// unbounded fluid.
+#[derive(Debug, Clone, Serialize)]
+pub struct DragForce {
+    /// Mean force against the motion [N].
+    pub force: f64,
+    /// C_D = 2F / (ρ0·U²·πR²) [-].
+    pub cd: f64,
+    /// Re = U·2R/ν with ν = α·h·c/10, the shear viscosity Monaghan's
+    /// artificial viscosity stands for in 3-D (Monaghan 2005) [-].
+    pub re: f64,
+    /// Schiller–Naumann at that Re [-].
+    pub cd_reference: f64,
+    /// Standard deviation of the force over the window's steps / mean [-].
+    pub noise: f64,
+    /// Sphere diameter / box width [-]: the walls' blockage.
+    pub blockage: f64,
+    pub particles: usize,
+    pub wall_s: f64,
+}
+
+/// Schiller–Naumann drag coefficient of a sphere at Reynolds number `re`.
+pub fn schiller_naumann(re: f64) -> f64 {
+    24.0 / re * (1.0 + 0.15 * re.powf(0.687))
+}
+
+/// Runs a drag case.
+pub fn drag_force(case: &DragCase) -> DragForce {
+    let shape = ToolShape::Sphere {
+        radius: case.radius,
+    };
+    let mut sub = SubmergedCase::issue16(shape, case.dx, 0.5 * case.column);
+    sub.column = case.column;
+    sub.width = case.width;
+    let mut scene = sub.scene();
+    scene.solver.viscosity = case.alpha;
+    scene.solver.boundary_friction = case.friction;
+    // the travel's speed, not the node's safety cap
+    scene.solver.max_tool_speed = scene.solver.max_tool_speed.max(2.0 * case.speed);
+    let t0 = std::time::Instant::now();
+    let mut s = Solver::new(&scene).expect("valid scene");
+    let dt = s.params().dt;
+    for _ in 0..(case.settle / dt).round() as usize {
+        s.step().expect("stable");
+    }
+    let start = s.tools()[0].pose;
+    let x0 = 0.5 * case.width - 0.5 * case.travel;
+    let n = (case.travel / case.speed / dt).round() as usize;
+    let mut fx = Vec::new();
+    for k in 1..=n {
+        let mut pose = start;
+        pose.translation.vector.x = x0 + case.speed * dt * k as f64;
+        s.set_tool_target(0, pose).expect("finite");
+        s.step().expect("stable");
+        if k > n / 4 && k <= 3 * n / 4 {
+            fx.push(-s.tools()[0].wrench.force.x);
+        }
+    }
+    let mean = fx.iter().sum::<f64>() / fx.len().max(1) as f64;
+    let var = fx.iter().map(|f| (f - mean).powi(2)).sum::<f64>() / (fx.len().max(2) - 1) as f64;
+    let rho0 = s.params().rest_density;
+    let area = PI * case.radius * case.radius;
+    let nu = case.alpha * s.h() * s.sound_speed() / 10.0;
+    let re = case.speed * 2.0 * case.radius / nu;
+    DragForce {
+        force: mean,
+        cd: 2.0 * mean / (rho0 * case.speed * case.speed * area),
+        re,
+        cd_reference: schiller_naumann(re),
+        noise: var.sqrt() / mean.abs().max(1e-12),
+        blockage: 2.0 * case.radius / case.width,
+        particles: s.fluid().len(),
+        wall_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
 /// The tool's wrench over the averaging window: mean force and torque, and
 /// every step's vertical force.
 struct Averaged {
@@ -456,6 +575,15 @@ mod tests {
 
     /// Blocks of two of 1, 3, 5, 7 have means 2 and 6: standard deviation
     /// 2·√2 (sample, n − 1); the odd value left over is not a block.
+    /// Schiller & Naumann (1933): C_D = 24/Re·(1 + 0.15·Re^0.687), by
+    /// hand 24·1.15 = 27.6 at Re = 1 and 0.24·(1 + 0.15·100^0.687) = 1.092
+    /// at Re = 100.
+    #[test]
+    fn schiller_naumann_at_known_points() {
+        assert!((super::schiller_naumann(1.0) - 27.6).abs() < 1e-9);
+        assert!((super::schiller_naumann(100.0) - 1.09).abs() < 0.01);
+    }
+
     #[test]
     fn block_std_of_known_blocks() {
         let s = block_std(&[1.0, 3.0, 5.0, 7.0, 100.0], 2);
