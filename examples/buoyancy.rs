@@ -20,28 +20,12 @@
 //! (`--inset` is `solver.tool_inset` in spacings; 0 samples the tools on
 //! their surface, as before issue 16.)
 
+mod common;
 use adaptive_sph::experiments::forces::{
     submerged_force, submerged_force_after_transition, SubmergedCase,
 };
 use adaptive_sph::scene::ToolShape;
-
-fn list(args: &[String], key: &str, default: &str) -> Vec<String> {
-    args.iter()
-        .position(|a| a == key)
-        .and_then(|i| args.get(i + 1))
-        .map(|s| s.as_str())
-        .unwrap_or(default)
-        .split(',')
-        .map(str::to_string)
-        .collect()
-}
-
-fn num(args: &[String], key: &str, default: &str) -> Vec<f64> {
-    list(args, key, default)
-        .iter()
-        .map(|s| s.parse().expect("a number"))
-        .collect()
-}
+use common::{list, num};
 
 fn shape(name: &str) -> (ToolShape, [f64; 4]) {
     let id = [0.0, 0.0, 0.0, 1.0];

@@ -13,18 +13,9 @@
 //! (`--alpha` is the fluid's artificial viscosity α, `--friction`
 //! `solver.boundary_friction`, the α between fluid and tool particles.)
 
+mod common;
 use adaptive_sph::experiments::forces::{drag_force, DragCase};
-
-fn num(args: &[String], key: &str, default: &str) -> Vec<f64> {
-    args.iter()
-        .position(|a| a == key)
-        .and_then(|i| args.get(i + 1))
-        .map(|s| s.as_str())
-        .unwrap_or(default)
-        .split(',')
-        .map(|s| s.parse().expect("a number"))
-        .collect()
-}
+use common::num;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

@@ -19,26 +19,10 @@
 //! (`--depth` is the centre's depth below the initial surface; negative:
 //! above it.)
 
+mod common;
 use adaptive_sph::experiments::forces::{floating_force, SubmergedCase};
 use adaptive_sph::scene::ToolShape;
-
-fn list(args: &[String], key: &str, default: &str) -> Vec<String> {
-    args.iter()
-        .position(|a| a == key)
-        .and_then(|i| args.get(i + 1))
-        .map(|s| s.as_str())
-        .unwrap_or(default)
-        .split(',')
-        .map(str::to_string)
-        .collect()
-}
-
-fn num(args: &[String], key: &str, default: &str) -> Vec<f64> {
-    list(args, key, default)
-        .iter()
-        .map(|s| s.parse().expect("a number"))
-        .collect()
-}
+use common::{list, num};
 
 fn shape(name: &str) -> ToolShape {
     match name {

@@ -450,6 +450,10 @@ pub fn drag_force(case: &DragCase) -> DragForce {
     sub.column = case.column;
     sub.width = case.width;
     let mut scene = sub.scene();
+    // settled where the travel starts: a first target elsewhere would move
+    // the tool there at `max_tool_speed` and stir the fluid it then crosses
+    let x0 = 0.5 * case.width - 0.5 * case.travel;
+    scene.tools[0].position[0] = x0;
     scene.solver.viscosity = case.alpha;
     scene.solver.boundary_friction = case.friction;
     // the travel's speed, not the node's safety cap
@@ -461,7 +465,6 @@ pub fn drag_force(case: &DragCase) -> DragForce {
         s.step().expect("stable");
     }
     let start = s.tools()[0].pose;
-    let x0 = 0.5 * case.width - 0.5 * case.travel;
     let n = (case.travel / case.speed / dt).round() as usize;
     let mut fx = Vec::new();
     for k in 1..=n {
