@@ -120,3 +120,18 @@ fn a_tool_keeps_its_buoyancy_when_the_count_moves() {
         );
     }
 }
+
+/// Regression (2026-12-22): the drag measurement settled its sphere at the
+/// box's centre and sent it to the travel's start at the first step, at
+/// `max_tool_speed` (0.15 m in a few steps); it then crossed its own wake,
+/// and at 0.2 m/s the force's standard deviation over the window was 0.56
+/// of its mean. Settled where its travel starts, 0.18 (docs/forces.md,
+/// "Drag on a moving sphere"); 0.3 separates the two. The drag itself is
+/// reported, not checked: it does not follow the published curve.
+#[test]
+fn the_drag_sphere_settles_where_its_travel_starts() {
+    use adaptive_sph::experiments::forces::{drag_force, DragCase};
+    let r = drag_force(&DragCase::new(0.2));
+    assert!(r.force > 0.0, "the fluid resists the motion: {}", r.force);
+    assert!(r.noise < 0.3, "force noise {} of the mean", r.noise);
+}
