@@ -43,12 +43,11 @@ struct BuildScratch {
 }
 
 /// The workers' build scratch, one per thread index of the pool, all sized
-/// before each build for the largest chunk of the build before. A buffer
-/// of each thread's own (thread-local) grew the first time that thread
-/// built a large chunk, which depended on the scheduling: steps long into
-/// a run allocated, a different number in every run. Now a build allocates
-/// only when a chunk outgrows every chunk of the build before, the same in
-/// every run and for any thread count.
+/// before each build for the largest chunk of the build before, so a build
+/// allocates only when a chunk outgrows all of those: the same in every
+/// run, whichever thread builds which chunk (thread-local buffers grew
+/// when their thread first met a large chunk, at scheduling-dependent
+/// steps; docs/performance.md, "Allocation inside a step").
 #[derive(Default)]
 pub(in crate::solver) struct ListScratch {
     per_thread: Vec<Padded>,
@@ -58,7 +57,10 @@ pub(in crate::solver) struct ListScratch {
 }
 
 /// A thread's scratch on cache lines of its own: the `Vec` lengths change
-/// at every push, and two threads' on one line would contend for it.
+/// at every push, and two threads' on one line would contend for it. The
+/// lock is never contended (one thread per index, no nested build on a
+/// thread); it makes the sharing safe at the cost of one uncontended lock
+/// per chunk.
 #[derive(Default)]
 #[repr(align(128))]
 struct Padded(std::sync::Mutex<BuildScratch>);
