@@ -21,25 +21,18 @@
 
 mod common;
 use adaptive_sph::experiments::forces::{floating_force, SubmergedCase};
-use adaptive_sph::scene::ToolShape;
-use common::{list, num};
+use common::{list, num, shape};
 
-fn shape(name: &str) -> ToolShape {
-    match name {
-        "sphere" => ToolShape::Sphere { radius: 0.06 },
-        "box" => ToolShape::Box {
-            half_extents: [0.06, 0.06, 0.06],
-        },
-        "cylinder" => ToolShape::Cylinder {
-            radius: 0.06,
-            half_length: 0.08,
-        },
-        "capsule" => ToolShape::Capsule {
-            radius: 0.06,
-            half_length: 0.04,
-        },
-        other => panic!("unknown shape `{other}`"),
-    }
+/// A named test tool (`common::shape`), upright: `floating_force` weighs
+/// upright tools only.
+fn upright(name: &str) -> adaptive_sph::scene::ToolShape {
+    let (shape, orientation) = shape(name);
+    assert_eq!(
+        orientation,
+        [0.0, 0.0, 0.0, 1.0],
+        "`{name}` is not upright: the floating case weighs upright tools"
+    );
+    shape
 }
 
 fn main() {
@@ -68,7 +61,7 @@ fn main() {
         for &dx in &dxs {
             let mut last: Option<(f64, f64)> = None;
             for &depth in &depths {
-                let mut case = SubmergedCase::floating(shape(name), dx, depth);
+                let mut case = SubmergedCase::floating(upright(name), dx, depth);
                 case.settle = settle;
                 case.average = average;
                 case.tool_inset = inset;

@@ -357,8 +357,7 @@ pub fn floating_force(case: &SubmergedCase) -> FloatingForce {
     let level = level / w.fz.len() as f64;
     let below = volume_below(&case.shape, centre[2], level);
     let weight = s.params().rest_density * s.gravity().norm();
-    let var =
-        w.fz.iter().map(|x| (x - w.force.z).powi(2)).sum::<f64>() / (w.fz.len().max(2) - 1) as f64;
+    let sd = sample_std(&w.fz, w.force.z);
     FloatingForce {
         vertical: w.force.z / (weight * below),
         level_above_centre: level - centre[2],
@@ -366,7 +365,7 @@ pub fn floating_force(case: &SubmergedCase) -> FloatingForce {
         weighed_volume: w.force.z / weight,
         surface_offset_spacings: (w.force.z / weight - below)
             / (waterplane_area(&case.shape, level - centre[2]) * case.dx),
-        noise: var.sqrt() / (weight * below),
+        noise: sd / (weight * below),
         particles: s.fluid().len(),
         wall_s: t0.elapsed().as_secs_f64(),
     }
@@ -477,7 +476,7 @@ pub fn drag_force(case: &DragCase) -> DragForce {
         }
     }
     let mean = fx.iter().sum::<f64>() / fx.len().max(1) as f64;
-    let var = fx.iter().map(|f| (f - mean).powi(2)).sum::<f64>() / (fx.len().max(2) - 1) as f64;
+    let sd = sample_std(&fx, mean);
     let rho0 = s.params().rest_density;
     let area = PI * case.radius * case.radius;
     let nu = case.alpha * s.h() * s.sound_speed() / 10.0;
@@ -487,7 +486,7 @@ pub fn drag_force(case: &DragCase) -> DragForce {
         cd: 2.0 * mean / (rho0 * case.speed * case.speed * area),
         re,
         cd_reference: schiller_naumann(re),
-        noise: var.sqrt() / mean.abs().max(1e-12),
+        noise: sd / mean.abs().max(1e-12),
         blockage: 2.0 * case.radius / case.width,
         particles: s.fluid().len(),
         wall_s: t0.elapsed().as_secs_f64(),
@@ -544,13 +543,12 @@ fn figures(
     let l = smallest_half_size(&case.shape);
     let r_eq = (3.0 * v / (4.0 * PI)).cbrt();
     let vertical = f.z / arch;
-    // two passes: the spread is a few percent of a force of order ρ0·g·V
-    let var = fz.iter().map(|x| (x - f.z).powi(2)).sum::<f64>() / (fz.len().max(2) - 1) as f64;
+    let sd = sample_std(fz, f.z);
     SubmergedForce {
         vertical,
         horizontal: (f.x * f.x + f.y * f.y).sqrt() / arch,
         torque: tq.norm() / (arch * l),
-        noise: var.sqrt() / arch,
+        noise: sd / arch,
         noise_10ms: block_std(fz, ((0.01 / w.dt).round() as usize).max(1)) / arch,
         excess_spacings: (vertical.max(0.0).cbrt() - 1.0) * r_eq / dx,
         particles: s.fluid().len(),
@@ -569,7 +567,14 @@ fn block_std(x: &[f64], k: usize) -> f64 {
         return 0.0;
     }
     let m = means.iter().sum::<f64>() / means.len() as f64;
-    (means.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (means.len() - 1) as f64).sqrt()
+    sample_std(&means, m)
+}
+
+/// Sample standard deviation (n − 1) of `x` about its mean `mean`, in two
+/// passes (the spread is a few percent of values of order ρ0·g·V); 0 for
+/// fewer than two values.
+fn sample_std(x: &[f64], mean: f64) -> f64 {
+    (x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (x.len().max(2) - 1) as f64).sqrt()
 }
 
 #[cfg(test)]
