@@ -4,7 +4,7 @@
 //! `max_change`) over T_b is timed step by step, with its phases.
 //! The boundary heap before and during the transition shows what the walls'
 //! kept classes cost.
-//! `cargo run --release --example transition_cost -- [N=2000] [T_b=2]`
+//! `cargo run --release --example transition_cost -- [N=2000] [T_b=2] [THREADS=1]`
 mod common;
 use adaptive_sph::solver::PhaseTimes;
 use adaptive_sph::{Scene, Simulation};
@@ -12,8 +12,9 @@ use common::arg;
 
 fn main() {
     let (n, tb) = (arg(1, 2000.0) as usize, arg(2, 2.0));
+    let threads = arg(3, 1.0) as usize;
     let mut sc = Scene::load("default").expect("built-in scene");
-    sc.solver.threads = 1;
+    sc.solver.threads = threads;
     sc.adaptation.enabled = false;
     sc.adaptation.transition_time = 0.0;
     sc.adaptation.min_particles = 1;

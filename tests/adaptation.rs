@@ -276,3 +276,72 @@ fn offline_runs_adapt_and_move_tools_on_their_paths() {
     assert_eq!((r.escaped, r.non_finite), (0, 0));
     assert!(worst < 1e-9, "off the path by {worst} m");
 }
+
+/// Regression (the `sph realtime` hog run of 2026-12-22 whose count was cut
+/// 2 s after the busy process ended): on one thread after a load, the load
+/// goes, and at the same moment the one-thread step becomes dearer than the
+/// budget (the shared machine's speed moves by that much). The thread
+/// choice probes two threads before the planner can cut, and the count is
+/// never changed. Synthetic clock, per particle and step: two threads
+/// 0.5 µs (2.5 µs under the load), one thread 0.75 µs (1.2 µs after the
+/// load: 0.96 ms, over 0.9 dt); 800 particles, budget 0.8 of dt = 1 ms. The
+/// idle source reads like /proc/stat: the idle share of the clock time
+/// since its last call. Checked: with the idle CPU read once a second and
+/// two idle samples needed, the planner cut to 671 0.9 s after the load
+/// went; with no idle core after the load, the same cut.
+#[test]
+fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
+    if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
+        return; // one core: no thread choice to test
+    }
+    let mut sc = paper_box(0.2);
+    sc.adaptation.enabled = true;
+    sc.adaptation.calibrate = false;
+    sc.adaptation.min_particles = 100;
+    sc.adaptation.max_particles = 800;
+    sc.adaptation.budget = 0.8;
+    sc.solver.threads = 0;
+    let (load_on, load_off, end) = (6.0, 14.0, 22.0);
+    let cost = Arc::new(AtomicU64::new(0));
+    let mut sim = Simulation::with_clock(&sc, synthetic_clock(&cost)).unwrap();
+    // One idle core outside [load_on, load_off), none inside, averaged over
+    // the clock time since the last call (the first call knows nothing).
+    let now_ns = Arc::new(AtomicU64::new(0));
+    let clock_seen = now_ns.clone();
+    let mut last: Option<f64> = None;
+    sim.set_idle_source(Box::new(move || {
+        let now = clock_seen.load(Ordering::SeqCst) as f64 * 1e-9;
+        let from = last.replace(now)?;
+        let busy = (now.min(load_off) - from.max(load_on)).max(0.0);
+        (now > from).then(|| 1.0 - busy / (now - from))
+    }));
+    let mut t = 0.0;
+    let mut changes = Vec::new();
+    let target = sim.target_count();
+    let mut threads_at_off = 0;
+    while t < end {
+        let loaded = (load_on..load_off).contains(&t);
+        let after = t >= load_off;
+        if after && threads_at_off == 0 {
+            threads_at_off = sim.solver().threads();
+        }
+        let per = match (sim.solver().threads(), loaded, after) {
+            (1, _, false) => 0.75e3,
+            (1, _, true) => 1.2e3,
+            (_, true, _) => 2.5e3,
+            _ => 0.5e3,
+        };
+        let c = (per * sim.solver().fluid().len() as f64) as u64;
+        cost.store(c, Ordering::SeqCst);
+        // The step reads the clock before (+1 µs) and after (+c).
+        now_ns.store(((t + 1e-6) * 1e9) as u64 + c, Ordering::SeqCst);
+        let r = sim.step().unwrap();
+        t += 1e-6 + c as f64 * 1e-9;
+        if r.target_particles != target {
+            changes.push((t, r.target_particles));
+        }
+    }
+    assert_eq!(threads_at_off, 1, "the load moved the choice to one thread");
+    assert_eq!(changes.first(), None, "no change of the count");
+    assert_eq!(sim.solver().threads(), 2, "back on two threads");
+}

@@ -236,6 +236,36 @@ fn tool_pushes_fluid_and_feels_it() {
     );
 }
 
+/// The wrench is summed per list chunk in parallel and the parts added in
+/// chunk order, so it is the same bits for any thread count (tolerance
+/// zero, as the fluid's state): 1, 2 and 3 threads, a sphere pushed into
+/// the fluid for 150 steps, the wrench compared at every step.
+#[test]
+fn the_wrench_is_bitwise_the_same_for_any_thread_count() {
+    let wrenches = |threads: usize| {
+        let mut sc = tool_scene();
+        sc.solver.threads = threads;
+        let mut s = Solver::new(&sc).unwrap();
+        let target = Isometry3::from_parts(
+            Translation3::new(0.2, 0.2, 0.25),
+            UnitQuaternion::identity(),
+        );
+        s.set_tool_target(0, target).unwrap();
+        let (mut bits, mut felt) = (Vec::new(), 0.0f64);
+        for _ in 0..150 {
+            s.step().unwrap();
+            let w = s.tools()[0].wrench;
+            felt = felt.max(w.force.norm());
+            bits.extend(w.force.iter().chain(w.torque.iter()).map(|x| x.to_bits()));
+        }
+        assert!(felt > 1.0, "the tool feels the fluid: {felt} N");
+        bits
+    };
+    let one = wrenches(1);
+    assert_eq!(one, wrenches(2));
+    assert_eq!(one, wrenches(3));
+}
+
 /// A non-finite tool pose is refused.
 #[test]
 fn non_finite_tool_pose_refused() {

@@ -17,6 +17,7 @@ const WARM_STEPS: usize = 5;
 const TIMED_STEPS: usize = 40;
 /// Simulated time of the motion preview [s]: the default scene's collapse
 /// reaches the far wall (the fastest, most sub-stepped flow) by about 0.4 s.
+/// Its steps are paced at dt, so each preview takes at least this long.
 const PREVIEW_TIME: f64 = 0.5;
 /// The preview's sub-steps are averaged over windows of this many steps,
 /// and the largest window mean is the motion's need: a second at dt = 1 ms,
@@ -52,6 +53,12 @@ pub struct Calibration {
     pub motion_pairs: f64,
     /// Count the motion preview ran at.
     pub preview_count: usize,
+    /// The preview's steps' median cost (paced at dt, as the loop runs
+    /// them) over what the rest timings predict for that count and motion,
+    /// when above 1 (else 1): the motion's own cost (list rebuilds, a
+    /// stirred layout), the pacing's and the machine's speed then, which
+    /// every prediction of the calibration is scaled by [-].
+    pub motion_excess: f64,
     /// Fitted coefficients (all the fixed cost per sub-step).
     pub coefficients: Coefficients,
     /// Predicted cost per step at `count` in that motion [s].
@@ -71,13 +78,14 @@ impl Calibration {
             .map(|(n, c)| format!("{n}: {:.3} ms", c * 1e3))
             .collect();
         format!(
-            "calibration: {} particles (model: {:.0}); at rest {}; motion (previewed at {}) needs {:.2} sub-steps and {:.1} pairs per particle; predicted {:.3} ms per step against a budget of {:.3} ms; took {:.2} s",
+            "calibration: {} particles (model: {:.0}); at rest {}; motion (previewed at {}) needs {:.2} sub-steps and {:.1} pairs per particle, its steps {:.2}x the rest timings' prediction; predicted {:.3} ms per step against a budget of {:.3} ms; took {:.2} s",
             self.count,
             self.ideal,
             timed.join(", "),
             self.preview_count,
             self.motion_substeps,
             self.motion_pairs,
+            self.motion_excess,
             self.predicted_cost * 1e3,
             self.budget_cost * 1e3,
             self.wall_time
@@ -121,19 +129,36 @@ pub fn scene_at_count(scene: &Scene, n: usize) -> Scene {
     at(dx)
 }
 
-/// The scene's own motion at `n` particles over `PREVIEW_TIME`: the largest
-/// window means of the sub-steps and of the listed pairs per particle
-/// (at least `q_floor`), and the count it ran at.
-fn preview(scene: &Scene, n: usize, q_floor: f64) -> Result<(f64, f64, usize), ParamError> {
+/// What a motion preview measured: the largest window means of the
+/// sub-steps and of the listed pairs per particle, the count it ran at, and
+/// the median cost of its steps [s].
+type Previewed = (f64, f64, usize, f64);
+
+/// The scene's own motion at `n` particles over `PREVIEW_TIME` (pairs at
+/// least `q_floor`).
+fn preview(scene: &Scene, n: usize, q_floor: f64) -> Result<Previewed, ParamError> {
     let sc = scene_at_count(scene, n);
     let mut s = Solver::new(&sc)?;
     let steps = (PREVIEW_TIME / sc.solver.dt).round().max(1.0) as usize;
     let mut subs = Vec::with_capacity(steps);
     let mut qs = Vec::with_capacity(steps);
-    for _ in 0..steps {
+    let mut costs = Vec::with_capacity(steps);
+    // Paced as the node's loop paces them, one step per dt of wall time:
+    // back to back they cost less (warm workers and caches), and 2601
+    // particles whose back-to-back preview matched the rest timings cost
+    // 32 % more in the loop (2026-12-22).
+    let start = Instant::now();
+    for k in 0..steps {
+        let due = start + std::time::Duration::from_secs_f64(k as f64 * sc.solver.dt);
+        let now = Instant::now();
+        if now < due {
+            std::thread::sleep(due - now);
+        }
+        let t0 = Instant::now();
         let r = s.step().map_err(|e| {
             ParamError::new("calibration", format!("the motion preview failed: {e}"))
         })?;
+        costs.push(t0.elapsed().as_secs_f64());
         subs.push(r.substeps.max(1) as f64);
         let (pf, pb) = s.neighbour_pairs();
         qs.push((pf + pb) as f64 / s.fluid().len().max(1) as f64);
@@ -145,10 +170,12 @@ fn preview(scene: &Scene, n: usize, q_floor: f64) -> Result<(f64, f64, usize), P
             .map(|w| w.iter().sum::<f64>() / w.len() as f64)
             .fold(floor, f64::max)
     };
+    costs.sort_by(f64::total_cmp);
     Ok((
         largest_mean(&subs, 1.0),
         largest_mean(&qs, q_floor),
         s.fluid().len(),
+        costs[costs.len() / 2],
     ))
 }
 
@@ -270,6 +297,7 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
         motion_substeps: m.s,
         motion_pairs: m.q,
         preview_count: m.at as usize,
+        motion_excess: m.excess,
         coefficients,
         predicted_cost: motion_cost(&table, q_rest, Some(m), count as f64),
         budget_cost,
@@ -278,12 +306,14 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
 }
 
 /// A motion a preview measured: its sub-steps `s` and listed pairs per
-/// particle `q` (the largest window means) at count `at`.
+/// particle `q` (the largest window means) at count `at`, and its steps'
+/// measured cost over the rest timings' prediction, at least 1 (`excess`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Motion {
     pub s: f64,
     pub q: f64,
     pub at: f64,
+    pub excess: f64,
 }
 
 /// The cost per step at rest at count `n` [s], interpolated between the
@@ -309,13 +339,13 @@ fn rest_cost(table: &[(usize, f64)], n: f64) -> f64 {
 
 /// The predicted cost per step at count `n` in `motion` (at rest when
 /// None) [s]: the rest cost scaled by the sub-steps (extrapolated from the
-/// preview's count with the planner's rule, `substeps_at`) and the work of
-/// the motion's pairs.
+/// preview's count with the planner's rule, `substeps_at`), the work of
+/// the motion's pairs and the preview's measured excess.
 fn motion_cost(table: &[(usize, f64)], q_rest: f64, motion: Option<Motion>, n: f64) -> f64 {
     let Some(m) = motion else {
         return rest_cost(table, n);
     };
-    rest_cost(table, n) * substeps_at(m.s, m.at, n) * (1.0 + m.q) / (1.0 + q_rest)
+    rest_cost(table, n) * substeps_at(m.s, m.at, n) * (1.0 + m.q) / (1.0 + q_rest) * m.excess
 }
 
 /// The largest count up to `hi` whose predicted step holds `limit` [s]
@@ -365,18 +395,26 @@ fn choose_count(
     budget: f64,
     nmin: usize,
     nmax: usize,
-    mut preview: impl FnMut(usize) -> Result<(f64, f64, usize), ParamError>,
+    mut preview: impl FnMut(usize) -> Result<Previewed, ParamError>,
 ) -> Result<Choice, ParamError> {
     let first =
         (count_for(table, q_rest, None, budget, nmax as f64).max(1.0) as usize).clamp(nmin, nmax);
     // (motion, the count that motion says holds)
     let mut run = |n: usize| -> Result<(Motion, f64), ParamError> {
-        let (s, q, at) = preview(n)?;
-        let m = Motion {
+        let (s, q, at, measured) = preview(n)?;
+        let mut m = Motion {
             s,
             q,
             at: at as f64,
+            excess: 1.0,
         };
+        // Only a dearer motion than predicted counts: the rest timings are
+        // each count's cheapest burst, and one preview's steps are the
+        // noisier measure of the two.
+        let predicted = motion_cost(table, q_rest, Some(m), m.at);
+        if measured.is_finite() && predicted > 0.0 {
+            m.excess = (measured / predicted).max(1.0);
+        }
         Ok((m, count_for(table, q_rest, Some(m), budget, nmax as f64)))
     };
     let holds = |p: &(Motion, f64)| p.1 >= 0.97 * p.0.at || p.0.at as usize <= nmin;
@@ -431,8 +469,12 @@ mod tests {
 
     /// A synthetic machine for `choose_count`: rest cost piecewise linear
     /// through three timed counts, a lattice of 256-particle steps, pairs as
-    /// at rest, and the motion's sub-steps given by `subs(n)`.
-    fn synthetic_choice(subs: impl Fn(f64) -> f64) -> (Choice, Vec<(usize, bool)>, f64) {
+    /// at rest, the motion's sub-steps given by `subs(n)`, and its steps
+    /// `excess` times dearer than the rest timings say.
+    fn synthetic_choice(
+        subs: impl Fn(f64) -> f64,
+        excess: f64,
+    ) -> (Choice, Vec<(usize, bool)>, f64) {
         let table = [(1000, 0.25e-3), (2000, 0.45e-3), (4000, 0.90e-3)];
         let (q, budget) = (50.0, 0.7e-3);
         let lattice = |n: usize| n / 256 * 256;
@@ -440,11 +482,12 @@ mod tests {
         let choice = choose_count(&table, q, budget, 500, 4000, |n| {
             let at = lattice(n);
             seen.push(at);
-            Ok((subs(at as f64), q, at))
+            let cost = excess * rest_cost(&table, at as f64) * subs(at as f64);
+            Ok((subs(at as f64), q, at, cost))
         })
         .unwrap();
         // the true largest count that holds, by bisection on the machine
-        let truth = |m: f64| rest_cost(&table, m) * subs(m) <= budget;
+        let truth = |m: f64| excess * rest_cost(&table, m) * subs(m) <= budget;
         let (mut lo, mut hi) = (500.0, 4000.0);
         for _ in 0..60 {
             let m = 0.5 * (lo + hi);
@@ -466,7 +509,7 @@ mod tests {
     /// held; the planner grew there once the collapse had settled).
     #[test]
     fn a_held_preview_vouches_up_to_the_next_count_that_did_not_hold() {
-        let (c, seen, truth) = synthetic_choice(|n| 1.0 + 0.24 * (n / 2048.0).cbrt());
+        let (c, seen, truth) = synthetic_choice(|n| 1.0 + 0.24 * (n / 2048.0).cbrt(), 1.0);
         let best_held = seen.iter().filter(|p| p.1).map(|p| p.0).max().unwrap();
         assert!(
             truth > best_held as f64 + 50.0,
@@ -485,7 +528,7 @@ mod tests {
     /// choice stays below the smallest previewed count that did not hold.
     #[test]
     fn the_choice_stays_below_a_preview_that_did_not_hold() {
-        let (c, seen, _) = synthetic_choice(|n| 1.0 + 0.24 * (n / 2048.0).powi(2));
+        let (c, seen, _) = synthetic_choice(|n| 1.0 + 0.24 * (n / 2048.0).powi(2), 1.0);
         let failed_above = seen
             .iter()
             .filter(|p| !p.1 && p.0 as f64 > c.motion.at)
@@ -494,6 +537,36 @@ mod tests {
             .expect("a preview above the choice failed");
         assert!(c.ideal < failed_above as f64, "{} vs {seen:?}", c.ideal);
         assert!(c.ideal >= c.motion.at, "{} vs {seen:?}", c.ideal);
+    }
+
+    /// Regression (quiet `sph realtime` runs of 2026-12-22: three of three
+    /// started 15–30 % over what the collapse cost, and were cut 2–3 s in,
+    /// with the cut's transition late at every step): the preview's steps
+    /// cost 1.3× what the rest timings predict, and the choice is the count
+    /// that holds the budget at that cost (within 1e-6, the bisection), not
+    /// the 1.3× larger one the rest timings alone give. A preview that
+    /// costs less than predicted does not raise the count (0.8×: the same
+    /// choice as 1×).
+    #[test]
+    fn a_preview_dearer_than_predicted_lowers_the_count() {
+        let subs = |n: f64| 1.0 + 0.24 * (n / 2048.0).cbrt();
+        let (c, _, truth) = synthetic_choice(subs, 1.3);
+        assert!(
+            (c.ideal - truth).abs() < 1e-6 * truth,
+            "{} vs {truth}",
+            c.ideal
+        );
+        assert!((c.motion.excess - 1.3).abs() < 1e-9, "{}", c.motion.excess);
+        let (plain, _, plain_truth) = synthetic_choice(subs, 1.0);
+        assert!(
+            plain.ideal > 1.2 * c.ideal,
+            "{} vs {}",
+            plain.ideal,
+            c.ideal
+        );
+        let (cheap, _, _) = synthetic_choice(subs, 0.8);
+        assert!((cheap.ideal - plain_truth).abs() < 1e-6 * plain_truth);
+        assert_eq!(cheap.motion.excess, 1.0);
     }
 
     /// The scaled scene holds at most the count asked for, within a few

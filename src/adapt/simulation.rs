@@ -12,7 +12,9 @@
 use super::calibrate::{calibrate, scene_at_count, Calibration};
 use super::compensation::TransitionTerms;
 use super::planner::{transition_time, work, Coefficients, CostSample, PlanParams, Planner};
-use super::threads::{machine_idle, IdleSource, ThreadChooser, ThreadEvent};
+use super::threads::{
+    machine_idle, IdleSource, ThreadChooser, ThreadEvent, OVER_BUDGET_IDLE_PERIOD,
+};
 use super::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
 use crate::params::ParamError;
@@ -59,6 +61,20 @@ pub fn synthetic_clock(cost_ns: &Arc<AtomicU64>) -> Clock {
         phase = !phase;
         (now.fetch_add(add, Ordering::SeqCst) + add) as f64 * 1e-9
     })
+}
+
+/// What the thread choice sees of the step just taken.
+#[derive(Debug, Clone, Copy)]
+struct StepLoad {
+    /// Compute time [s].
+    dtc: f64,
+    /// Work units × sub-steps (`planner::work`).
+    units: f64,
+    in_transition: bool,
+    /// The planner says real time is lost.
+    far_now: bool,
+    /// The filtered cost is over the budget less the dead band: a cut is near.
+    over_budget: bool,
 }
 
 /// A running change of the particle count.
@@ -496,7 +512,20 @@ impl Simulation {
         }
         let far_now = self.planner.far_behind(dt);
         let units = work(n_stepped, pf + pb) * step.substeps.max(1) as f64;
-        let choosing = self.choose_threads(dtc, t1, units, in_transition, far_now, probing);
+        // A cut is near: the filtered cost is over the budget (less the
+        // dead band, the smallest excess the planner cuts for).
+        let over_budget = self
+            .planner
+            .filtered()
+            .is_some_and(|f| f > plan.budget * dt * (1.0 - self.planner.dead_band()));
+        let load = StepLoad {
+            dtc,
+            units,
+            in_transition,
+            far_now,
+            over_budget,
+        };
+        let choosing = self.choose_threads(t1, load, probing);
         if self.transition.is_none() {
             self.controller.observe(dtc, dt, t1, &self.params);
             self.decide_count(t1, &plan, choosing);
@@ -519,29 +548,40 @@ impl Simulation {
         })
     }
 
-    /// Shows the thread choice, if it runs, the step just taken (compute
-    /// time `dtc` at clock `t1`, `units` of work) and switches the solver's
+    /// Shows the thread choice, if it runs, the step just taken (`load`, at
+    /// clock `t1`) and switches the solver's
     /// threads as it says. Returns whether a choice is under way, during
     /// which the model controller does not cut: `probing` (the step ran in
     /// a probe) unless the choice's event says otherwise.
-    fn choose_threads(
-        &mut self,
-        dtc: f64,
-        t1: f64,
-        units: f64,
-        in_transition: bool,
-        far_now: bool,
-        probing: bool,
-    ) -> bool {
+    fn choose_threads(&mut self, t1: f64, load: StepLoad, probing: bool) -> bool {
+        let StepLoad {
+            dtc,
+            units,
+            in_transition,
+            far_now,
+            over_budget,
+        } = load;
         let dt = self.solver.params().dt;
         let Some(c) = self.chooser.as_mut() else {
             return probing;
         };
         let mut choosing = probing;
-        if t1 - self.idle_at >= 1.0 {
+        // Over the budget on fewer threads, the idle CPU is read more often:
+        // whether the other cores are free decides between a probe and a cut.
+        let fewer = c.current() < self.cores && !c.probing() && !in_transition;
+        let idle_period = if fewer && over_budget {
+            OVER_BUDGET_IDLE_PERIOD
+        } else {
+            1.0
+        };
+        let mut idle_ev = None;
+        if t1 - self.idle_at >= idle_period {
             self.idle_at = t1;
             if let Some(idle) = (self.idle)() {
                 c.idle_hint(idle, t1);
+                if fewer && over_budget {
+                    idle_ev = c.over_budget_idle(idle, t1);
+                }
             }
         }
         self.raw_cost += (dtc - self.raw_cost) / 50.0;
@@ -552,6 +592,9 @@ impl Simulation {
             ev = c.observe(dtc / units, t1, dt / units);
             if ev.is_none() && far_now {
                 ev = c.far_behind(t1, self.raw_cost / units);
+            }
+            if ev.is_none() {
+                ev = idle_ev;
             }
         }
         match ev {

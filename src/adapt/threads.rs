@@ -35,6 +35,11 @@ pub const IDLE_FOR_PROBE: f64 = 0.6;
 pub const FAR_PROBE_MIN: f64 = 10.0;
 /// Idle-triggered probes come at most this often [s].
 pub const IDLE_PROBE_MIN: f64 = 5.0;
+/// On fewer threads than cores with the cost over the budget, the machine's
+/// idle CPU is read this often [s] (instead of once a second), so that a
+/// cut the planner is about to make sees whether the other cores are free
+/// now: a load that has just gone would otherwise be cut for.
+pub const OVER_BUDGET_IDLE_PERIOD: f64 = 0.25;
 
 /// Where the thread choice reads the machine's idle CPU [cores], about once
 /// a second: `machine_idle()` in a live run; tests on a synthetic clock give
@@ -145,8 +150,7 @@ impl ThreadChooser {
             self.idle_seen = 0;
             return;
         }
-        let unused = (self.max - self.current) as f64;
-        if idle_cores >= IDLE_FOR_PROBE * unused {
+        if self.unused_cores_idle(idle_cores) {
             self.idle_seen += 1;
         } else {
             self.idle_seen = 0;
@@ -156,6 +160,30 @@ impl ThreadChooser {
             self.idle_seen = 0;
             self.next_probe = self.next_probe.min(now);
         }
+    }
+
+    /// On fewer threads than cores with the cost over the budget: the
+    /// machine's idle CPU since the last sample [cores]. If the unused
+    /// cores are mostly idle, more threads are probed at once (one sample
+    /// is enough: the alternative is a cut, which disturbs the fluid and
+    /// takes tens of seconds to grow back), at most every
+    /// `IDLE_PROBE_MIN`.
+    pub fn over_budget_idle(&mut self, idle_cores: f64, now: f64) -> Option<ThreadEvent> {
+        if self.probe.is_some() || self.current >= self.max {
+            return None;
+        }
+        if !self.unused_cores_idle(idle_cores) || now - self.last_idle_probe < IDLE_PROBE_MIN {
+            return None;
+        }
+        self.last_idle_probe = now;
+        self.idle_seen = 0;
+        self.start_probe(now)
+    }
+
+    /// Whether `idle_cores` of idle CPU means the cores this choice leaves
+    /// unused are mostly idle (`IDLE_FOR_PROBE` of each).
+    fn unused_cores_idle(&self, idle_cores: f64) -> bool {
+        idle_cores >= IDLE_FOR_PROBE * (self.max - self.current) as f64
     }
 
     /// The thread count in use.

@@ -102,6 +102,13 @@ pub struct RealtimeReport {
     /// or more after it) from which every 1-s window stays at ≥ 0.98 and
     /// the target unchanged for 10 s (or to the hog's end).
     pub hog_regained_s: Option<f64>,
+    /// Under the hog: seconds from its start to the first sample whose
+    /// real-time factor is below 0.98 (a busy thread may share the cores
+    /// for seconds before it takes one of ours), None if none was.
+    pub hog_lost_s: Option<f64>,
+    /// Seconds from that first late sample until real time is regained and
+    /// settled as `hog_regained_s` counts it.
+    pub hog_regained_after_loss_s: Option<f64>,
     /// After the hog: seconds from its end until the target is within 10 %
     /// of the count before it.
     pub hog_recovered_s: Option<f64>,
@@ -268,8 +275,15 @@ fn window_rtf(win: &[(f64, f64)], t: f64) -> f64 {
 /// 0.98 is not enough: a transition that starts while the loop catches up
 /// falls behind again.)
 fn hog_regained(s: &[Sample], changes: &[(f64, usize)], a: f64, b: f64) -> Option<f64> {
+    regained_from(s, changes, a + 1.0, b).map(|t| t - a)
+}
+
+/// The first sample at or after `from`, before `b`, from which every
+/// sample's rtf is ≥ 0.98 until min(b, t + SETTLE_TIME) and no target
+/// change follows in that span: its time [s].
+fn regained_from(s: &[Sample], changes: &[(f64, usize)], from: f64, b: f64) -> Option<f64> {
     for (i, x) in s.iter().enumerate() {
-        if x.t < a + 1.0 || x.t >= b || x.rtf < 0.98 {
+        if x.t < from || x.t >= b || x.rtf < 0.98 {
             continue;
         }
         let until = (x.t + SETTLE_TIME).min(b);
@@ -278,10 +292,40 @@ fn hog_regained(s: &[Sample], changes: &[(f64, usize)], a: f64, b: f64) -> Optio
             .take_while(|y| y.t < until)
             .all(|y| y.rtf >= 0.98);
         if held && !changes.iter().any(|c| c.0 > x.t && c.0 < until) {
-            return Some(x.t - a);
+            return Some(x.t);
         }
     }
     None
+}
+
+/// (clock time, new target) at each change of the target.
+fn target_changes(s: &[Sample]) -> Vec<(f64, usize)> {
+    let mut changes = Vec::new();
+    let mut prev = s.first().map(|x| x.target);
+    for x in s {
+        if Some(x.target) != prev {
+            changes.push((x.t, x.target));
+            prev = Some(x.target);
+        }
+    }
+    changes
+}
+
+/// Under a hog over [a, b): real time regained after its start
+/// (`hog_regained`), the first late sample after its start, and real time
+/// regained after that sample [s]. `changes`: `target_changes(s)`.
+fn report_hog(
+    s: &[Sample],
+    changes: &[(f64, usize)],
+    (a, b): (f64, f64),
+) -> (Option<f64>, Option<f64>, Option<f64>) {
+    let first_late = s.iter().find(|x| x.t >= a && x.t < b && x.rtf < 0.98);
+    let after_loss = first_late.and_then(|l| regained_from(s, changes, l.t, b).map(|t| t - l.t));
+    (
+        hog_regained(s, changes, a, b),
+        first_late.map(|x| x.t - a),
+        after_loss,
+    )
 }
 
 fn quantile(v: &mut [f64], q: f64) -> f64 {
@@ -304,15 +348,7 @@ fn report(
     st: &Status,
     s: &[Sample],
 ) -> RealtimeReport {
-    // target changes
-    let mut changes = Vec::new();
-    let mut prev = s.first().map(|x| x.target);
-    for x in s {
-        if Some(x.target) != prev {
-            changes.push((x.t, x.target));
-            prev = Some(x.target);
-        }
-    }
+    let changes = target_changes(s);
     let end = s.last().map(|x| x.t).unwrap_or(0.0);
     // first settle: the first instant from which SETTLE_TIME passes with no
     // change; it starts at 0 or at a change
@@ -355,10 +391,11 @@ fn report(
             .sum::<f64>();
     // hog figures
     let (mut regained, mut recovered, mut before, mut under) = (None, None, None, None);
+    let (mut lost, mut regained_after_loss) = (None, None);
     if let Some((a, b)) = o.hog {
         before = s.iter().rev().find(|x| x.t < a).map(|x| x.target);
         under = s.iter().rev().find(|x| x.t < b).map(|x| x.target);
-        regained = hog_regained(s, &changes, a, b);
+        (regained, lost, regained_after_loss) = report_hog(s, &changes, (a, b));
         if let Some(nb) = before {
             recovered = s
                 .iter()
@@ -412,6 +449,8 @@ fn report(
         windows,
         transition_time_s: tr_time,
         hog_regained_s: regained,
+        hog_lost_s: lost,
+        hog_regained_after_loss_s: regained_after_loss,
         hog_recovered_s: recovered,
         count_before_hog: before,
         count_under_hog: under,
@@ -467,10 +506,12 @@ impl RealtimeReport {
         );
         if self.count_before_hog.is_some() {
             out += &format!(
-                "hog: count {:?} before, {:?} under it; real time regained and settled {} after its start; back within 10 % {} after its end\n",
+                "hog: count {:?} before, {:?} under it; real time regained and settled {} after its start ({} after the first late sample, {} after the start); back within 10 % {} after its end\n",
                 self.count_before_hog,
                 self.count_under_hog,
                 f(self.hog_regained_s),
+                f(self.hog_regained_after_loss_s),
+                f(self.hog_lost_s),
                 f(self.hog_recovered_s)
             );
         }
@@ -649,6 +690,16 @@ mod tests {
         }
     }
 
+    /// 40 s of samples every 0.05 s at rtf 0.99, 0.9 within `late`.
+    fn late_between(late: std::ops::Range<f64>) -> Vec<Sample> {
+        (0..800)
+            .map(|k| {
+                let t = k as f64 * 0.05;
+                sample(t, if late.contains(&t) { 0.9 } else { 0.99 })
+            })
+            .collect()
+    }
+
     /// Regression (hog runs, 2026-12-22): one sample at rtf ≥ 0.98 while
     /// the loop caught up, before its cut's transition fell behind again,
     /// counted as real time regained. Now the rtf must hold from there on.
@@ -656,17 +707,25 @@ mod tests {
     /// change: regained at 14 s, 4 s after the hog came.
     #[test]
     fn real_time_regained_needs_the_rtf_to_hold_not_one_sample() {
-        let s: Vec<_> = (0..800)
-            .map(|k| {
-                let t = k as f64 * 0.05;
-                sample(t, if (12.0..14.0).contains(&t) { 0.9 } else { 0.99 })
-            })
-            .collect();
+        let s = late_between(12.0..14.0);
         let r = hog_regained(&s, &[], 10.0, 40.0).unwrap();
         // the first sample at or after 14 s (the grid's 0.05 s)
         assert!((r - 4.0).abs() < 0.051, "{r}");
         // and a change 5 s later moves it past the change
         let r = hog_regained(&s, &[(19.0, 900)], 10.0, 40.0).unwrap();
         assert!((r - 9.0).abs() < 0.051, "{r}");
+    }
+
+    /// A hog that shares the cores for a while before it costs real time
+    /// (2026-12-22: 4.3 s): regained counted from the first late sample
+    /// as well. rtf 0.99 but 0.9 at 14.3–15 s, hog 10–40 s: regained 5 s
+    /// after the hog's start, 0.7 s after the loss (the 0.05-s grid).
+    #[test]
+    fn real_time_regained_is_also_counted_from_the_first_late_sample() {
+        let s = late_between(14.3..15.0);
+        let r = report_hog(&s, &target_changes(&s), (10.0, 40.0));
+        assert!((r.0.unwrap() - 5.0).abs() < 0.051, "{r:?}");
+        assert!((r.1.unwrap() - 4.3).abs() < 0.051, "{r:?}");
+        assert!((r.2.unwrap() - 0.7).abs() < 0.051, "{r:?}");
     }
 }

@@ -618,14 +618,35 @@ pub fn dam_break_front_stats(scene: &Scene, t_end: f64) -> (Vec<(f64, f64)>, Run
         if s.time() >= next - 1e-12 {
             next += sample_dt;
             let mut xs: Vec<f64> = s.fluid().pos.iter().map(|p| p.x - x0).collect();
-            xs.sort_by(|a, b| a.partial_cmp(b).unwrap());
-            let k = ((xs.len() as f64) * 0.995) as usize;
-            let front = xs[k.min(xs.len() - 1)] + 0.5 * scene.fluid.spacing;
+            xs.sort_by(f64::total_cmp);
+            let front = percentile_front(&xs, scene.fluid.spacing);
             out.push((s.time() * tscale, front / l));
         }
     }
     stats.finish(&s);
     (out, stats)
+}
+
+/// The 99.5th percentile of the particles' sorted x + dx/2: the front the
+/// dam-break check reads (robust to single splashes, but 0.5 % of the
+/// particles reaches several spacings back from a thin surge tip:
+/// docs/forces.md, "What the dam-break front measures").
+pub fn percentile_front(sorted_x: &[f64], dx: f64) -> f64 {
+    let k = ((sorted_x.len() as f64) * 0.995) as usize;
+    sorted_x[k.min(sorted_x.len() - 1)] + 0.5 * dx
+}
+
+/// The leading edge of the fluid connected to the column: walking the
+/// particles' sorted x from the column, the last x before the first gap of
+/// at least `h` (beyond the kernel's support nothing interacts, so what lies
+/// past such a gap is a detached splash, not the front), + dx/2 for the
+/// particle's own extent.
+pub fn connected_front(sorted_x: &[f64], dx: f64, h: f64) -> f64 {
+    let edge = sorted_x
+        .windows(2)
+        .find(|w| w[1] - w[0] >= h)
+        .map_or(sorted_x[sorted_x.len() - 1], |w| w[0]);
+    edge + 0.5 * dx
 }
 
 /// Linear interpolation of a sampled curve.
@@ -803,4 +824,26 @@ pub fn all(scene_seconds: f64, progress: &dyn Progress) -> Vec<Check> {
         progress.advance(1);
     }
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A column to x = 0.3 in steps of 0.01 m, then a splash 0.08 m ahead
+    /// (a gap wider than h = 0.05): the edge is the column's last particle,
+    /// the splash is not the front; with no gap it is the last particle.
+    /// (dx = 0.01 adds 0.005 to each.)
+    #[test]
+    fn the_connected_front_stops_at_a_gap_of_a_kernel_radius() {
+        let mut xs: Vec<f64> = (0..=30).map(|k| k as f64 * 0.01).collect();
+        assert!((connected_front(&xs, 0.01, 0.05) - 0.305).abs() < 1e-12);
+        xs.push(0.38);
+        assert!((connected_front(&xs, 0.01, 0.05) - 0.305).abs() < 1e-12);
+        xs.push(0.42);
+        assert!((connected_front(&xs, 0.01, 0.05) - 0.305).abs() < 1e-12);
+        // 1000 particles: the 995th (index 995) of 0..1000 mm.
+        let ys: Vec<f64> = (0..1000).map(|k| k as f64 * 1e-3).collect();
+        assert!((percentile_front(&ys, 0.01) - (0.995 + 0.005)).abs() < 1e-12);
+    }
 }

@@ -6,7 +6,7 @@ use super::compensation::{kernel_weighted_compensation, unweighted_rates, Comp, 
 use super::lanes;
 use super::neighbours::NbrChunk;
 use super::records::{viscosity_eta2, ForceConsts, KernelConsts, BOUNDARY_PRESSURE_FACTOR};
-use super::{Solver, CHUNK, V3};
+use super::{Solver, Wrench, CHUNK, V3};
 use crate::kernel;
 use crate::params::ViscosityModel;
 use rayon::prelude::*;
@@ -165,6 +165,10 @@ impl Solver {
     /// tool's particles exert on fluid (same pair terms as `force_pass`).
     /// Adds this sub-step's wrench, weighted by `weight` = sub-step / dt, so
     /// a step's wrench is the mean over its sub-steps (impulse / dt).
+    /// Each list chunk sums its own part in parallel, and the parts are
+    /// added in chunk order: the same bits for any thread count (a serial
+    /// pass over every fluid–boundary pair was about a tenth of a
+    /// two-thread step of the default scene).
     pub(super) fn wrench_pass(&mut self, weight: f64) {
         if self.tools.is_empty() {
             return;
@@ -176,9 +180,15 @@ impl Solver {
         let eta2 = viscosity_eta2(h);
         let nw = self.bnd.n_walls as u32;
         let nb = self.bnd.pos.len() as u32;
+        let nt = self.tools.len();
+        // Resized only when the chunks or the tools change.
+        self.wrench_parts
+            .resize(self.nbrs.len() * nt, Wrench::default());
         let f = &self.fluid;
-        let (bnd, tools, grad_gain) = (&self.bnd, &mut self.tools, self.grad_gain);
-        for nc in &self.nbrs {
+        let (bnd, tools, grad_gain) = (&self.bnd, &self.tools, self.grad_gain);
+        let (parts, nbrs) = (&mut self.wrench_parts, &self.nbrs);
+        let chunk_part = |part: &mut [Wrench], nc: &NbrChunk| {
+            part.fill(Wrench::default());
             for li in 0..nc.b.particles() {
                 let i = nc.start + li;
                 nc.b.for_each(li, |b| {
@@ -208,11 +218,30 @@ impl Solver {
                     let force_on_tool =
                         grad * (f.mass[i] * bnd.psi[b - nw as usize] * coef * weight);
                     let k = bnd.owner[b - nw as usize] as usize;
-                    let t = &mut tools[k];
-                    t.wrench.force += force_on_tool;
-                    t.wrench.torque +=
-                        (bnd.pos[b] - t.pose.translation.vector).cross(&force_on_tool);
+                    let w = &mut part[k];
+                    w.force += force_on_tool;
+                    w.torque +=
+                        (bnd.pos[b] - tools[k].pose.translation.vector).cross(&force_on_tool);
                 });
+            }
+        };
+        if self.pool.current_num_threads() == 1 {
+            // The same parts in the same order, without rayon's splitting.
+            for (part, nc) in parts.chunks_mut(nt).zip(nbrs) {
+                chunk_part(part, nc);
+            }
+        } else {
+            self.pool.install(|| {
+                parts
+                    .par_chunks_mut(nt)
+                    .zip(nbrs.par_iter())
+                    .for_each(|(part, nc)| chunk_part(part, nc))
+            });
+        }
+        for part in self.wrench_parts.chunks(nt) {
+            for (t, w) in self.tools.iter_mut().zip(part) {
+                t.wrench.force += w.force;
+                t.wrench.torque += w.torque;
             }
         }
     }

@@ -115,6 +115,9 @@ pub struct Solver {
     records_fresh: bool,
     /// k_j of the unweighted compensation term (transitions only).
     comp_k: Vec<f64>,
+    /// Each list chunk's part of the tools' wrench (`wrench_pass`): chunks
+    /// × tools.
+    wrench_parts: Vec<Wrench>,
     time: f64,
     steps: u64,
     quarantined_total: u64,
@@ -210,6 +213,7 @@ impl Solver {
             disp_hint: None,
             records_fresh: false,
             comp_k: Vec::new(),
+            wrench_parts: Vec::new(),
             time: 0.0,
             steps: 0,
             quarantined_total: 0,
