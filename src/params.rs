@@ -57,6 +57,12 @@ pub struct SolverParams {
     /// Artificial-viscosity α between fluid and boundary particles (wall and
     /// tool friction) [-]. Default 0 (free slip).
     pub boundary_friction: f64,
+    /// α between fluid and the container's floor (its wall particles below
+    /// the bottom face), in place of `boundary_friction` there [-]; unset
+    /// (`~`) = `boundary_friction`. A slab scene that stands for a 2D flow
+    /// wants friction on its floor only: its side walls are not in the
+    /// flow it models (docs/forces.md). Default unset.
+    pub floor_friction: Option<f64>,
     /// Clamp negative pressure to zero (no tension; avoids tensile clumping
     /// at the free surface). Default true.
     pub clamp_negative_pressure: bool,
@@ -91,6 +97,7 @@ impl Default for SolverParams {
             viscosity_model: ViscosityModel::Artificial,
             viscosity: 0.01,
             boundary_friction: 0.0,
+            floor_friction: None,
             clamp_negative_pressure: true,
             cfl_max: 0.4,
             max_substeps: 16,
@@ -122,6 +129,12 @@ fn non_negative(field: &str, v: f64) -> Result<(), ParamError> {
 }
 
 impl SolverParams {
+    /// α between fluid and the floor's wall particles (`floor_friction`,
+    /// or `boundary_friction` when unset).
+    pub fn floor_alpha(&self) -> f64 {
+        self.floor_friction.unwrap_or(self.boundary_friction)
+    }
+
     /// Checks every field; the first failure names the field and the reason.
     pub fn validate(&self) -> Result<(), ParamError> {
         positive("rest_density", self.rest_density)?;
@@ -153,6 +166,9 @@ impl SolverParams {
             ));
         }
         non_negative("boundary_friction", self.boundary_friction)?;
+        if let Some(a) = self.floor_friction {
+            non_negative("floor_friction", a)?;
+        }
         positive("cfl_max", self.cfl_max)?;
         if self.cfl_max > 2.0 {
             return Err(ParamError::new(
@@ -489,6 +505,25 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(p.validate().unwrap_err().field, "exponent");
+        for bad in [-0.1, f64::NAN, f64::INFINITY] {
+            let p = SolverParams {
+                floor_friction: Some(bad),
+                ..Default::default()
+            };
+            assert_eq!(p.validate().unwrap_err().field, "floor_friction");
+        }
+    }
+
+    /// An unset floor friction is the walls' (`boundary_friction`).
+    #[test]
+    fn unset_floor_friction_is_the_walls() {
+        let mut p = SolverParams {
+            boundary_friction: 0.3,
+            ..Default::default()
+        };
+        assert_eq!(p.floor_alpha(), 0.3);
+        p.floor_friction = Some(0.0);
+        assert_eq!(p.floor_alpha(), 0.0);
     }
 
     /// β = 50000 Pa, γ = 7, ρ0 = 1000: c = √350 ≈ 18.708 m/s.

@@ -313,3 +313,46 @@ fn tool_moves_evenly_across_substeps() {
     );
     assert!((t.angular_velocity.z - 0.01 / dt).abs() < 1e-6 * (0.01 / dt));
 }
+
+/// `floor_friction` acts on the floor's wall particles only. A block
+/// sliding under a gravity tilted by atan(3/9.81) ≈ 17° along x:
+/// on the floor, the floor's friction slows it; against the ceiling
+/// (gravity pointing up), the same floor friction changes no bit, while
+/// `boundary_friction`, which acts on every wall, does.
+#[test]
+fn floor_friction_acts_on_the_floor_only() {
+    let slide = |gz: f64, block_z: (f64, f64), extra: &str| {
+        let text = format!(
+            "name: t\ncontainer: {{min: [0,0,0], max: [0.8,0.2,0.6]}}\ngravity: [3.0, 0.0, {gz}]\nfluid:\n  spacing: 0.04\n  blocks:\n    - {{min: [0,0,{}], max: [0.32,0.2,{}]}}\nsolver: {{{extra}}}\n",
+            block_z.0, block_z.1
+        );
+        let s = run(
+            Solver::new(&Scene::from_yaml(&text, "t").unwrap()).unwrap(),
+            100,
+        );
+        let f = s.fluid();
+        let vx = f.vel.iter().map(|v| v.x).sum::<f64>() / f.len() as f64;
+        (vx, state_bits(&s))
+    };
+    let floor = (0.0, 0.16);
+    let (free, _) = slide(-9.81, floor, "");
+    let (rough, _) = slide(-9.81, floor, "floor_friction: 0.5");
+    // Free slip: g_x·t = 0.3 m/s after 0.1 s, plus the block's collapse
+    // spreading it along x (measured 0.436 m/s).
+    assert!(free > 0.3, "free-slip slide {free}");
+    // α 0.5 on the floor: measured 0.336, 77 % of free slip; a floor that
+    // took under a tenth would not be acting.
+    assert!(
+        rough < 0.9 * free,
+        "floor friction {rough} against free {free}"
+    );
+    let ceiling = (0.44, 0.6);
+    let (_, up_free) = slide(9.81, ceiling, "");
+    let (_, up_floor) = slide(9.81, ceiling, "floor_friction: 0.5");
+    let (_, up_walls) = slide(9.81, ceiling, "boundary_friction: 0.5, floor_friction: 0.0");
+    assert!(
+        up_floor == up_free,
+        "the floor's friction reached the ceiling"
+    );
+    assert!(up_walls != up_free, "boundary friction had no effect");
+}

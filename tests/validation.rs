@@ -60,7 +60,8 @@ fn submerged_tools_feel_archimedes() {
     }
 }
 
-/// Front against Koshizuka & Oka 1996 / Martin & Moyce 1952 within 15 %.
+/// Front against Koshizuka & Oka 1996 / Martin & Moyce 1952 within 10 %
+/// (`validate::dam_break`, the reason beside its limit).
 #[test]
 fn dam_break_front() {
     let (c, curve) = validate::dam_break();

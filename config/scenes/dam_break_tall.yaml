@@ -1,6 +1,9 @@
 # Validation dam break after Koshizuka & Oka 1996 / Martin & Moyce 1952: a
 # column of width L = 0.25 m and height 2L against the wall at x = 0, in a
-# tank 5L long; a slice 0.05 m deep in y (free-slip walls). Spacing
+# tank 5L long; a slice 0.05 m deep in y. The floor has friction (the
+# experiments' floor was no-slip; from floor_friction 0.1 up to 1 the
+# front no longer depends on it, docs/forces.md); the side walls are
+# free-slip (the 2D flow the references describe has none). Spacing
 # 0.0125 m (20 x 4 x 40 = 3200 particles); beta chosen so that
 # c = sqrt(beta*gamma/rho0) = 55 m/s is over 10x the front speed.
 name: dam_break_tall
@@ -18,4 +21,5 @@ solver:
   dt: 0.00015
   viscosity_model: artificial
   viscosity: 0.02
+  floor_friction: 0.1
 seed: 1

@@ -686,7 +686,10 @@ pub fn dam_break() -> (Check, Vec<(f64, f64)>) {
             "dam break: worst front error",
             100.0 * worst,
             0.0,
-            15.0,
+            // Issue 16's target. The references disagree by up to 11 %
+            // among themselves (docs/forces.md), so no tighter limit
+            // means anything.
+            10.0,
             "%",
             format!("{n} reference points with T <= {t_end}, dam_break_tall"),
         ),

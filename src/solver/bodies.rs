@@ -219,12 +219,17 @@ impl Solver {
         let nb = self.bnd.pos.len();
         let nw = self.bnd.n_walls;
         let b = &mut self.bsoa;
-        let with_b = self.params.boundary_friction > 0.0;
-        let from = if b.gen == self.bnd_gen && b.len() == nb + 1 && with_b != b.b.is_empty() {
+        let (alpha_b, alpha_floor) = (self.params.boundary_friction, self.params.floor_alpha());
+        let with_b = alpha_b > 0.0 || alpha_floor > 0.0;
+        let friction = (alpha_b, alpha_floor);
+        let same_walls = b.gen == self.bnd_gen && b.len() == nb + 1 && b.friction == friction;
+        let from = if same_walls && with_b != b.b.is_empty() {
             nw
         } else {
             0
         };
+        // Wall particles below the bottom face are the floor's.
+        let floor_z = self.lo.z;
         b.resize_boundary(nb + 1, with_b);
         let order = self.bnd.wall_grid.sorted();
         let order = (order.len() == nw).then_some(order);
@@ -246,10 +251,16 @@ impl Solver {
             };
             b.a[k] = R4([p.x, p.y, p.z, psi]);
             if with_b {
-                b.b[k] = R4([v.x, v.y, v.z, 0.0]);
+                let alpha = if k < nw && p.z < floor_z {
+                    alpha_floor
+                } else {
+                    alpha_b
+                };
+                b.b[k] = R4([v.x, v.y, v.z, alpha]);
             }
         }
         b.set_phantom(nb);
         b.gen = self.bnd_gen;
+        b.friction = friction;
     }
 }

@@ -66,7 +66,7 @@ impl Solver {
         let alpha = self.artificial_alpha();
         let xsph = self.terms.viscosity && self.params.viscosity_model == ViscosityModel::Xsph;
         let eps_xsph = if xsph { self.params.viscosity } else { 0.0 };
-        let alpha_b = self.params.boundary_friction;
+        let alpha_b = self.params.boundary_friction.max(self.params.floor_alpha());
         ForceConsts {
             k: KernelConsts::new(h),
             g,
@@ -75,7 +75,7 @@ impl Solver {
             eps_xsph,
             e2: eps_xsph * 2.0,
             alpha_b,
-            knu_b: alpha_b * h * c,
+            knu_b: h * c,
             eta2: viscosity_eta2(h),
         }
     }

@@ -256,13 +256,14 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
                 let gs = dwc.mul(q).mul(q).div(r).keep_gt(r2, reps2);
                 let mut coef = pbf;
                 if BF {
-                    let [bvx, bvy, bvz, _] = T::load8(bs.b.as_ptr().add(base), blk, LANES);
+                    let [bvx, bvy, bvz, ab] = T::load8(bs.b.as_ptr().add(base), blk, LANES);
                     let vr = vxiv
                         .sub(bvx)
                         .mul(dx)
                         .add(vyiv.sub(bvy).mul(dy))
                         .add(vziv.sub(bvz).mul(dz));
-                    coef = coef.add(neg_nu.mul(vr.min(zero())).div(r2.add(eta2)));
+                    let nu = neg_nu.mul(ab);
+                    coef = coef.add(nu.mul(vr.min(zero())).div(r2.add(eta2)));
                 }
                 let f = psi.mul(coef);
                 bx = bx.sub(dx.mul(gs).mul(f));

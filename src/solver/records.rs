@@ -34,7 +34,9 @@ pub(super) struct R4(pub(super) [f64; 4]);
 
 /// Particle data in the layout of the neighbour kernels, with one phantom
 /// entry at the end: `a` = (x, y, z, m), `b` = (vx, vy, vz, P/ρ²/K) for
-/// fluid, (vx, vy, vz, 0) for boundary, where m is the mass or Ψ. (The
+/// fluid, (vx, vy, vz, α_b) for boundary, where m is the mass or Ψ and α_b
+/// the particle's friction α (`boundary_friction`, or `floor_friction` on
+/// the floor). (The
 /// kernels read the fluid's ρ from `FluidParticles::density`. No list
 /// entry points at the phantom: the lanes past a row's end read real
 /// records with their mass set to 0, `Lanes::load8`.)
@@ -44,6 +46,8 @@ pub(super) struct Soa {
     pub(super) b: Vec<R4>,
     /// Boundary generation the wall part was copied at.
     pub(super) gen: u64,
+    /// The (walls', floor's) friction α the wall part was copied with.
+    pub(super) friction: (f64, f64),
 }
 
 impl Soa {
@@ -105,8 +109,10 @@ pub(super) struct ForceConsts {
     pub(super) eps_xsph: f64,
     /// 2ε (XSPH).
     pub(super) e2: f64,
+    /// The largest boundary friction α (the per-particle α_b are in the
+    /// boundary records); 0 = no friction term.
     pub(super) alpha_b: f64,
-    /// α_b·h·c.
+    /// h·c (times each boundary particle's α_b in the kernel).
     pub(super) knu_b: f64,
     pub(super) eta2: f64,
 }
