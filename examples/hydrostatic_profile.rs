@@ -2,7 +2,8 @@
 //! 12 planes of 3 × 3 points from 0.15 of the depth to one kernel radius
 //! above the floor) at a given stiffness β, against ρ0·g·depth and against
 //! the compressed column's own reference dp/dz = ρ(p)·g with the Tait
-//! density ρ(p) = ρ0·(1 + p/β)^(1/γ); and the slope of a straight-line fit
+//! density ρ(p) = ρ0·(1 + p/β)^(1/γ), and against the weight of the fluid above
+//! each plane per unit floor area (`validate::weight_above`); and the slope of a straight-line fit
 //! of pressure against depth, over ρ0·g (docs/forces.md).
 //!
 //! `cargo run --release --example hydrostatic_profile [-- BETA_PA]` (default
@@ -22,19 +23,21 @@ fn main() {
     let (rho0, g) = (scene.solver.rest_density, 9.81);
     let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
     println!(
-        "{:>8} {:>10} {:>10} {:>9} {:>14}",
-        "depth_m", "p_Pa", "rho0gd_Pa", "err_%", "vs_tait_ref_%"
+        "{:>8} {:>10} {:>10} {:>9} {:>14} {:>12}",
+        "depth_m", "p_Pa", "rho0gd_Pa", "err_%", "vs_tait_ref_%", "vs_weight_%"
     );
-    for &(d, m, reference) in &r.probes {
+    for (k, &(d, m, reference)) in r.probes.iter().enumerate() {
         // dp/dz = ρ(p)·g integrated from the surface (1000 Euler steps).
         let (n, mut p) = (1000, 0.0);
         for _ in 0..n {
             p += rho0 * (1.0 + p / beta).powf(1.0 / gamma) * g * d / n as f64;
         }
+        let w = r.weight[k];
         println!(
-            "{d:8.3} {m:10.1} {reference:10.1} {:+9.2} {:+14.2}",
+            "{d:8.3} {m:10.1} {reference:10.1} {:+9.2} {:+14.2} {:+12.2}",
             100.0 * (m - reference) / reference,
-            100.0 * (m - p) / p
+            100.0 * (m - p) / p,
+            100.0 * (m - w) / w
         );
         (sx, sy, sxx, sxy) = (sx + d, sy + m, sxx + d * d, sxy + d * m);
     }

@@ -185,6 +185,9 @@ pub fn pressure_at(s: &Solver, x: &Vector3<f64>) -> f64 {
 /// Result of the hydrostatic case: per probe (depth, measured, reference).
 pub struct Hydrostatic {
     pub probes: Vec<(f64, f64, f64)>,
+    /// Per probe, the weight of the fluid above it per unit of the
+    /// container's horizontal area [Pa] (`weight_above`), where measured.
+    pub weight: Vec<f64>,
     pub worst_rel: f64,
     pub stats: RunStats,
 }
@@ -267,10 +270,28 @@ impl Hydrostatic {
             .collect();
         Hydrostatic {
             probes,
+            weight: Vec::new(),
             worst_rel: worst,
             stats,
         }
     }
+}
+
+/// The weight of the fluid above height `z` per unit horizontal area
+/// `area` [Pa]: g·Σ m_j·f_j / area, f_j the part of particle j's layer
+/// (its height (m_j/ρ_j)^(1/3), centred on it) above z. In a column at
+/// rest with free-slip walls this is the exact hydrostatic pressure,
+/// compressed density and all (dp/dz = −ρ·g integrated from the surface),
+/// with no estimate of where the surface is.
+pub fn weight_above(s: &Solver, z: f64, area: f64) -> f64 {
+    let f = s.fluid();
+    let m: f64 = (0..f.len())
+        .map(|j| {
+            let d = (f.mass[j] / f.density[j]).cbrt();
+            f.mass[j] * ((f.pos[j].z + 0.5 * d - z) / d).clamp(0.0, 1.0)
+        })
+        .sum();
+    s.gravity().norm() * m / area
 }
 
 /// The free surface of a resting column [m]: the mean height of the top
@@ -383,6 +404,8 @@ pub fn hydrostatic_profile_scene(scene: &Scene) -> Hydrostatic {
     let every = ((0.5 / dt) / samples as f64).round() as usize;
     let mut acc = vec![0.0; nplane];
     let mut depth_acc = vec![0.0; nplane];
+    let mut weight_acc = vec![0.0; nplane];
+    let area = (hi.x - lo.x) * (hi.y - lo.y);
     for _ in 0..samples {
         for _ in 0..every {
             stats.step(&mut s);
@@ -392,6 +415,7 @@ pub fn hydrostatic_profile_scene(scene: &Scene) -> Hydrostatic {
         for p in 0..nplane {
             let z = z_top + (z_bottom - z_top) * p as f64 / (nplane - 1) as f64;
             depth_acc[p] += zs - z;
+            weight_acc[p] += weight_above(&s, z, area);
             acc[p] += xy
                 .iter()
                 .map(|&(x, y)| pressure_at(&s, &Vector3::new(x, y, z)))
@@ -402,7 +426,9 @@ pub fn hydrostatic_profile_scene(scene: &Scene) -> Hydrostatic {
     let depths = depth_acc.iter().map(|d| d / samples as f64);
     let measured = acc.iter().map(|a| a / samples as f64);
     stats.finish(&s);
-    Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats)
+    let mut r = Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats);
+    r.weight = weight_acc.iter().map(|w| w / samples as f64).collect();
+    r
 }
 
 /// `hydrostatic_profile_scene` on the `hydrostatic` scene, against
@@ -848,5 +874,25 @@ mod tests {
         // 1000 particles: the 995th (index 995) of 0..1000 mm.
         let ys: Vec<f64> = (0..1000).map(|k| k as f64 * 1e-3).collect();
         assert!((percentile_front(&ys, 0.01) - (0.995 + 0.005)).abs() < 1e-12);
+    }
+
+    /// The weight above a plane under every particle is the whole fluid's
+    /// weight per unit area, above every particle nothing, and through the
+    /// middle of the `hydrostatic` scene's unsettled lattice (20 layers of
+    /// 100) exactly half: its layers sit symmetric about the plane, each
+    /// at its summed density's height (m/ρ)^(1/3). (1e-9: sums of 2000.)
+    #[test]
+    fn the_weight_above_counts_each_layer_once() {
+        let s = Solver::new(&Scene::builtin("hydrostatic").unwrap()).unwrap();
+        let f = s.fluid();
+        let total = s.gravity().norm() * f.mass.iter().sum::<f64>() / 0.16;
+        let zs: Vec<f64> = f.pos.iter().map(|p| p.z).collect();
+        let (lo, hi) = zs
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &z| (a.min(z), b.max(z)));
+        assert!((weight_above(&s, lo - 0.1, 0.16) - total).abs() < 1e-9 * total);
+        assert_eq!(weight_above(&s, hi + 0.1, 0.16), 0.0);
+        let mid = weight_above(&s, 0.5 * (lo + hi), 0.16);
+        assert!((mid - 0.5 * total).abs() < 1e-9 * total, "{mid} of {total}");
     }
 }
