@@ -24,22 +24,60 @@ mod common;
 use adaptive_sph::experiments::forces::{
     submerged_force, submerged_force_after_transition, SubmergedCase,
 };
-use common::{list, num, shape};
+use clap::Parser;
+use common::shape;
+
+#[derive(Parser)]
+struct Args {
+    /// Particle spacings [m], comma-separated.
+    #[arg(long = "dx", value_delimiter = ',', default_value = "0.03,0.02")]
+    dxs: Vec<f64>,
+    /// Depths of the tool's centre below the surface [m], comma-separated.
+    #[arg(long = "depth", value_delimiter = ',', default_value = "0.3,0.15")]
+    depths: Vec<f64>,
+    /// Tool names (`common::shape`), comma-separated.
+    #[arg(
+        long = "shape",
+        value_delimiter = ',',
+        default_value = "sphere,box,cylinder,capsule"
+    )]
+    shapes: Vec<String>,
+    /// Settling time [s].
+    #[arg(long, default_value_t = 2.0)]
+    settle: f64,
+    /// Averaging time [s].
+    #[arg(long, default_value_t = 1.0)]
+    average: f64,
+    /// `solver.tool_inset` [spacings].
+    #[arg(long, default_value_t = 0.25)]
+    inset: f64,
+    /// Count ratios, comma-separated cases, each a ':'-separated sequence
+    /// (0.7:1 = a cut to 0.7 of the count, then back).
+    #[arg(long = "ratio", value_delimiter = ',', default_value = "1", value_parser = ratio_sequence)]
+    ratios: Vec<Ratios>,
+}
+
+/// One case's sequence of count ratios.
+#[derive(Clone)]
+struct Ratios(Vec<f64>);
+
+fn ratio_sequence(s: &str) -> Result<Ratios, String> {
+    s.split(':')
+        .map(|x| x.parse().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()
+        .map(Ratios)
+}
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let dxs = num(&args, "--dx", "0.03,0.02");
-    let depths = num(&args, "--depth", "0.3,0.15");
-    let shapes = list(&args, "--shape", "sphere,box,cylinder,capsule");
-    let settle = num(&args, "--settle", "2")[0];
-    let average = num(&args, "--average", "1")[0];
-    let inset = num(&args, "--inset", "0.25")[0];
-    // each a sequence of count ratios separated by ':' (0.7:1 = a cut to
-    // 0.7 of the count, then back)
-    let ratios: Vec<Vec<f64>> = list(&args, "--ratio", "1")
-        .iter()
-        .map(|r| r.split(':').map(|x| x.parse().expect("a number")).collect())
-        .collect();
+    let Args {
+        dxs,
+        depths,
+        shapes,
+        settle,
+        average,
+        inset,
+        ratios,
+    } = Args::parse();
     println!(
         "{:15} {:>6} {:>6} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7}",
         "shape",
@@ -64,7 +102,7 @@ fn main() {
                 case.settle = settle;
                 case.average = average;
                 case.tool_inset = inset;
-                for seq in &ratios {
+                for Ratios(seq) in &ratios {
                     let r = if seq.iter().all(|&x| x == 1.0) {
                         submerged_force(&case)
                     } else {

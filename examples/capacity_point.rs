@@ -5,19 +5,27 @@
 //! the time of one grid sort (`CellGrid::build`) of the final positions at
 //! the lists' cell size, the median of 200.
 //! `cargo run --release --example capacity_point -- [n=6859] [beta=40000] [threads=2]`
-mod common;
 use adaptive_sph::experiments::capacity;
 use adaptive_sph::grid::CellGrid;
 use adaptive_sph::{Scene, Solver};
-use common::arg;
+use clap::Parser;
 use std::time::Instant;
 
+#[derive(Parser)]
+struct Args {
+    /// Fluid particles.
+    #[arg(default_value_t = 6859)]
+    n: usize,
+    /// Stiffness β [Pa].
+    #[arg(default_value_t = 40000.0)]
+    beta: f64,
+    /// Solver threads.
+    #[arg(default_value_t = 2)]
+    threads: usize,
+}
+
 fn main() {
-    let (n, beta, threads) = (
-        arg(1, 6859.0) as usize,
-        arg(2, 40000.0),
-        arg(3, 2.0) as usize,
-    );
+    let Args { n, beta, threads } = Args::parse();
     let base = Scene::builtin("dam_break").expect("built-in scene");
     let sc = capacity::variant(&base, n, beta, 1.0, threads);
     let mut s = Solver::new(&sc).expect("valid scene");

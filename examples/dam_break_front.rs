@@ -16,12 +16,18 @@
 use adaptive_sph::experiments::validate;
 use adaptive_sph::{Scene, Solver};
 
+#[derive(clap::Parser)]
+struct Args {
+    /// End of the run, T = t·√(2g/L) [-].
+    #[arg(default_value_t = 3.0)]
+    t_end: f64,
+    /// Built-in scene or YAML file.
+    #[arg(default_value = "dam_break_tall")]
+    scene: String,
+}
+
 fn main() {
-    let t_end: f64 = std::env::args()
-        .nth(1)
-        .map(|a| a.parse().expect("T_END, dimensionless"))
-        .unwrap_or(3.0);
-    let name = std::env::args().nth(2).unwrap_or("dam_break_tall".into());
+    let Args { t_end, scene: name } = clap::Parser::parse();
     let scene = Scene::load(&name).expect("a scene");
     let dx = scene.fluid.spacing;
     let b = &scene.fluid.blocks[0];

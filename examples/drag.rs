@@ -13,15 +13,32 @@
 //! (`--alpha` is the fluid's artificial viscosity α, `--friction`
 //! `solver.boundary_friction`, the α between fluid and tool particles.)
 
-mod common;
 use adaptive_sph::experiments::forces::{drag_force, DragCase};
-use common::num;
+use clap::Parser;
+
+#[derive(Parser)]
+struct Args {
+    /// Speeds of the sphere [m/s], comma-separated.
+    #[arg(
+        long = "speed",
+        value_delimiter = ',',
+        default_value = "0.05,0.1,0.2,0.4"
+    )]
+    speeds: Vec<f64>,
+    /// The fluid's artificial viscosity α [-].
+    #[arg(long, default_value_t = 0.1)]
+    alpha: f64,
+    /// `solver.boundary_friction`: α between fluid and tool particles [-].
+    #[arg(long, default_value_t = 0.0)]
+    friction: f64,
+}
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let speeds = num(&args, "--speed", "0.05,0.1,0.2,0.4");
-    let alpha = num(&args, "--alpha", "0.1")[0];
-    let friction = num(&args, "--friction", "0")[0];
+    let Args {
+        speeds,
+        alpha,
+        friction,
+    } = Args::parse();
     println!(
         "{:>6} {:>6} {:>6} {:>8} {:>8} {:>8} {:>8} {:>7} {:>6} {:>7}",
         "U", "alpha", "fric", "F [N]", "C_D", "Re", "C_D,SN", "ratio", "σ/F", "wall_s"

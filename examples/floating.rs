@@ -21,7 +21,40 @@
 
 mod common;
 use adaptive_sph::experiments::forces::{floating_force, SubmergedCase};
-use common::{list, num, shape};
+use clap::Parser;
+use common::shape;
+
+#[derive(Parser)]
+struct Args {
+    /// Particle spacings [m], comma-separated.
+    #[arg(long = "dx", value_delimiter = ',', default_value = "0.03,0.02")]
+    dxs: Vec<f64>,
+    /// Depths of the tool's centre below the initial surface [m] (negative:
+    /// above it), comma-separated.
+    #[arg(
+        long = "depth",
+        value_delimiter = ',',
+        default_value = "0.03,0,-0.03",
+        allow_negative_numbers = true
+    )]
+    depths: Vec<f64>,
+    /// Tool names (`common::shape`, upright ones), comma-separated.
+    #[arg(
+        long = "shape",
+        value_delimiter = ',',
+        default_value = "sphere,box,cylinder,capsule"
+    )]
+    shapes: Vec<String>,
+    /// Settling time [s].
+    #[arg(long, default_value_t = 2.0)]
+    settle: f64,
+    /// Averaging time [s].
+    #[arg(long, default_value_t = 1.0)]
+    average: f64,
+    /// `solver.tool_inset` [spacings].
+    #[arg(long, default_value_t = 0.25)]
+    inset: f64,
+}
 
 /// A named test tool (`common::shape`), upright: `floating_force` weighs
 /// upright tools only.
@@ -36,13 +69,14 @@ fn upright(name: &str) -> adaptive_sph::scene::ToolShape {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let dxs = num(&args, "--dx", "0.03,0.02");
-    let depths = num(&args, "--depth", "0.03,0,-0.03");
-    let shapes = list(&args, "--shape", "sphere,box,cylinder,capsule");
-    let settle = num(&args, "--settle", "2")[0];
-    let average = num(&args, "--average", "1")[0];
-    let inset = num(&args, "--inset", "0.25")[0];
+    let Args {
+        dxs,
+        depths,
+        shapes,
+        settle,
+        average,
+        inset,
+    } = Args::parse();
     println!(
         "{:10} {:>6} {:>7} {:>8} {:>7} {:>10} {:>8} {:>8} {:>10} {:>6} {:>7}",
         "shape",

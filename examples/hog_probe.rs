@@ -6,17 +6,26 @@
 //! busy thread starts at `hog_at` seconds. Pin the process to one core so
 //! the busy thread shares it:
 //! `taskset -c 1 cargo run --release --example hog_probe -- [hog_at=8] [T_b=2]`
-mod common;
 use adaptive_sph::live::params::NodeParams;
 use adaptive_sph::live::sim_thread::{build_engine, spawn, Command, Shared};
 use adaptive_sph::Scene;
-use common::arg;
+use clap::Parser;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+#[derive(Parser)]
+struct Args {
+    /// When the busy thread starts [s].
+    #[arg(default_value_t = 8.0)]
+    hog_at: f64,
+    /// Transition time T_b [s].
+    #[arg(default_value_t = 2.0)]
+    tb: f64,
+}
+
 fn main() {
-    let (hog_at, tb) = (arg(1, 8.0), arg(2, 2.0));
+    let Args { hog_at, tb } = Args::parse();
     let scene = Scene::load("default").expect("built-in scene");
     let mut p = NodeParams::from_scene(&scene, "default");
     p.solver.threads = 1;

@@ -12,10 +12,16 @@
 use adaptive_sph::experiments::validate;
 use adaptive_sph::Scene;
 
+#[derive(clap::Parser)]
+struct Args {
+    /// Stiffness β [Pa] (default: the scene's).
+    beta: Option<f64>,
+}
+
 fn main() {
     let mut scene = Scene::builtin("hydrostatic").expect("built-in");
-    if let Some(b) = std::env::args().nth(1) {
-        scene.solver.stiffness = b.parse().expect("β in Pa");
+    if let Some(b) = <Args as clap::Parser>::parse().beta {
+        scene.solver.stiffness = b;
     }
     let t0 = std::time::Instant::now();
     let r = validate::hydrostatic_profile_scene(&scene);

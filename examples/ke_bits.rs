@@ -14,15 +14,15 @@ use adaptive_sph::{Scene, Simulation, Solver};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
+#[derive(clap::Parser)]
+struct Args {
+    /// Solver threads.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+}
+
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    let threads = args
-        .iter()
-        .position(|a| a == "--threads")
-        .and_then(|i| args.get(i + 1))
-        .map(|s| s.parse::<usize>())
-        .transpose()?
-        .unwrap_or(1);
+    let threads = <Args as clap::Parser>::parse().threads;
     for (name, _) in BUILTIN_SCENES {
         let mut scene = Scene::builtin(name).expect("built-in");
         scene.solver.threads = threads;

@@ -187,29 +187,37 @@ fn run_once(points: usize, domain: u16, keystore: Option<&Path>) -> Result1 {
     }
 }
 
+/// One DDS mode.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Mode {
+    Plain,
+    Secure,
+}
+
+#[derive(clap::Parser)]
+struct Args {
+    /// Points per cloud.
+    #[arg(long, default_value_t = 10_000)]
+    points: usize,
+    /// Run one mode only (the wire check uses it).
+    #[arg(long, value_enum)]
+    only: Option<Mode>,
+    /// Repeats per mode.
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let get = |flag: &str, default: usize| -> usize {
-        args.iter()
-            .position(|a| a == flag)
-            .and_then(|i| args.get(i + 1))
-            .map(|v| v.parse().expect("a number"))
-            .unwrap_or(default)
-    };
-    let points = get("--points", 10_000);
-    // `--only plain` or `--only secure` runs one mode (for the wire check)
-    let only = args
-        .iter()
-        .position(|a| a == "--only")
-        .and_then(|i| args.get(i + 1))
-        .map(String::as_str);
+    let Args {
+        points,
+        only,
+        repeats,
+    } = clap::Parser::parse();
     let modes: Vec<bool> = match only {
         None => vec![false, true],
-        Some("plain") => vec![false],
-        Some("secure") => vec![true],
-        Some(o) => panic!("--only takes plain or secure, got {o}"),
+        Some(Mode::Plain) => vec![false],
+        Some(Mode::Secure) => vec![true],
     };
-    let repeats = get("--repeats", 5);
     std::env::set_var("ROS_DISTRO", "jazzy");
     let ks: PathBuf = std::env::temp_dir().join(format!("sph_sec_cost_{}", std::process::id()));
     let ok = std::process::Command::new("bash")

@@ -5,14 +5,25 @@
 //! The boundary heap before and during the transition shows what the walls'
 //! kept classes cost.
 //! `cargo run --release --example transition_cost -- [N=2000] [T_b=2] [THREADS=1]`
-mod common;
 use adaptive_sph::solver::PhaseTimes;
 use adaptive_sph::{Scene, Simulation};
-use common::arg;
+use clap::Parser;
+
+#[derive(Parser)]
+struct Args {
+    /// Fluid particles before the transition.
+    #[arg(default_value_t = 2000)]
+    n: usize,
+    /// Transition time T_b [s].
+    #[arg(default_value_t = 2.0)]
+    tb: f64,
+    /// Solver threads.
+    #[arg(default_value_t = 1)]
+    threads: usize,
+}
 
 fn main() {
-    let (n, tb) = (arg(1, 2000.0) as usize, arg(2, 2.0));
-    let threads = arg(3, 1.0) as usize;
+    let Args { n, tb, threads } = Args::parse();
     let mut sc = Scene::load("default").expect("built-in scene");
     sc.solver.threads = threads;
     sc.adaptation.enabled = false;
