@@ -6,22 +6,38 @@
 //! each plane per unit floor area (`validate::weight_above`); and the slope of a straight-line fit
 //! of pressure against depth, over ρ0·g (docs/forces.md).
 //!
-//! `cargo run --release --example hydrostatic_profile [-- BETA_PA]` (default
-//! the scene's 50000)
+//! `cargo run --release --example hydrostatic_profile [-- BETA_PA]
+//! [--pressure-gain lattice|local]` (default the scene's 50000 and gain)
 
 use adaptive_sph::experiments::validate;
+use adaptive_sph::params::PressureGain;
 use adaptive_sph::Scene;
 
 #[derive(clap::Parser)]
 struct Args {
     /// Stiffness β [Pa] (default: the scene's).
     beta: Option<f64>,
+    /// `solver.pressure_gain`: `lattice` or `local` (default: the scene's).
+    #[arg(long, value_parser = parse_gain)]
+    pressure_gain: Option<PressureGain>,
+}
+
+fn parse_gain(s: &str) -> Result<PressureGain, String> {
+    match s {
+        "lattice" => Ok(PressureGain::Lattice),
+        "local" => Ok(PressureGain::Local),
+        _ => Err(format!("{s:?}: expected lattice or local")),
+    }
 }
 
 fn main() {
     let mut scene = Scene::builtin("hydrostatic").expect("built-in");
-    if let Some(b) = <Args as clap::Parser>::parse().beta {
+    let args = <Args as clap::Parser>::parse();
+    if let Some(b) = args.beta {
         scene.solver.stiffness = b;
+    }
+    if let Some(g) = args.pressure_gain {
+        scene.solver.pressure_gain = g;
     }
     let t0 = std::time::Instant::now();
     let r = validate::hydrostatic_profile_scene(&scene);

@@ -36,6 +36,22 @@ pub enum ViscosityModel {
     Xsph,
 }
 
+/// The gain K the pressure forces are divided by (eq 4 over K: the
+/// kernel's gradient summed over a particle's neighbours is K·∇, not ∇).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureGain {
+    /// One K for every particle, from the cubic lattice of the initial
+    /// spacing (`kernel::gradient_gain`).
+    #[default]
+    Lattice,
+    /// Each particle's own K_i = Σ_j (m_j/ρ_i)·(−r_ij·w'(r_ij))/3 over its
+    /// fluid and boundary neighbours, summed in the density pass, so a
+    /// linear pressure field is balanced whatever the packing (a settled
+    /// column's K_i is 1.5 % under the lattice's: docs/forces.md).
+    Local,
+}
+
 /// Fluid model and integration parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -63,6 +79,9 @@ pub struct SolverParams {
     /// wants friction on its floor only: its side walls are not in the
     /// flow it models (docs/forces.md). Default unset.
     pub floor_friction: Option<f64>,
+    /// The pressure forces' gain K: `lattice` or `local` (`PressureGain`).
+    /// Default `lattice`.
+    pub pressure_gain: PressureGain,
     /// Clamp negative pressure to zero (no tension; avoids tensile clumping
     /// at the free surface). Default true.
     pub clamp_negative_pressure: bool,
@@ -98,6 +117,7 @@ impl Default for SolverParams {
             viscosity: 0.01,
             boundary_friction: 0.0,
             floor_friction: None,
+            pressure_gain: PressureGain::Lattice,
             clamp_negative_pressure: true,
             cfl_max: 0.4,
             max_substeps: 16,

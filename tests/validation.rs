@@ -2,6 +2,8 @@
 //! tolerances are in src/validate.rs beside each case.
 
 use adaptive_sph::experiments::validate;
+use adaptive_sph::params::PressureGain;
+use adaptive_sph::Scene;
 
 fn assert_pass(c: &validate::Check) {
     assert!(
@@ -45,6 +47,39 @@ fn hydrostatic_profile_to_the_floor() {
     let c = validate::hydrostatic_profile();
     assert!(c.note.starts_with("12 planes"), "{}", c.note);
     assert_pass(&c);
+}
+
+/// Slope of a least-squares line through (depth, pressure), over ρ0·g.
+fn fitted_gradient(r: &validate::Hydrostatic) -> f64 {
+    let n = r.probes.len() as f64;
+    let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
+    for &(d, m, _) in &r.probes {
+        (sx, sy, sxx, sxy) = (sx + d, sy + m, sxx + d * d, sxy + d * m);
+    }
+    (n * sxy - sx * sy) / (n * sxx - sx * sx) / (1000.0 * 9.81)
+}
+
+/// `pressure_gain: local` balances the settled column's weight: the
+/// profile's fitted dp/dz is ρ0·g within 0.6 %, where the lattice gain's
+/// is 1.8 % over (measured 1.0019 and 1.0183, docs/forces.md, "Each
+/// particle's own gain"); 0.6 % lies between them with margin on both
+/// sides, the compressed column's own ρ(p)·g being about 0.8 % over ρ0·g
+/// at the floor. The worst plane also has margin against the 3 % of issue
+/// 16 (measured 2.5 %, against 5.1 % with the lattice gain).
+#[test]
+fn the_local_gain_balances_the_settled_column() {
+    let mut scene = Scene::builtin("hydrostatic").unwrap();
+    let lattice = validate::hydrostatic_profile_scene(&scene);
+    scene.solver.pressure_gain = PressureGain::Local;
+    let local = validate::hydrostatic_profile_scene(&scene);
+    let (gl, gk) = (fitted_gradient(&local), fitted_gradient(&lattice));
+    assert!((gl - 1.0).abs() <= 0.006, "local gain: dp/dz = {gl} rho0 g");
+    assert!(gk - 1.0 > 0.006, "lattice gain: dp/dz = {gk} rho0 g");
+    assert!(
+        local.worst_rel < 0.03,
+        "local gain: worst plane {}",
+        local.worst_rel
+    );
 }
 
 /// Still tools of every shape submerged in a resting column: vertical force

@@ -622,6 +622,22 @@ impl Loop {
 mod tests {
     use super::*;
 
+    /// Polls `done` every 5 ms until it holds. These tests count steps of a
+    /// thread that runs against the wall clock, so a fixed sleep would
+    /// depend on the machine's speed and load (two failed in a CI dry run
+    /// beside a compile); 60 s is far beyond any step rate the assertions
+    /// need.
+    fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
+        let t0 = Instant::now();
+        while !done() {
+            assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "timed out waiting for {what}"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
     #[test]
     fn debt_is_paid_in_steps_and_capped() {
         let mut d = Debt::default();
@@ -674,10 +690,16 @@ mod tests {
         let shared = Arc::new(Shared::default());
         let (tx, rx) = std::sync::mpsc::channel();
         let h = spawn(scene, p, engine, shared.clone(), rx).unwrap();
-        std::thread::sleep(Duration::from_millis(300));
+        let status = || shared.status.lock().unwrap().clone();
+        wait_for("6 ticks and a step", || {
+            let st = status();
+            st.ticks > 5 && st.steps > 0
+        });
         shared.want_frame.store(true, Ordering::SeqCst);
         tx.send(Command::Reset).unwrap();
-        std::thread::sleep(Duration::from_millis(200));
+        wait_for("the reset", || status().resets == 1);
+        let s1 = status().ticks;
+        wait_for("a tick after the reset", || status().ticks > s1 + 1);
         shared.stop.store(true, Ordering::SeqCst);
         h.join().unwrap();
         let st = shared.status.lock().unwrap().clone();
@@ -713,9 +735,8 @@ mod tests {
             let want = path.pose_at(st.sim_time).translation.vector;
             (st.tools[0].pose.translation.vector - want).norm()
         };
-        std::thread::sleep(Duration::from_millis(300));
+        wait_for("50 steps", || status().steps > 50);
         let st = status();
-        assert!(st.steps > 50, "{} steps", st.steps);
         assert!(on_path(&st) < 1e-9, "off the path by {} m", on_path(&st));
         let mut hold = st.tools[0].pose;
         hold.translation.vector.z += 0.01;
@@ -728,13 +749,16 @@ mod tests {
             },
         ))
         .unwrap();
-        std::thread::sleep(Duration::from_millis(300));
+        let s0 = status().steps;
+        wait_for("20 steps after the pose", || status().steps > s0 + 20);
         let st = status();
         let off = (st.tools[0].pose.translation.vector - hold.translation.vector).norm();
         assert!(off < 1e-9, "the pose did not take over: {off} m away");
         assert!(on_path(&st) > 1e-3, "still on the path");
         tx.send(Command::Reset).unwrap();
-        std::thread::sleep(Duration::from_millis(300));
+        wait_for("the reset", || status().resets == 1);
+        let s1 = status().steps;
+        wait_for("20 steps after the reset", || status().steps > s1 + 20);
         shared.stop.store(true, Ordering::SeqCst);
         h.join().unwrap();
         let st = status();
@@ -774,7 +798,13 @@ mod tests {
             .unwrap();
             std::thread::sleep(Duration::from_millis(1));
         }
-        std::thread::sleep(Duration::from_millis(150));
+        // At least 30 steps, and 10 after the last pose was sent: three
+        // haptic samples or more then answer it.
+        let steps = || shared.status.lock().unwrap().steps;
+        let s0 = steps();
+        wait_for("10 steps after the last pose", || {
+            steps() >= 30.max(s0 + 10)
+        });
         shared.stop.store(true, Ordering::SeqCst);
         h.join().unwrap();
         let st = shared.status.lock().unwrap().clone();

@@ -33,7 +33,7 @@ impl Solver {
             + b(&f.density)
             + b(&f.pressure)
             + b(&f.id);
-        let kernel_records = b(&self.fsoa.a) + b(&self.fsoa.b);
+        let kernel_records = b(&self.fsoa.a) + b(&self.fsoa.b) + b(&self.gain_scratch);
         let lists: usize = self
             .nbrs
             .iter()

@@ -2,8 +2,18 @@
 //! Tait pressure (eq 5), and the force pass's velocity records.
 
 use super::lanes;
+use super::neighbours::NbrChunk;
 use super::records::{KernelConsts, R4};
 use super::{Solver, CHUNK};
+use crate::params::PressureGain;
+
+/// The least local gain K_i, as a fraction of the lattice's K
+/// (`PressureGain::Local`). A sparse neighbourhood (a splash, coincident
+/// particles) sums few terms and its K_i falls towards 0; the floor keeps
+/// 1/K_i bounded there. It is low on purpose: particles beside a wall or a
+/// tool read K_i well under the lattice's, and a floor of 0.9 bent the
+/// settled column's gradient from 1.002 to 1.024 ρ0·g (docs/forces.md).
+pub(super) const LOCAL_GAIN_FLOOR: f64 = 0.5;
 use crate::kernel;
 use rayon::prelude::*;
 
@@ -37,33 +47,112 @@ impl Solver {
         }
         let kc = KernelConsts::new(h);
         let inv_k = 1.0 / self.grad_gain;
+        let local = self.params.pressure_gain == PressureGain::Local;
+        let (gain_floor, wc) = (LOCAL_GAIN_FLOOR * self.grad_gain, kc.wc);
+        if local {
+            self.gain_scratch.resize(n, 0.0);
+        }
         let f = &mut self.fluid;
         let (fa, fb, bs) = (&self.fsoa.a, &mut self.fsoa.b, &self.bsoa);
         let nbrs = &self.nbrs;
         let isa = self.isa;
         let (density, pressure, vel) = (&mut f.density, &mut f.pressure, &f.vel);
+        let gain = &mut self.gain_scratch;
+        let body = |rho_c: &mut [f64],
+                    p_c: &mut [f64],
+                    b_c: &mut [R4],
+                    nc: &NbrChunk,
+                    mut g_c: Option<&mut [f64]>| {
+            lanes::density_chunk(isa, nc, fa, bs, &kc, w0, rho_c, g_c.as_deref_mut());
+            for li in 0..rho_c.len() {
+                // A particle of vanishing mass alone could have ρ → 0.
+                let rho = rho_c[li].max(1e-6 * rho0);
+                rho_c[li] = rho;
+                let mut p = beta * ((rho / rho0).powf(gamma) - 1.0);
+                if clamp && p < 0.0 {
+                    p = 0.0;
+                }
+                p_c[li] = p;
+                let inv_k = match &g_c {
+                    Some(g_c) => 1.0 / (wc * g_c[li] / rho).max(gain_floor),
+                    None => inv_k,
+                };
+                // The force pass's velocity record (no pass of its own).
+                let v = vel[nc.start + li];
+                b_c[li] = R4([v.x, v.y, v.z, p / (rho * rho) * inv_k]);
+            }
+        };
         self.pool.install(|| {
-            density
+            let chunks = density
                 .par_chunks_mut(CHUNK)
                 .zip(pressure.par_chunks_mut(CHUNK))
                 .zip(fb[..n].par_chunks_mut(CHUNK))
-                .zip(nbrs.par_iter())
-                .for_each(|(((rho_c, p_c), b_c), nc)| {
-                    lanes::density_chunk(isa, nc, fa, bs, &kc, w0, rho_c);
-                    for li in 0..rho_c.len() {
-                        // A particle of vanishing mass alone could have ρ → 0.
-                        let rho = rho_c[li].max(1e-6 * rho0);
-                        rho_c[li] = rho;
-                        let mut p = beta * ((rho / rho0).powf(gamma) - 1.0);
-                        if clamp && p < 0.0 {
-                            p = 0.0;
-                        }
-                        p_c[li] = p;
-                        // The force pass's velocity record (no pass of its own).
-                        let v = vel[nc.start + li];
-                        b_c[li] = R4([v.x, v.y, v.z, p / (rho * rho) * inv_k]);
-                    }
-                });
+                .zip(nbrs.par_iter());
+            if local {
+                chunks.zip(gain[..n].par_chunks_mut(CHUNK)).for_each(
+                    |((((rho_c, p_c), b_c), nc), g_c)| body(rho_c, p_c, b_c, nc, Some(g_c)),
+                );
+            } else {
+                chunks.for_each(|(((rho_c, p_c), b_c), nc)| body(rho_c, p_c, b_c, nc, None));
+            }
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Scene;
+    use nalgebra::Vector3;
+
+    fn solver(extra: &str) -> Solver {
+        let text = format!(
+            "name: t\ncontainer: {{min: [0,0,0], max: [0.6,0.4,0.6]}}\nfluid:\n  spacing: 0.04\n  blocks:\n    - {{min: [0,0,0], max: [0.32,0.4,0.32]}}\nsolver: {{pressure_gain: local{extra}}}\n"
+        );
+        Solver::new(&Scene::from_yaml(&text, "t").unwrap()).unwrap()
+    }
+
+    /// On the initial cubic lattice, a particle whose support lies inside
+    /// the block sums the lattice's own gain (`kernel::gradient_gain`): the
+    /// same terms in another order, so 1e-12 relative.
+    #[test]
+    fn the_local_gain_of_an_interior_lattice_particle_is_the_lattice_gain() {
+        let mut s = solver("");
+        s.compute_density_only();
+        let (h, wc) = (s.h, kernel::w_coefficient(s.h));
+        let mut inside = 0;
+        for i in 0..s.fluid.len() {
+            let p = s.fluid.pos[i];
+            let hi = Vector3::new(0.32, 0.4, 0.32);
+            if (0..3).all(|a| p[a] > h && p[a] < hi[a] - h) {
+                let k = wc * s.gain_scratch[i] / s.fluid.density[i];
+                assert!(
+                    (k / s.grad_gain - 1.0).abs() < 1e-12,
+                    "K_i {k} vs {}",
+                    s.grad_gain
+                );
+                inside += 1;
+            }
+        }
+        assert!(inside >= 8, "{inside} interior particles");
+    }
+
+    /// A particle with no neighbour sums no gain: it keeps the floor,
+    /// half the lattice's K, in the record the force pass reads (tension on, so its
+    /// pressure is not 0).
+    #[test]
+    fn a_lone_particle_keeps_the_gain_floor() {
+        let mut s = solver(", clamp_negative_pressure: false");
+        s.fluid.pos[0] = Vector3::new(0.45, 0.2, 0.45);
+        s.nl.valid = false;
+        s.compute_density_only();
+        let i = (0..s.fluid.len())
+            .find(|&i| s.fluid.pos[i] == Vector3::new(0.45, 0.2, 0.45))
+            .unwrap();
+        assert_eq!(s.gain_scratch[i], 0.0);
+        let (p, rho) = (s.fluid.pressure[i], s.fluid.density[i]);
+        assert!(p < 0.0);
+        let want = p / (rho * rho) * (1.0 / (LOCAL_GAIN_FLOOR * s.grad_gain));
+        assert_eq!(s.fsoa.b[i].0[3], want);
     }
 }

@@ -8,7 +8,7 @@ use super::neighbours::NbrChunk;
 use super::records::{viscosity_eta2, ForceConsts, KernelConsts, BOUNDARY_PRESSURE_FACTOR};
 use super::{Solver, Wrench, CHUNK, V3};
 use crate::kernel;
-use crate::params::ViscosityModel;
+use crate::params::{PressureGain, ViscosityModel};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -186,6 +186,9 @@ impl Solver {
             .resize(self.nbrs.len() * nt, Wrench::default());
         let f = &self.fluid;
         let (bnd, tools, grad_gain) = (&self.bnd, &self.tools, self.grad_gain);
+        // The local gain's P/ρ²/K_i as the force pass reads it.
+        let local = self.params.pressure_gain == PressureGain::Local;
+        let fb = &self.fsoa.b;
         let (parts, nbrs) = (&mut self.wrench_parts, &self.nbrs);
         let chunk_part = |part: &mut [Wrench], nc: &NbrChunk| {
             part.fill(Wrench::default());
@@ -207,7 +210,11 @@ impl Solver {
                     }
                     let ri = f.density[i];
                     let grad = d * (kernel::dw_dr(r, h) / r);
-                    let mut coef = BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / grad_gain;
+                    let mut coef = if local {
+                        BOUNDARY_PRESSURE_FACTOR * fb[i].0[3]
+                    } else {
+                        BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / grad_gain
+                    };
                     if alpha_b > 0.0 {
                         let vr = (f.vel[i] - bnd.vel[b - nw as usize]).dot(&d);
                         if vr < 0.0 {

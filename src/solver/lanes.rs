@@ -129,26 +129,63 @@ unsafe fn kernel_sum<T: Lanes>(list: Row, recs: &[R4], k: &KernelConsts, xi: [T;
     acc.hsum()
 }
 
-/// Summed density of one chunk.
+/// (Σ_j m_j w(r_ij), Σ_j m_j q²(1 − q)) over one list row: the density's
+/// sum and, times w_c/ρ_i, the local gradient gain's (−r·w' = 3·w_c·q²·(1 − q)).
 #[inline(always)]
-unsafe fn density<T: Lanes>(
+unsafe fn kernel_and_gain_sum<T: Lanes>(
+    list: Row,
+    recs: &[R4],
+    k: &KernelConsts,
+    xi: [T; 3],
+) -> (f64, f64) {
+    let (one, inv_h, wc) = (T::splat(1.0), T::splat(k.inv_h), T::splat(k.wc));
+    let (mut acc, mut gain) = (zero::<T>(), zero::<T>());
+    for_blocks!(list, |j, live, base| {
+        let [x, y, z, m] = T::load8(recs.as_ptr().add(base), j, live);
+        let r2 = dist2(xi[0].sub(x), xi[1].sub(y), xi[2].sub(z));
+        let r = r2.sqrt();
+        let q = one.sub(r.mul(inv_h)).max(zero());
+        // The density's term exactly as `kernel_sum` has it.
+        acc = acc.add(m.mul(wc.mul(q).mul(q).mul(q)));
+        gain = gain.add(m.mul(q).mul(q).mul(one.sub(q)));
+    });
+    (acc.hsum(), gain.hsum())
+}
+
+/// Summed density of one chunk, and with LG each particle's gain sum
+/// (`kernel_and_gain_sum`) into `g_c`.
+#[inline(always)]
+unsafe fn density<T: Lanes, const LG: bool>(
     nc: &NbrChunk,
     fa: &[R4],
     bs: &Soa,
     k: &KernelConsts,
     w0: f64,
     rho_c: &mut [f64],
+    g_c: &mut [f64],
 ) {
     for (li, rho_out) in rho_c.iter_mut().enumerate() {
         let i = nc.start + li;
         let [xi, yi, zi, mi] = fa[i].0;
         let xv = [T::splat(xi), T::splat(yi), T::splat(zi)];
         let (fl, bl) = (nc.f.row(li), nc.b.row(li));
-        let mut rho = mi * w0 + kernel_sum(fl, fa, k, xv);
-        if bl.len() > 0 {
-            rho += kernel_sum(bl, &bs.a, k, xv);
+        if LG {
+            let (s, mut g) = kernel_and_gain_sum(fl, fa, k, xv);
+            let mut rho = mi * w0 + s;
+            if bl.len() > 0 {
+                let (sb, gb) = kernel_and_gain_sum(bl, &bs.a, k, xv);
+                rho += sb;
+                g += gb;
+            }
+            *rho_out = rho;
+            g_c[li] = g;
+        } else {
+            let mut rho = mi * w0 + kernel_sum(fl, fa, k, xv);
+            if bl.len() > 0 {
+                rho += kernel_sum(bl, &bs.a, k, xv);
+            }
+            *rho_out = rho;
         }
-        *rho_out = rho;
     }
 }
 
@@ -694,7 +731,7 @@ macro_rules! builds {
 
 mod d {
     use super::*;
-    builds!(run<>(nc: &NbrChunk, fa: &[R4], bs: &Soa, k: &KernelConsts, w0: f64, rho_c: &mut [f64]) => density);
+    builds!(run<LG>(nc: &NbrChunk, fa: &[R4], bs: &Soa, k: &KernelConsts, w0: f64, rho_c: &mut [f64], g_c: &mut [f64]) => density);
 }
 
 mod f {
@@ -702,7 +739,10 @@ mod f {
     builds!(run<VISC, XS, BF, CP>(nc: &NbrChunk, fs: &Soa, rho: &[f64], bs: &Soa, c: &ForceConsts, cp: &Comp, a_c: &mut [V3], x_c: &mut [V3]) => force);
 }
 
-/// Summed density of one chunk (before the floor and the EOS).
+/// Summed density of one chunk (before the floor and the EOS), and when
+/// `g_c` is given, each particle's local gradient gain's sum
+/// Σ_j m_j q²(1 − q) (`kernel_and_gain_sum`).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn density_chunk(
     isa: Isa,
     nc: &NbrChunk,
@@ -711,12 +751,21 @@ pub(super) fn density_chunk(
     k: &KernelConsts,
     w0: f64,
     rho_c: &mut [f64],
+    g_c: Option<&mut [f64]>,
 ) {
     // Every entry decodes below the bounds recorded at the build.
     assert!(nc.f.bound() as usize <= fa.len() && nc.b.bound() as usize <= bs.len());
     assert!(nc.start + rho_c.len() <= fa.len());
     // SAFETY: `isa` runs on this CPU; indices checked above.
-    unsafe { d::run(isa, nc, fa, bs, k, w0, rho_c) }
+    unsafe {
+        match g_c {
+            Some(g_c) => {
+                assert!(g_c.len() == rho_c.len());
+                d::run::<true>(isa, nc, fa, bs, k, w0, rho_c, g_c)
+            }
+            None => d::run::<false>(isa, nc, fa, bs, k, w0, rho_c, &mut []),
+        }
+    }
 }
 
 /// Accelerations and the XSPH correction of one chunk, with the unweighted

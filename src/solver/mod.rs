@@ -118,6 +118,9 @@ pub struct Solver {
     /// Each list chunk's part of the tools' wrench (`wrench_pass`): chunks
     /// × tools.
     wrench_parts: Vec<Wrench>,
+    /// Each fluid particle's local gain sum of the last density pass
+    /// (`PressureGain::Local` only; empty otherwise).
+    gain_scratch: Vec<f64>,
     time: f64,
     steps: u64,
     quarantined_total: u64,
@@ -214,6 +217,7 @@ impl Solver {
             records_fresh: false,
             comp_k: Vec::new(),
             wrench_parts: Vec::new(),
+            gain_scratch: Vec::new(),
             time: 0.0,
             steps: 0,
             quarantined_total: 0,
