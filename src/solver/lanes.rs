@@ -114,25 +114,10 @@ macro_rules! for_blocks {
     }};
 }
 
-/// Σ_j m_j w(r_ij) over one list row.
+/// Σ_j m_j w(r_ij) over one list row and, with GAIN, Σ_j m_j q²(1 − q):
+/// times w_c/ρ_i, the local gradient gain (−r·w' = 3·w_c·q²·(1 − q)).
 #[inline(always)]
-unsafe fn kernel_sum<T: Lanes>(list: Row, recs: &[R4], k: &KernelConsts, xi: [T; 3]) -> f64 {
-    let (one, inv_h, wc) = (T::splat(1.0), T::splat(k.inv_h), T::splat(k.wc));
-    let mut acc = zero::<T>();
-    for_blocks!(list, |j, live, base| {
-        let [x, y, z, m] = T::load8(recs.as_ptr().add(base), j, live);
-        let r2 = dist2(xi[0].sub(x), xi[1].sub(y), xi[2].sub(z));
-        let r = r2.sqrt();
-        let q = one.sub(r.mul(inv_h)).max(zero());
-        acc = acc.add(m.mul(wc.mul(q).mul(q).mul(q)));
-    });
-    acc.hsum()
-}
-
-/// (Σ_j m_j w(r_ij), Σ_j m_j q²(1 − q)) over one list row: the density's
-/// sum and, times w_c/ρ_i, the local gradient gain's (−r·w' = 3·w_c·q²·(1 − q)).
-#[inline(always)]
-unsafe fn kernel_and_gain_sum<T: Lanes>(
+unsafe fn kernel_sum<T: Lanes, const GAIN: bool>(
     list: Row,
     recs: &[R4],
     k: &KernelConsts,
@@ -145,15 +130,16 @@ unsafe fn kernel_and_gain_sum<T: Lanes>(
         let r2 = dist2(xi[0].sub(x), xi[1].sub(y), xi[2].sub(z));
         let r = r2.sqrt();
         let q = one.sub(r.mul(inv_h)).max(zero());
-        // The density's term exactly as `kernel_sum` has it.
         acc = acc.add(m.mul(wc.mul(q).mul(q).mul(q)));
-        gain = gain.add(m.mul(q).mul(q).mul(one.sub(q)));
+        if GAIN {
+            gain = gain.add(m.mul(q).mul(q).mul(one.sub(q)));
+        }
     });
-    (acc.hsum(), gain.hsum())
+    (acc.hsum(), if GAIN { gain.hsum() } else { 0.0 })
 }
 
 /// Summed density of one chunk, and with LG each particle's gain sum
-/// (`kernel_and_gain_sum`) into `g_c`.
+/// (`kernel_sum`) into `g_c`.
 #[inline(always)]
 unsafe fn density<T: Lanes, const LG: bool>(
     nc: &NbrChunk,
@@ -169,22 +155,16 @@ unsafe fn density<T: Lanes, const LG: bool>(
         let [xi, yi, zi, mi] = fa[i].0;
         let xv = [T::splat(xi), T::splat(yi), T::splat(zi)];
         let (fl, bl) = (nc.f.row(li), nc.b.row(li));
+        let (s, mut g) = kernel_sum::<T, LG>(fl, fa, k, xv);
+        let mut rho = mi * w0 + s;
+        if bl.len() > 0 {
+            let (sb, gb) = kernel_sum::<T, LG>(bl, &bs.a, k, xv);
+            rho += sb;
+            g += gb;
+        }
+        *rho_out = rho;
         if LG {
-            let (s, mut g) = kernel_and_gain_sum(fl, fa, k, xv);
-            let mut rho = mi * w0 + s;
-            if bl.len() > 0 {
-                let (sb, gb) = kernel_and_gain_sum(bl, &bs.a, k, xv);
-                rho += sb;
-                g += gb;
-            }
-            *rho_out = rho;
             g_c[li] = g;
-        } else {
-            let mut rho = mi * w0 + kernel_sum(fl, fa, k, xv);
-            if bl.len() > 0 {
-                rho += kernel_sum(bl, &bs.a, k, xv);
-            }
-            *rho_out = rho;
         }
     }
 }
@@ -741,7 +721,7 @@ mod f {
 
 /// Summed density of one chunk (before the floor and the EOS), and when
 /// `g_c` is given, each particle's local gradient gain's sum
-/// Σ_j m_j q²(1 − q) (`kernel_and_gain_sum`).
+/// Σ_j m_j q²(1 − q) (`kernel_sum`).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn density_chunk(
     isa: Isa,
