@@ -43,7 +43,6 @@ fn main() {
     let r = validate::hydrostatic_profile_scene(&scene);
     let (beta, gamma) = (scene.solver.stiffness, scene.solver.exponent);
     let (rho0, g) = (scene.solver.rest_density, 9.81);
-    let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
     println!(
         "{:>8} {:>10} {:>10} {:>9} {:>14} {:>12}",
         "depth_m", "p_Pa", "rho0gd_Pa", "err_%", "vs_tait_ref_%", "vs_weight_%"
@@ -61,10 +60,8 @@ fn main() {
             100.0 * (m - p) / p,
             100.0 * (m - w) / w
         );
-        (sx, sy, sxx, sxy) = (sx + d, sy + m, sxx + d * d, sxy + d * m);
     }
-    let n = r.probes.len() as f64;
-    let slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+    let slope = r.fitted_gradient();
     println!(
         "beta {beta} Pa: worst {:.2} %, fitted dp/dz / (rho0 g) {:.4}, {:.1} s",
         100.0 * r.worst_rel,

@@ -49,16 +49,6 @@ fn hydrostatic_profile_to_the_floor() {
     assert_pass(&c);
 }
 
-/// Slope of a least-squares line through (depth, pressure), over ρ0·g.
-fn fitted_gradient(r: &validate::Hydrostatic) -> f64 {
-    let n = r.probes.len() as f64;
-    let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
-    for &(d, m, _) in &r.probes {
-        (sx, sy, sxx, sxy) = (sx + d, sy + m, sxx + d * d, sxy + d * m);
-    }
-    (n * sxy - sx * sy) / (n * sxx - sx * sx) / (1000.0 * 9.81)
-}
-
 /// `pressure_gain: local` balances the settled column's weight: the
 /// profile's fitted dp/dz is ρ0·g within 0.6 %, where the lattice gain's
 /// is 1.8 % over (measured 1.0019 and 1.0183, docs/forces.md, "Each
@@ -72,7 +62,12 @@ fn the_local_gain_balances_the_settled_column() {
     let lattice = validate::hydrostatic_profile_scene(&scene);
     scene.solver.pressure_gain = PressureGain::Local;
     let local = validate::hydrostatic_profile_scene(&scene);
-    let (gl, gk) = (fitted_gradient(&local), fitted_gradient(&lattice));
+    // The scene's ρ0·g: 1000 kg/m³, 9.81 m/s².
+    let rho_g = 1000.0 * 9.81;
+    let (gl, gk) = (
+        local.fitted_gradient() / rho_g,
+        lattice.fitted_gradient() / rho_g,
+    );
     assert!((gl - 1.0).abs() <= 0.006, "local gain: dp/dz = {gl} rho0 g");
     assert!(gk - 1.0 > 0.006, "lattice gain: dp/dz = {gk} rho0 g");
     assert!(

@@ -275,6 +275,17 @@ impl Hydrostatic {
             stats,
         }
     }
+
+    /// Slope of the least-squares line through the probes' (depth,
+    /// measured pressure) [Pa/m]: dp/dz, to compare with ρ0·g.
+    pub fn fitted_gradient(&self) -> f64 {
+        let n = self.probes.len() as f64;
+        let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
+        for &(d, m, _) in &self.probes {
+            (sx, sy, sxx, sxy) = (sx + d, sy + m, sxx + d * d, sxy + d * m);
+        }
+        (n * sxy - sx * sy) / (n * sxx - sx * sx)
+    }
 }
 
 /// The weight of the fluid above height `z` per unit horizontal area
