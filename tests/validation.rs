@@ -4,6 +4,15 @@
 use adaptive_sph::experiments::validate;
 use adaptive_sph::params::PressureGain;
 use adaptive_sph::Scene;
+use std::sync::OnceLock;
+
+/// The `hydrostatic` scene's column, run once for the three tests that
+/// read it (`validate::hydrostatic_column`: the same trajectory the
+/// separate measurements each ran).
+fn column() -> &'static validate::HydrostaticColumn {
+    static COLUMN: OnceLock<validate::HydrostaticColumn> = OnceLock::new();
+    COLUMN.get_or_init(|| validate::hydrostatic_column(&Scene::builtin("hydrostatic").unwrap()))
+}
 
 fn assert_pass(c: &validate::Check) {
     assert!(
@@ -29,8 +38,9 @@ fn resting_lattice_density() {
 /// Pressure against ρ0·g·depth at 10 probes within 5 % (issue 2).
 #[test]
 fn hydrostatic_pressure() {
-    let r = validate::hydrostatic_run();
+    let r = &column().probes;
     assert_eq!(r.probes.len(), 10);
+    assert_pass(&validate::hydrostatic_check(r));
     for (depth, m, refp) in &r.probes {
         assert!(
             (m - refp).abs() / refp <= 0.05,
@@ -44,7 +54,7 @@ fn hydrostatic_pressure() {
 /// 16); tolerance `HYDROSTATIC_PROFILE_TOLERANCE_PCT`, why beside it.
 #[test]
 fn hydrostatic_profile_to_the_floor() {
-    let c = validate::hydrostatic_profile();
+    let c = validate::hydrostatic_profile_check(&column().profile);
     assert!(c.note.starts_with("12 planes"), "{}", c.note);
     assert_pass(&c);
 }
@@ -59,7 +69,7 @@ fn hydrostatic_profile_to_the_floor() {
 #[test]
 fn the_local_gain_balances_the_settled_column() {
     let mut scene = Scene::builtin("hydrostatic").unwrap();
-    let lattice = validate::hydrostatic_profile_scene(&scene);
+    let lattice = &column().profile;
     scene.solver.pressure_gain = PressureGain::Local;
     let local = validate::hydrostatic_profile_scene(&scene);
     // The scene's ρ0·g: 1000 kg/m³, 9.81 m/s².

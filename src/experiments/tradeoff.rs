@@ -162,8 +162,8 @@ fn cases(threads: usize) -> Vec<Case> {
 
 fn measure(c: &Case) -> Point {
     if c.hydrostatic {
-        let r = validate::hydrostatic_run_scene(&c.scene);
-        let profile = validate::hydrostatic_profile_scene(&c.scene);
+        let validate::HydrostaticColumn { probes: r, profile } =
+            validate::hydrostatic_column(&c.scene);
         let floor = profile
             .probes
             .last()

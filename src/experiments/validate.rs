@@ -332,55 +332,7 @@ pub fn hydrostatic_run() -> Hydrostatic {
 /// The hydrostatic measurement on any resting-column scene (the
 /// `hydrostatic` scene or a variant of it).
 pub fn hydrostatic_run_scene(scene: &Scene) -> Hydrostatic {
-    let mut s = Solver::new(scene).expect("valid");
-    let mut stats = RunStats::start(&s);
-    let dt = s.params().dt;
-    for _ in 0..(2.0 / dt).round() as usize {
-        stats.step(&mut s);
-    }
-    let (lo, hi) = s.container();
-    let cx = 0.5 * (lo.x + hi.x);
-    let cy = 0.5 * (lo.y + hi.y);
-    let dx = s.spacing();
-    let rho0 = s.params().rest_density;
-    let g = s.gravity().norm();
-    let nprobe = 10;
-    let mut acc = vec![0.0; nprobe];
-    let mut surface = 0.0;
-    let samples = 50;
-    let every = ((0.5 / dt) / samples as f64).round() as usize;
-    for _ in 0..samples {
-        for _ in 0..every {
-            stats.step(&mut s);
-        }
-        let zs = free_surface(&s, dx);
-        surface += zs;
-        for (p, a) in acc.iter_mut().enumerate() {
-            let frac = 0.15 + 0.7 * p as f64 / (nprobe - 1) as f64;
-            let z = zs * (1.0 - frac);
-            *a += pressure_at(&s, &Vector3::new(cx, cy, z));
-        }
-    }
-    let zs = surface / samples as f64;
-    let depths = (0..nprobe).map(|p| zs * (0.15 + 0.7 * p as f64 / (nprobe - 1) as f64));
-    let measured = acc.iter().map(|a| a / samples as f64);
-    stats.finish(&s);
-    Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats)
-}
-
-pub fn hydrostatic() -> Check {
-    let r = hydrostatic_run();
-    Check::new(
-        "hydrostatic column: worst probe pressure error",
-        100.0 * r.worst_rel,
-        0.0,
-        5.0,
-        "%",
-        format!(
-            "{} probes, 0.15-0.85 of depth, averaged 2.0-2.5 s",
-            r.probes.len()
-        ),
-    )
+    hydrostatic_column(scene).probes
 }
 
 /// Hydrostatic profile (`hydrostatic` scene, issue 16): settle 2 s, then
@@ -394,6 +346,22 @@ pub fn hydrostatic() -> Check {
 /// `hydrostatic`); the grid averages that out, so what is left is the
 /// model's own error, the floor's included.
 pub fn hydrostatic_profile_scene(scene: &Scene) -> Hydrostatic {
+    hydrostatic_column(scene).profile
+}
+
+/// Both hydrostatic measurements of a resting column, read off one run:
+/// the axis probes of `hydrostatic_run_scene` and the planes of
+/// `hydrostatic_profile_scene`. Each settles the same column for 2 s and
+/// averages over the next 0.5 s, and reading the state does not change
+/// it, so one trajectory serves both: the probes at 50 samples, the
+/// planes at every other one of them (25).
+pub struct HydrostaticColumn {
+    pub probes: Hydrostatic,
+    pub profile: Hydrostatic,
+}
+
+/// `HydrostaticColumn` of a resting-column scene.
+pub fn hydrostatic_column(scene: &Scene) -> HydrostaticColumn {
     let mut s = Solver::new(scene).expect("valid");
     let mut stats = RunStats::start(&s);
     let dt = s.params().dt;
@@ -401,51 +369,92 @@ pub fn hydrostatic_profile_scene(scene: &Scene) -> Hydrostatic {
         stats.step(&mut s);
     }
     let (lo, hi) = s.container();
+    let (cx, cy) = (0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y));
     let (dx, h) = (s.spacing(), s.h());
     let rho0 = s.params().rest_density;
     let g = s.gravity().norm();
-    let nplane = 12;
+    let (nprobe, nplane) = (10, 12);
     let xy: Vec<(f64, f64)> = (0..9)
         .map(|k| {
             let f = |i: usize, a: usize| lo[a] + h + (hi[a] - lo[a] - 2.0 * h) * i as f64 / 2.0;
             (f(k % 3, 0), f(k / 3, 1))
         })
         .collect();
-    let samples = 25;
+    let area = (hi.x - lo.x) * (hi.y - lo.y);
+    let samples = 50;
     let every = ((0.5 / dt) / samples as f64).round() as usize;
-    let mut acc = vec![0.0; nplane];
+    let mut probe_acc = vec![0.0; nprobe];
+    let mut surface = 0.0;
+    let mut plane_acc = vec![0.0; nplane];
     let mut depth_acc = vec![0.0; nplane];
     let mut weight_acc = vec![0.0; nplane];
-    let area = (hi.x - lo.x) * (hi.y - lo.y);
-    for _ in 0..samples {
+    for sample in 1..=samples {
         for _ in 0..every {
             stats.step(&mut s);
         }
         let zs = free_surface(&s, dx);
+        surface += zs;
+        for (p, a) in probe_acc.iter_mut().enumerate() {
+            let frac = 0.15 + 0.7 * p as f64 / (nprobe - 1) as f64;
+            *a += pressure_at(&s, &Vector3::new(cx, cy, zs * (1.0 - frac)));
+        }
+        if sample % 2 != 0 {
+            continue;
+        }
         let (z_top, z_bottom) = (zs - 0.15 * (zs - lo.z), lo.z + h);
         for p in 0..nplane {
             let z = z_top + (z_bottom - z_top) * p as f64 / (nplane - 1) as f64;
             depth_acc[p] += zs - z;
             weight_acc[p] += weight_above(&s, z, area);
-            acc[p] += xy
+            plane_acc[p] += xy
                 .iter()
                 .map(|&(x, y)| pressure_at(&s, &Vector3::new(x, y, z)))
                 .sum::<f64>()
                 / xy.len() as f64;
         }
     }
-    let depths = depth_acc.iter().map(|d| d / samples as f64);
-    let measured = acc.iter().map(|a| a / samples as f64);
     stats.finish(&s);
-    let mut r = Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats);
-    r.weight = weight_acc.iter().map(|w| w / samples as f64).collect();
-    r
+    let zs = surface / samples as f64;
+    let depths = (0..nprobe).map(|p| zs * (0.15 + 0.7 * p as f64 / (nprobe - 1) as f64));
+    let measured = probe_acc.iter().map(|a| a / samples as f64);
+    let probes = Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats.clone());
+    let planes = (samples / 2) as f64;
+    let depths = depth_acc.iter().map(|d| d / planes);
+    let measured = plane_acc.iter().map(|a| a / planes);
+    let mut profile = Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats);
+    profile.weight = weight_acc.iter().map(|w| w / planes).collect();
+    HydrostaticColumn { probes, profile }
 }
 
-/// `hydrostatic_profile_scene` on the `hydrostatic` scene, against
+/// Both hydrostatic checks of `sph validate` on the `hydrostatic` scene,
+/// from one run: `hydrostatic_check` and `hydrostatic_profile_check`.
+pub fn hydrostatic_checks() -> Vec<Check> {
+    let c = hydrostatic_column(&Scene::builtin("hydrostatic").expect("built-in"));
+    vec![
+        hydrostatic_check(&c.probes),
+        hydrostatic_profile_check(&c.profile),
+    ]
+}
+
+/// The check of a column's axis probes: worst probe within 5 % (issue 2's
+/// tolerance; a single point on the settled packing scatters by ±2 %).
+pub fn hydrostatic_check(r: &Hydrostatic) -> Check {
+    Check::new(
+        "hydrostatic column: worst probe pressure error",
+        100.0 * r.worst_rel,
+        0.0,
+        5.0,
+        "%",
+        format!(
+            "{} probes, 0.15-0.85 of depth, averaged 2.0-2.5 s",
+            r.probes.len()
+        ),
+    )
+}
+
+/// The check of a column's planes, against
 /// `HYDROSTATIC_PROFILE_TOLERANCE_PCT` (the reason beside it).
-pub fn hydrostatic_profile() -> Check {
-    let r = hydrostatic_profile_scene(&Scene::builtin("hydrostatic").expect("built-in"));
+pub fn hydrostatic_profile_check(r: &Hydrostatic) -> Check {
     let deepest = r.probes.last().map(|p| p.0).unwrap_or(f64::NAN);
     Check::new(
         "hydrostatic profile: worst plane pressure error",
@@ -460,7 +469,7 @@ pub fn hydrostatic_profile() -> Check {
     )
 }
 
-/// Tolerance of `hydrostatic_profile` [%]. Issue 16 asks for 3 % (1.5 %
+/// Tolerance of `hydrostatic_profile_check` [%]. Issue 16 asks for 3 % (1.5 %
 /// measured); the model measures 5.1 % at the shallowest plane and +1.45
 /// to +3.7 % below it (the fitted pressure gradient is 1.8 % over ρ0·g:
 /// the compressibility at β = 50 kPa, docs/forces.md), so 7 % is the
@@ -828,12 +837,8 @@ pub fn all(scene_seconds: f64, progress: &dyn Progress) -> Vec<Check> {
             Box::new(|| vec![resting_lattice()]),
         ),
         (
-            "hydrostatic column".into(),
-            Box::new(|| vec![hydrostatic()]),
-        ),
-        (
-            "hydrostatic profile".into(),
-            Box::new(|| vec![hydrostatic_profile()]),
+            "hydrostatic column and profile".into(),
+            Box::new(hydrostatic_checks),
         ),
     ];
     for (label, shape, depth) in submerged_cases() {
