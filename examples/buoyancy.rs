@@ -25,32 +25,17 @@ use adaptive_sph::experiments::forces::{
     submerged_force, submerged_force_after_transition, SubmergedCase,
 };
 use clap::Parser;
-use common::shape;
+use common::CaseArgs;
 
+/// The static force on still submerged tools against Archimedes (issue 16).
 #[derive(Parser)]
+#[command(name = "buoyancy")]
 struct Args {
-    /// Particle spacings [m], comma-separated.
-    #[arg(long = "dx", value_delimiter = ',', default_value = "0.03,0.02")]
-    dxs: Vec<f64>,
+    #[command(flatten)]
+    case: CaseArgs,
     /// Depths of the tool's centre below the surface [m], comma-separated.
     #[arg(long = "depth", value_delimiter = ',', default_value = "0.3,0.15")]
     depths: Vec<f64>,
-    /// Tool names (`common::shape`), comma-separated.
-    #[arg(
-        long = "shape",
-        value_delimiter = ',',
-        default_value = "sphere,box,cylinder,capsule"
-    )]
-    shapes: Vec<String>,
-    /// Settling time [s].
-    #[arg(long, default_value_t = 2.0)]
-    settle: f64,
-    /// Averaging time [s].
-    #[arg(long, default_value_t = 1.0)]
-    average: f64,
-    /// `solver.tool_inset` [spacings].
-    #[arg(long, default_value_t = 0.25)]
-    inset: f64,
     /// Count ratios, comma-separated cases, each a ':'-separated sequence
     /// (0.7:1 = a cut to 0.7 of the count, then back).
     #[arg(long = "ratio", value_delimiter = ',', default_value = "1", value_parser = ratio_sequence)]
@@ -70,12 +55,8 @@ fn ratio_sequence(s: &str) -> Result<Ratios, String> {
 
 fn main() {
     let Args {
-        dxs,
+        case: args,
         depths,
-        shapes,
-        settle,
-        average,
-        inset,
         ratios,
     } = Args::parse();
     println!(
@@ -93,15 +74,12 @@ fn main() {
         "n",
         "wall_s"
     );
-    for name in &shapes {
-        for &dx in &dxs {
+    for tool in &args.shapes {
+        for &dx in &args.dxs {
             for &depth in &depths {
-                let (sh, q) = shape(name);
-                let mut case = SubmergedCase::issue16(sh, dx, depth);
-                case.orientation = q;
-                case.settle = settle;
-                case.average = average;
-                case.tool_inset = inset;
+                let mut case = SubmergedCase::issue16(tool.shape, dx, depth);
+                case.orientation = tool.orientation;
+                args.apply(&mut case);
                 for Ratios(seq) in &ratios {
                     let r = if seq.iter().all(|&x| x == 1.0) {
                         submerged_force(&case)
@@ -115,7 +93,7 @@ fn main() {
                         .join(":");
                     println!(
                     "{:15} {:6.3} {:6.3} {:>8} {:9.4} {:9.4} {:9.4} {:9.4} {:9.4} {:8.3} {:7} {:7.1}",
-                    name,
+                    tool.name,
                     dx,
                     depth,
                     ratio,

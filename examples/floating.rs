@@ -21,14 +21,16 @@
 
 mod common;
 use adaptive_sph::experiments::forces::{floating_force, SubmergedCase};
+use clap::CommandFactory;
 use clap::Parser;
-use common::shape;
+use common::CaseArgs;
 
+/// The force on upright tools crossing the free surface against Archimedes for the volume below it (issue 16).
 #[derive(Parser)]
+#[command(name = "floating")]
 struct Args {
-    /// Particle spacings [m], comma-separated.
-    #[arg(long = "dx", value_delimiter = ',', default_value = "0.03,0.02")]
-    dxs: Vec<f64>,
+    #[command(flatten)]
+    case: CaseArgs,
     /// Depths of the tool's centre below the initial surface [m] (negative:
     /// above it), comma-separated.
     #[arg(
@@ -38,45 +40,26 @@ struct Args {
         allow_negative_numbers = true
     )]
     depths: Vec<f64>,
-    /// Tool names (`common::shape`, upright ones), comma-separated.
-    #[arg(
-        long = "shape",
-        value_delimiter = ',',
-        default_value = "sphere,box,cylinder,capsule"
-    )]
-    shapes: Vec<String>,
-    /// Settling time [s].
-    #[arg(long, default_value_t = 2.0)]
-    settle: f64,
-    /// Averaging time [s].
-    #[arg(long, default_value_t = 1.0)]
-    average: f64,
-    /// `solver.tool_inset` [spacings].
-    #[arg(long, default_value_t = 0.25)]
-    inset: f64,
-}
-
-/// A named test tool (`common::shape`), upright: `floating_force` weighs
-/// upright tools only.
-fn upright(name: &str) -> adaptive_sph::scene::ToolShape {
-    let (shape, orientation) = shape(name);
-    assert_eq!(
-        orientation,
-        [0.0, 0.0, 0.0, 1.0],
-        "`{name}` is not upright: the floating case weighs upright tools"
-    );
-    shape
 }
 
 fn main() {
-    let Args {
-        dxs,
-        depths,
-        shapes,
-        settle,
-        average,
-        inset,
-    } = Args::parse();
+    let Args { case: args, depths } = Args::parse();
+    // `floating_force` weighs upright tools only.
+    if let Some(t) = args
+        .shapes
+        .iter()
+        .find(|t| t.orientation != [0.0, 0.0, 0.0, 1.0])
+    {
+        Args::command()
+            .error(
+                clap::error::ErrorKind::ValueValidation,
+                format!(
+                    "`{}` is not upright: the floating case weighs upright tools",
+                    t.name
+                ),
+            )
+            .exit();
+    }
     println!(
         "{:10} {:>6} {:>7} {:>8} {:>7} {:>10} {:>8} {:>8} {:>10} {:>6} {:>7}",
         "shape",
@@ -91,14 +74,12 @@ fn main() {
         "n",
         "wall_s"
     );
-    for name in &shapes {
-        for &dx in &dxs {
+    for tool in &args.shapes {
+        for &dx in &args.dxs {
             let mut last: Option<(f64, f64)> = None;
             for &depth in &depths {
-                let mut case = SubmergedCase::floating(upright(name), dx, depth);
-                case.settle = settle;
-                case.average = average;
-                case.tool_inset = inset;
+                let mut case = SubmergedCase::floating(tool.shape, dx, depth);
+                args.apply(&mut case);
                 let r = floating_force(&case);
                 let v = adaptive_sph::experiments::forces::shape_volume(&case.shape);
                 let below = r.submerged_fraction * v;
@@ -108,7 +89,7 @@ fn main() {
                 last = Some((r.weighed_volume, below));
                 println!(
                     "{:10} {:>6.3} {:>7.3} {:>8.4} {:>7.3} {:>10.3} {:>8.3} {:>8.3} {:>10} {:>6} {:>7.1}",
-                    name,
+                    tool.name,
                     dx,
                     depth,
                     r.level_above_centre,

@@ -1,12 +1,59 @@
 //! What the examples share.
 
+use adaptive_sph::experiments::forces::SubmergedCase;
 use adaptive_sph::scene::ToolShape;
 
+/// The arguments of the still-tool examples (`buoyancy`, `floating`),
+/// flattened into each one's own (`#[command(flatten)]`).
+#[derive(clap::Args)]
+pub struct CaseArgs {
+    /// Particle spacings [m], comma-separated.
+    #[arg(long = "dx", value_delimiter = ',', default_value = "0.03,0.02")]
+    pub dxs: Vec<f64>,
+    /// Tools, comma-separated: sphere, box, box_tilted, cylinder,
+    /// cylinder_lying, capsule, small_sphere.
+    #[arg(
+        long = "shape",
+        value_delimiter = ',',
+        default_value = "sphere,box,cylinder,capsule",
+        value_parser = shape
+    )]
+    pub shapes: Vec<NamedShape>,
+    /// Settling time [s].
+    #[arg(long, default_value_t = 2.0)]
+    pub settle: f64,
+    /// Averaging time [s].
+    #[arg(long, default_value_t = 1.0)]
+    pub average: f64,
+    /// `solver.tool_inset` [spacings].
+    #[arg(long, default_value_t = 0.25)]
+    pub inset: f64,
+}
+
+impl CaseArgs {
+    /// The case's settling and averaging times and tool inset, from the
+    /// arguments.
+    pub fn apply(&self, case: &mut SubmergedCase) {
+        case.settle = self.settle;
+        case.average = self.average;
+        case.tool_inset = self.inset;
+    }
+}
+
+/// A test tool named on the command line.
+#[derive(Clone)]
+pub struct NamedShape {
+    pub name: String,
+    pub shape: ToolShape,
+    /// Quaternion [x, y, z, w].
+    pub orientation: [f64; 4],
+}
+
 /// The examples' test tools by name: the shape (half-size 0.06 m, 2
-/// spacings at dx 0.03 m; `small_sphere` 0.03 m) and its orientation,
-/// quaternion [x, y, z, w] (`box_tilted` and `cylinder_lying` turned,
-/// the rest upright).
-pub fn shape(name: &str) -> (ToolShape, [f64; 4]) {
+/// spacings at dx 0.03 m; `small_sphere` 0.03 m) and its orientation
+/// (`box_tilted` and `cylinder_lying` turned, the rest upright); an
+/// unknown name is refused with the list of known ones.
+pub fn shape(name: &str) -> Result<NamedShape, String> {
     let id = [0.0, 0.0, 0.0, 1.0];
     // A quarter turn about x: the axis of a cylinder or capsule horizontal.
     let (s, c) = (
@@ -20,7 +67,7 @@ pub fn shape(name: &str) -> (ToolShape, [f64; 4]) {
         (std::f64::consts::PI / 12.0).cos(),
     );
     let tilted = [s6, s6, 0.0, c6];
-    match name {
+    let (shape, orientation) = match name {
         "sphere" => (ToolShape::Sphere { radius: 0.06 }, id),
         "box" => (
             ToolShape::Box {
@@ -56,6 +103,15 @@ pub fn shape(name: &str) -> (ToolShape, [f64; 4]) {
             id,
         ),
         "small_sphere" => (ToolShape::Sphere { radius: 0.03 }, id),
-        other => panic!("unknown shape `{other}`"),
-    }
+        other => {
+            return Err(format!(
+                "unknown tool `{other}` (sphere, box, box_tilted, cylinder, cylinder_lying, capsule, small_sphere)"
+            ))
+        }
+    };
+    Ok(NamedShape {
+        name: name.to_string(),
+        shape,
+        orientation,
+    })
 }
