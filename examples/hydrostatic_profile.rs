@@ -17,7 +17,7 @@ use adaptive_sph::Scene;
 struct Args {
     /// Stiffness β [Pa] (default: the scene's).
     beta: Option<f64>,
-    /// `solver.pressure_gain`: `lattice` or `local` (default: the scene's).
+    /// `solver.pressure_gain`: `lattice`, `local` or `packing` (default: the scene's).
     #[arg(long, value_parser = parse_gain)]
     pressure_gain: Option<PressureGain>,
 }
@@ -26,7 +26,8 @@ fn parse_gain(s: &str) -> Result<PressureGain, String> {
     match s {
         "lattice" => Ok(PressureGain::Lattice),
         "local" => Ok(PressureGain::Local),
-        _ => Err(format!("{s:?}: expected lattice or local")),
+        "packing" => Ok(PressureGain::Packing),
+        _ => Err(format!("{s:?}: expected lattice, local or packing")),
     }
 }
 

@@ -53,6 +53,25 @@ fn serial_and_parallel_identical() {
     assert_eq!(state_bits(&s1), state_bits(&s2));
 }
 
+/// `pressure_gain: packing` sums each particle's K_i in the parallel
+/// density pass and their interior mean serially in index order, so one
+/// and two threads give the same bits; the block's collapse disorders its
+/// lattice and the ratio leaves 1 (it is in use, not a no-op).
+#[test]
+fn serial_and_parallel_identical_with_the_packing_gain() {
+    let s1 = run(
+        Solver::new(&scene("solver: {threads: 1, pressure_gain: packing}\n")).unwrap(),
+        150,
+    );
+    let s2 = run(
+        Solver::new(&scene("solver: {threads: 2, pressure_gain: packing}\n")).unwrap(),
+        150,
+    );
+    assert_eq!(state_bits(&s1), state_bits(&s2));
+    assert_eq!(s1.packing_ratio().to_bits(), s2.packing_ratio().to_bits());
+    assert!(s1.packing_ratio() < 1.0, "{}", s1.packing_ratio());
+}
+
 /// The portable, AVX2 and AVX-512 builds of the pair loops give the same
 /// bits (tolerance zero: they perform the same IEEE operations in the same
 /// order, src/solver/lanes.rs), with every force term on: artificial

@@ -176,3 +176,29 @@ fn the_drag_sphere_settles_where_its_travel_starts() {
     assert!(r.force > 0.0, "the fluid resists the motion: {}", r.force);
     assert!(r.noise < 0.3, "force noise {} of the mean", r.noise);
 }
+
+/// `pressure_gain: packing` (one K for all, the lattice's times the
+/// interior's mean K_i/K) balances the settled column's weight in the bulk:
+/// fitted dp/dz 1.0051 ρ0·g where the lattice gain's is 1.0183, and the 10
+/// axis probes' worst error 2.82 % where the lattice's is 4.99 %
+/// (docs/forces.md, "One gain from the packing"). 1 % on the slope and 4 %
+/// on the probes lie between the two with margin on both sides.
+#[test]
+fn the_packing_gain_balances_the_column_with_margin() {
+    let mut scene = Scene::builtin("hydrostatic").unwrap();
+    scene.solver.pressure_gain = PressureGain::Packing;
+    let packing = validate::hydrostatic_column(&scene);
+    let rho_g = 1000.0 * 9.81;
+    let (gp, gl) = (
+        packing.profile.fitted_gradient() / rho_g,
+        column().profile.fitted_gradient() / rho_g,
+    );
+    assert!(
+        (gp - 1.0).abs() <= 0.01,
+        "packing gain: dp/dz = {gp} rho0 g"
+    );
+    assert!(gl - 1.0 > 0.01, "lattice gain: dp/dz = {gl} rho0 g");
+    let (wp, wl) = (packing.probes.worst_rel, column().probes.worst_rel);
+    assert!(wp < 0.04, "packing gain: worst probe {wp}");
+    assert!(wl > 0.04, "lattice gain: worst probe {wl}");
+}

@@ -198,6 +198,12 @@ impl Solver {
         self.grad_gain
     }
 
+    /// `pressure_gain: packing`: the filtered bulk K_i/K the pressure
+    /// forces' K is scaled by (1 otherwise, and at the start).
+    pub fn packing_ratio(&self) -> f64 {
+        self.packing_ratio
+    }
+
     // ----- run-time changes ------------------------------------------------
 
     /// Replaces the parameters between steps. `h_factor` (the scene's

@@ -14,6 +14,12 @@ use crate::params::PressureGain;
 /// tool read K_i well under the lattice's, and a floor of 0.9 bent the
 /// settled column's gradient from 1.002 to 1.024 ρ0·g (docs/forces.md).
 pub(super) const LOCAL_GAIN_FLOOR: f64 = 0.5;
+/// `PressureGain::Packing`: the bulk's particles, K_i within this fraction
+/// of the lattice's K (a surface or splash particle reads far less).
+const PACKING_BULK: f64 = 0.1;
+/// `PressureGain::Packing`: the filter's weight of one density pass (a
+/// time constant of 0.5 s at dt = 1 ms).
+const PACKING_RATE: f64 = 0.002;
 use crate::kernel;
 use rayon::prelude::*;
 
@@ -46,8 +52,16 @@ impl Solver {
             s.set_phantom(n);
         }
         let kc = KernelConsts::new(h);
-        let inv_k = 1.0 / self.grad_gain;
-        let local = self.params.pressure_gain == PressureGain::Local;
+        let (local, packing) = match self.params.pressure_gain {
+            PressureGain::Lattice => (false, false),
+            PressureGain::Local => (true, false),
+            PressureGain::Packing => (true, true),
+        };
+        let inv_k = if packing {
+            1.0 / (self.packing_ratio * self.grad_gain)
+        } else {
+            1.0 / self.grad_gain
+        };
         let (gain_floor, wc) = (LOCAL_GAIN_FLOOR * self.grad_gain, kc.wc);
         if local {
             self.gain_scratch.resize(n, 0.0);
@@ -74,8 +88,8 @@ impl Solver {
                 }
                 p_c[li] = p;
                 let inv_k = match &g_c {
-                    Some(g_c) => 1.0 / (wc * g_c[li] / rho).max(gain_floor),
-                    None => inv_k,
+                    Some(g_c) if !packing => 1.0 / (wc * g_c[li] / rho).max(gain_floor),
+                    _ => inv_k,
                 };
                 // The force pass's velocity record (no pass of its own).
                 let v = vel[nc.start + li];
@@ -96,6 +110,30 @@ impl Solver {
                 chunks.for_each(|(((rho_c, p_c), b_c), nc)| body(rho_c, p_c, b_c, nc, None));
             }
         });
+        if packing {
+            // The interior: no boundary neighbour (a wall's or a tool's
+            // single layer sums less than the fluid it stands for), K_i
+            // within PACKING_BULK (no surface or splash particle). In index
+            // order: the same bits for any thread count.
+            let (mut sum, mut count) = (0.0, 0usize);
+            for nc in &self.nbrs {
+                for li in 0..nc.b.particles() {
+                    let i = nc.start + li;
+                    if nc.b.row(li).len() > 0 {
+                        continue;
+                    }
+                    let r = wc * self.gain_scratch[i] / self.fluid.density[i] / self.grad_gain;
+                    if (r - 1.0).abs() <= PACKING_BULK {
+                        sum += r;
+                        count += 1;
+                    }
+                }
+            }
+            if count > 0 {
+                let mean = sum / count as f64;
+                self.packing_ratio += PACKING_RATE * (mean - self.packing_ratio);
+            }
+        }
     }
 }
 

@@ -187,7 +187,7 @@ impl Solver {
         let f = &self.fluid;
         let (bnd, tools, grad_gain) = (&self.bnd, &self.tools, self.grad_gain);
         // The local gain's P/ρ²/K_i as the force pass reads it.
-        let local = self.params.pressure_gain == PressureGain::Local;
+        let local = self.params.pressure_gain != PressureGain::Lattice;
         let fb = &self.fsoa.b;
         let (parts, nbrs) = (&mut self.wrench_parts, &self.nbrs);
         let chunk_part = |part: &mut [Wrench], nc: &NbrChunk| {

@@ -119,8 +119,10 @@ pub struct Solver {
     /// × tools.
     wrench_parts: Vec<Wrench>,
     /// Each fluid particle's local gain sum of the last density pass
-    /// (`PressureGain::Local` only; empty otherwise).
+    /// (`PressureGain::Local` and `Packing`; empty otherwise).
     gain_scratch: Vec<f64>,
+    /// `PressureGain::Packing`: the bulk's K_i/K, filtered; 1 at the start.
+    packing_ratio: f64,
     time: f64,
     steps: u64,
     quarantined_total: u64,
@@ -218,6 +220,7 @@ impl Solver {
             comp_k: Vec::new(),
             wrench_parts: Vec::new(),
             gain_scratch: Vec::new(),
+            packing_ratio: 1.0,
             time: 0.0,
             steps: 0,
             quarantined_total: 0,
