@@ -49,9 +49,9 @@ pub enum PressureGain {
     /// linear pressure field is balanced whatever the packing (a settled
     /// column's K_i is 1.5 % under the lattice's: docs/forces.md).
     Local,
-    /// One K for every particle, the lattice's times the bulk's mean
-    /// K_i/K (particles whose K_i is within 10 % of K), followed with a
-    /// time constant of about 0.5 s: the packing's gain, uniform, so the
+    /// One K for every particle, the lattice's times the interior's mean
+    /// K_i/K (particles with no boundary neighbour whose K_i is within
+    /// 10 % of K), followed with a time constant of about 0.5 s: the packing's gain, uniform, so the
     /// pair force stays the gradient of one energy at any instant.
     #[default]
     Packing,

@@ -345,3 +345,46 @@ fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
     assert_eq!(changes.first(), None, "no change of the count");
     assert_eq!(sim.solver().threads(), 2, "back on two threads");
 }
+
+/// Regression (2026-12-22): two arms restored from one checkpoint (the
+/// paper's reproduction runs every arm so) stepped other bits: the
+/// neighbour lists built for the state the first arm left were kept for
+/// the restored one, and the checkpoint did not hold the solver's
+/// `packing_ratio` (`pressure_gain: packing`, the default), so the second
+/// arm started with the ratio the first had left. Now the same bits, for
+/// both gains.
+#[test]
+fn two_arms_from_one_checkpoint_step_the_same_bits() {
+    use adaptive_sph::params::PressureGain;
+    for gain in [PressureGain::Packing, PressureGain::Lattice] {
+        let mut sc = paper_box(0.0);
+        sc.adaptation.enabled = false;
+        sc.solver.pressure_gain = gain;
+        let mut sim = Simulation::new(&sc).unwrap();
+        for _ in 0..200 {
+            sim.step().unwrap();
+        }
+        let c = sim.checkpoint().unwrap();
+        let arm = |sim: &mut Simulation| {
+            sim.restore(&c);
+            for _ in 0..100 {
+                sim.step().unwrap();
+            }
+            let f = sim.solver().fluid();
+            let mut bits: Vec<u64> = f
+                .pos
+                .iter()
+                .chain(&f.vel)
+                .flat_map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+                .collect();
+            bits.push(sim.solver().packing_ratio().to_bits());
+            bits
+        };
+        let first = arm(&mut sim);
+        let second = arm(&mut sim);
+        assert!(
+            first == second,
+            "{gain:?}: the second arm stepped other bits"
+        );
+    }
+}

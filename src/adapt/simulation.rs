@@ -112,6 +112,9 @@ pub struct Checkpoint {
     stiffness: f64,
     time: f64,
     m_max: f64,
+    /// The solver's `packing_ratio`: state, like the fluid's, that the
+    /// next steps read.
+    packing_ratio: f64,
 }
 
 impl Checkpoint {
@@ -447,13 +450,14 @@ impl Simulation {
             stiffness: s.stiffness(),
             time: s.time(),
             m_max: self.m_max,
+            packing_ratio: s.packing_ratio(),
         })
     }
 
     /// Restores a checkpoint taken from a simulation of the same scene.
     pub fn restore(&mut self, c: &Checkpoint) {
         self.solver
-            .restore_state(&c.fluid, c.h, c.stiffness, c.time);
+            .restore_state(&c.fluid, c.h, c.stiffness, c.time, c.packing_ratio);
         self.m_max = c.m_max;
         self.restart_control();
     }

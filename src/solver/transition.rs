@@ -112,20 +112,24 @@ impl Solver {
         self.compute_density_only();
     }
 
-    /// Restores a saved fluid state, h, β and time (checkpoints of the
-    /// reproduction: every arm starts from the same settled state), and
-    /// ends any running transition.
+    /// Restores a saved fluid state, h, β, time and the packing gain's
+    /// ratio (checkpoints of the reproduction: every arm starts from the
+    /// same settled state), and ends any running transition.
     pub(crate) fn restore_state(
         &mut self,
         fluid: &FluidParticles,
         h: f64,
         stiffness: f64,
         time: f64,
+        packing_ratio: f64,
     ) {
         self.fluid = fluid.clone();
         self.h = h;
         self.stiffness = stiffness;
         self.time = time;
+        self.packing_ratio = packing_ratio;
+        // Lists built for the state left behind are not this state's.
+        self.nl.valid = false;
         // The recompute runs with the terms of a transition this restore
         // cancels, and only then are they cleared: the order the
         // reproduction's results were measured with (its accelerations set
