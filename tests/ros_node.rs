@@ -322,17 +322,21 @@ fn transition_time_and_mass_compensation_applied_live() {
         400
     );
 
-    // the simulation reports the parameters it runs with
+    // the simulation reports the parameters it runs with, in a status
+    // published after the transition (diagnostics come at 1 Hz: the latest
+    // one at hand may be from during it; a CI dry run read one at 0.94 of
+    // the transition, 500 particles)
+    let mut last = None;
     let kv = wait_for(Duration::from_secs(5), || {
-        let mut got = None;
         while let Ok(Some((d, _))) = diag_sub.take() {
             if let Some(st) = d.status.first() {
-                got = Some(st.values.clone());
+                last = Some(st.values.clone());
             }
         }
-        got
+        last.clone()
+            .filter(|v| v.iter().any(|x| x.key == "particles" && x.value == "400"))
     })
-    .expect("diagnostics");
+    .unwrap_or_else(|| panic!("no diagnostics with 400 particles: {last:?}"));
     let val = |k: &str| {
         kv.iter()
             .find(|x| x.key == k)
