@@ -26,11 +26,12 @@ use ros2_interfaces_jazzy_serde::geometry_msgs::msg::PoseStamped;
 
 // ---------------------------------------------------------------- helpers
 
-/// The 500-particle test tank (as tests/ros_node.rs) with a sphere tool
-/// above the fluid; `max_tool_speed` [m/s] as given.
-fn scene_file(tag: &str, max_tool_speed: f64) -> String {
-    let text = common::tank_yaml(
+/// The test tank (as tests/ros_node.rs; 500 particles at `spacing` 0.03
+/// m) with a sphere tool above the fluid; `max_tool_speed` [m/s] as given.
+fn scene_file(tag: &str, spacing: f64, max_tool_speed: f64) -> String {
+    let text = common::tank_yaml_spaced(
         &format!("faults_{tag}"),
+        spacing,
         &format!(", max_tool_speed: {max_tool_speed}"),
         "adaptation: {enabled: false, min_particles: 100, transition_time: 2.0}\n",
     );
@@ -235,7 +236,7 @@ const SHUTDOWN_LIMIT: Duration = Duration::from_secs(1);
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn sigterm_during_transition_exits_cleanly() {
     use ros2_client::ParameterValue as V;
-    let scene = scene_file("sigterm", 5.0);
+    let scene = scene_file("sigterm", 0.03, 5.0);
     let mut node = spawn_node(51, &scene, &["-p", "transition_time:=30.0"], Sched::Plain);
     let mut p = peer(51, "faults_sigterm_peer");
     let states = state_sub(&mut p, reliable(10));
@@ -295,7 +296,7 @@ fn tool_position(tf: &ros2_client::Subscription<TfMessage>) -> Option<nalgebra::
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn pose_publisher_that_dies_leaves_the_tool_held() {
     use ros2_client::ParameterValue as V;
-    let scene = scene_file("deadman", 0.2);
+    let scene = scene_file("deadman", 0.03, 0.2);
     let node = spawn_node(52, &scene, &["-p", "pose_timeout:=0.3"], Sched::Plain);
     let mut mon = peer(52, "faults_deadman_monitor");
     let tf = tf_sub(&mut mon, reliable(10));
@@ -469,8 +470,23 @@ impl Drop for SubPeer {
 #[test]
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n (needs the python venv)"]
 fn subscriber_that_vanishes_and_comes_back() {
-    let scene = scene_file("vanish", 5.0);
-    let node = spawn_node(53, &scene, &["-p", "cloud_reliable:=true"], Sched::Raised);
+    // spacing 0.05 (108 particles): a step takes 0.17-0.2 ms of the 1 ms dt
+    // on the 2-core EPYC VM (`sph bench --scene` of this tank, 1 and 2
+    // threads), so a stalled loop shows in the RTF; the 0.03 tank's 500
+    // took 0.7-1.2 ms there, real time only on a quiet hour (CI failed on
+    // it). The extra fields keep the cloud at 2.2 kB for the memory check.
+    let scene = scene_file("vanish", 0.05, 5.0);
+    let node = spawn_node(
+        53,
+        &scene,
+        &[
+            "-p",
+            "cloud_reliable:=true",
+            "-p",
+            "cloud_fields:=[speed,density]",
+        ],
+        Sched::Raised,
+    );
     let mut mon = peer(53, "faults_vanish_monitor");
     // depth 100 (3 s at 30 Hz): the monitor may be descheduled for a while
     // on the loaded machine without losing states; the rate is binned by
@@ -535,15 +551,15 @@ fn subscriber_that_vanishes_and_comes_back() {
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     assert!(median >= 0.95, "RTF while gone: {rtfs:?}");
-    // memory: the node grows once, during the first absence (measured
-    // +2.0 MB; docs/reliability.md, finding 4); a leak per vanished
-    // subscriber would repeat in every later cycle. Cycles 2 and 3 together
-    // may add at most 2 MB (measured 0.2-0.5 MB; keeping one absence's
-    // clouds, 12 s x 30 Hz x 6 kB = 2.2 MB, per cycle would add 4.4 MB),
-    // and the whole run at most 4 MB
+    // memory: a leak per vanished subscriber would repeat in every cycle.
+    // Cycles 2 and 3 together may add at most 1 MB (measured 0.08 MB with
+    // this tank; with the 500-particle one 0.2-0.5 MB, after the first
+    // absence had grown it by 2.0 MB, docs/reliability.md, finding 4):
+    // keeping one absence's clouds, 12 s x 30 Hz x 2.2 kB = 0.78 MB, per
+    // cycle would add 1.6 MB. The whole run at most 4 MB
     let later = rss[rss.len() - 1] as i64 - rss[1] as i64;
     assert!(
-        later <= 2048 && rss1 <= rss0 + 4096,
+        later <= 1024 && rss1 <= rss0 + 4096,
         "RSS {rss0} kB at the start, after each return {rss:?}, at the end {rss1} kB"
     );
     no_panic(&node);

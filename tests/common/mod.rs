@@ -42,10 +42,16 @@ pub const TOOL_START: [f64; 3] = [0.45, 0.15, 0.3];
 /// value"), `sections` (whole lines) before the seed. Panics unless the
 /// scene parses.
 pub fn tank_yaml(name: &str, solver_extra: &str, sections: &str) -> String {
+    tank_yaml_spaced(name, 0.03, solver_extra, sections)
+}
+
+/// [`tank_yaml`] at particle spacing `spacing` [m] (0.05: 108 particles,
+/// 6 x 6 x 3, and a step about a sixth of the 0.03 tank's).
+pub fn tank_yaml_spaced(name: &str, spacing: f64, solver_extra: &str, sections: &str) -> String {
     let [x, y, z] = TOOL_START;
     let text = format!(
         "name: {name}\ncontainer: {{min: [0.0, 0.0, 0.0], max: [0.6, 0.3, 0.4]}}\n\
-         fluid:\n  spacing: 0.03\n  blocks:\n    - {{min: [0.0, 0.0, 0.0], max: [0.3, 0.3, 0.15]}}\n\
+         fluid:\n  spacing: {spacing}\n  blocks:\n    - {{min: [0.0, 0.0, 0.0], max: [0.3, 0.3, 0.15]}}\n\
          solver: {{dt: 0.001, viscosity: 0.05{solver_extra}}}\n\
          tools:\n  - name: stylus\n    shape: {{type: sphere, radius: 0.05}}\n    position: [{x}, {y}, {z}]\n\
          {sections}seed: 1\n"
