@@ -14,11 +14,13 @@ use crate::params::PressureGain;
 /// tool read K_i well under the lattice's, and a floor of 0.9 bent the
 /// settled column's gradient from 1.002 to 1.024 ρ0·g (docs/forces.md).
 pub(super) const LOCAL_GAIN_FLOOR: f64 = 0.5;
-/// `PressureGain::Packing`: the bulk's particles, K_i within this fraction
-/// of the lattice's K (a surface or splash particle reads far less).
+/// `PressureGain::Packing`: the bulk's particles, those with no boundary
+/// neighbour and K_i within this fraction of the lattice's K (a surface
+/// or splash particle reads far less).
 const PACKING_BULK: f64 = 0.1;
 /// `PressureGain::Packing`: the filter's weight of one density pass (a
-/// time constant of 0.5 s at dt = 1 ms).
+/// time constant of 0.5 s at dt = 1 ms with one pass a step; CFL
+/// sub-steps shorten it in simulated time).
 const PACKING_RATE: f64 = 0.002;
 use crate::kernel;
 use rayon::prelude::*;
@@ -52,7 +54,7 @@ impl Solver {
             s.set_phantom(n);
         }
         let kc = KernelConsts::new(h);
-        let (local, packing) = match self.params.pressure_gain {
+        let (sum_gains, packing) = match self.params.pressure_gain {
             PressureGain::Lattice => (false, false),
             PressureGain::Local => (true, false),
             PressureGain::Packing => (true, true),
@@ -63,7 +65,7 @@ impl Solver {
             1.0 / self.grad_gain
         };
         let (gain_floor, wc) = (LOCAL_GAIN_FLOOR * self.grad_gain, kc.wc);
-        if local {
+        if sum_gains {
             self.gain_scratch.resize(n, 0.0);
         }
         let f = &mut self.fluid;
@@ -102,7 +104,7 @@ impl Solver {
                 .zip(pressure.par_chunks_mut(CHUNK))
                 .zip(fb[..n].par_chunks_mut(CHUNK))
                 .zip(nbrs.par_iter());
-            if local {
+            if sum_gains {
                 chunks.zip(gain[..n].par_chunks_mut(CHUNK)).for_each(
                     |((((rho_c, p_c), b_c), nc), g_c)| body(rho_c, p_c, b_c, nc, Some(g_c)),
                 );

@@ -186,8 +186,9 @@ impl Solver {
             .resize(self.nbrs.len() * nt, Wrench::default());
         let f = &self.fluid;
         let (bnd, tools, grad_gain) = (&self.bnd, &self.tools, self.grad_gain);
-        // The local gain's P/ρ²/K_i as the force pass reads it.
-        let local = self.params.pressure_gain != PressureGain::Lattice;
+        // Local and packing gains: the density pass wrote P/ρ² over the
+        // gain (K_i, or the packing's one K) in the record; read it there.
+        let gain_in_record = self.params.pressure_gain != PressureGain::Lattice;
         let fb = &self.fsoa.b;
         let (parts, nbrs) = (&mut self.wrench_parts, &self.nbrs);
         let chunk_part = |part: &mut [Wrench], nc: &NbrChunk| {
@@ -210,7 +211,7 @@ impl Solver {
                     }
                     let ri = f.density[i];
                     let grad = d * (kernel::dw_dr(r, h) / r);
-                    let mut coef = if local {
+                    let mut coef = if gain_in_record {
                         BOUNDARY_PRESSURE_FACTOR * fb[i].0[3]
                     } else {
                         BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / grad_gain
