@@ -53,6 +53,33 @@ fn serial_and_parallel_identical() {
     assert_eq!(state_bits(&s1), state_bits(&s2));
 }
 
+/// Regression (2026-12-22): `threads` above the cores built a pool of that
+/// many polling workers (the fuzz test's `threads` 900 on 2 cores made it
+/// run 0.2-120 s); a pool now has at most one worker per available core,
+/// at construction, through `set_params` and through `use_threads`.
+#[test]
+fn more_threads_than_cores_run_one_worker_per_core() {
+    let cores = adaptive_sph::solver::available_cores();
+    let mut s = Solver::new(&scene(&format!("solver: {{threads: {}}}\n", cores + 7))).unwrap();
+    assert_eq!(s.threads(), cores);
+    let mut p = s.params().clone();
+    p.threads = 900;
+    s.set_params(p).unwrap();
+    assert_eq!(s.threads(), cores);
+    // the parameter keeps what was asked: it is the request, not the pool
+    assert_eq!(s.params().threads, 900);
+    s.use_threads(cores + 1);
+    assert_eq!(s.threads(), cores);
+    s.use_threads(1);
+    assert_eq!(s.threads(), 1);
+    let s = run(s, 5);
+    assert!(s
+        .fluid()
+        .pos
+        .iter()
+        .all(|p| p.iter().all(|x| x.is_finite())));
+}
+
 /// `pressure_gain: packing` sums each particle's K_i in the parallel
 /// density pass and their interior mean serially in index order, so one
 /// and two threads give the same bits; the block's collapse disorders its

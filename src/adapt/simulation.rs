@@ -218,7 +218,7 @@ impl Simulation {
             idle_at: f64::NEG_INFINITY,
             raw_cost: 0.0,
             last_time: 0.0,
-            cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            cores: crate::solver::available_cores(),
             calibration: None,
             warnings: Vec::new(),
             path_released: vec![false; authored.tools.len()],

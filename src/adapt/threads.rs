@@ -80,7 +80,7 @@ impl IdleMeter {
         if dt == 0 {
             return None;
         }
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        let cores = crate::solver::available_cores() as f64;
         Some(idle.saturating_sub(pi) as f64 / dt as f64 * cores)
     }
 }

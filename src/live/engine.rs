@@ -142,8 +142,19 @@ impl Engine {
             self.pending_stiffness = Some(sp.stiffness);
             sp.stiffness = stiffness_now;
         }
+        let cores = crate::solver::available_cores();
+        let threads_new = prev
+            .as_ref()
+            .is_none_or(|q| q.solver.threads != p.solver.threads);
         if *self.sim.solver().params() != sp {
             self.sim.solver_mut().set_params(sp)?;
+        }
+        if threads_new && p.solver.threads > cores {
+            log::warn!(
+                "threads {}: {cores} cores are available, so the solver runs {cores} workers \
+                 (one beyond the cores only takes time from one that works)",
+                p.solver.threads
+            );
         }
         self.sim
             .solver_mut()

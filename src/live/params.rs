@@ -766,7 +766,8 @@ pub const PARAMS: &[ParamInfo] = &[
          (short probes; another process on a core makes one thread faster), else all cores. \
          While a step runs, every thread is busy: the idle ones poll for work instead of \
          sleeping (spinning, and yielding the CPU only where that would hold up the step or \
-         after 0.5 ms without work); give a core to a haptic loop with `threads:=1`",
+         after 0.5 ms without work); give a core to a haptic loop with `threads:=1`. \
+         More than the cores available run one worker per core (logged as a WARN)",
     ),
     ParamInfo::new(
         "tick_rate",

@@ -4,11 +4,20 @@
 use super::{FluidParticles, Solver, Tool, V3};
 use crate::params::{ParamError, SolverParams, Terms};
 
-/// A worker pool of `threads` threads (0: rayon's default, one per core).
+/// Cores this process may run on (its CPU affinity and cgroup quota
+/// included): the most workers a pool gets.
+pub fn available_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// A worker pool of `threads` threads (0: rayon's default, one per core),
+/// at most [`available_cores`]: idle workers poll through a step, so a
+/// worker beyond the cores only takes time from one that works (900 of
+/// them on 2 cores made a step take seconds).
 pub(super) fn build_pool(threads: usize) -> std::sync::Arc<rayon::ThreadPool> {
     let mut b = rayon::ThreadPoolBuilder::new();
     if threads > 0 {
-        b = b.num_threads(threads);
+        b = b.num_threads(threads.min(available_cores()));
     }
     std::sync::Arc::new(
         b.thread_name(|i| format!("sph-worker-{i}"))
@@ -109,7 +118,8 @@ impl Solver {
     pub fn gravity(&self) -> V3 {
         self.gravity
     }
-    /// Worker threads of the solver's pool.
+    /// Worker threads of the solver's pool (the `threads` parameter, at
+    /// most the cores available).
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()
     }
@@ -127,7 +137,7 @@ impl Solver {
     /// kept, so switching back and forth builds each once. The results are
     /// bitwise the same for any thread count.
     pub fn use_threads(&mut self, n: usize) {
-        let n = n.max(1);
+        let n = n.clamp(1, available_cores());
         if self.pool.current_num_threads() == n {
             return;
         }

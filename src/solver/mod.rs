@@ -46,6 +46,7 @@ mod report;
 pub mod testing;
 mod transition;
 
+pub use api::available_cores;
 pub use bodies::{Tool, Wrench, MAX_TOOL_ANGULAR_SPEED};
 pub use compensation::{TransitionTerms, VelocityTerm, COMPENSATION_RATE_LIMIT, PAPER_MASS_FLOOR};
 pub use isa::Isa;
