@@ -47,7 +47,7 @@ ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "$BIN" --scene default > "$OUT/node.log"
 NODE=$!
 cd tests/python
 "$VENV/bin/python" soak_peer.py --seconds "$SECS" --period "$PERIOD" --cpu "$CPU" \
-  --node-pid $NODE --transition-time "$TB" --csv "$OUT/soak.csv" --report "$OUT/report.txt" &
+  --node-pid $NODE --transition-time "$TB" --csv "$OUT/soak.csv" --report "$OUT/report.txt" --node-log "$OUT/node.log" &
 PEER=$!
 wait $PEER; RC=$?
 kill -TERM $NODE

@@ -43,6 +43,7 @@ ap.add_argument("--csv", required=True)
 ap.add_argument("--report", required=True)
 ap.add_argument("--node", default="adaptive_sph")
 ap.add_argument("--tool", default="stylus")
+ap.add_argument("--node-log", default=None, help="the node's log, read for its floor warning")
 args = ap.parse_args()
 WARMUP = args.warmup if args.warmup is not None else min(60.0, args.seconds / 6)
 # Criteria (reasons in docs/reliability.md):
@@ -220,8 +221,28 @@ if not post or not growth <= RSS_GROWTH_MAX:
     fail.append(f"RSS grew {growth * 100:.1f} % (limit {RSS_GROWTH_MAX * 100:.0f} %)")
 if len(steady) < max(10, 0.15 * len(rows)):
     fail.append(f"only {len(steady)} steady seconds")
-if not q(rtfs, RTF_QUANTILE) >= RTF_MIN:
-    fail.append(f"steady RTF p{RTF_QUANTILE * 100:.0f} = {q(rtfs, RTF_QUANTILE):.3f} < {RTF_MIN}")
+# A machine too slow for the floor: the node warns that even min_particles
+# cannot hold the budget and runs there behind real time (README, "Real time
+# that settles", bad input). The controller then has nothing left to choose,
+# so the RTF criterion does not apply; what must hold instead is that
+# documented behaviour: one warning, and the count at the floor throughout.
+FLOOR_WARNING = "cannot be held even at min_particles = "
+floor = None
+if args.node_log:
+    with open(args.node_log, errors="replace") as f:
+        warned = [ln for ln in f if FLOOR_WARNING in ln]
+    if warned:
+        floor = int(warned[0].split(FLOOR_WARNING)[1].split(":")[0])
+        if len(warned) != 1:
+            fail.append(f"the floor warning was logged {len(warned)} times, not once")
+at_floor = floor is not None and all(r["count"] == floor for r in steady if r["count"])
+if at_floor:
+    print(f"this machine cannot hold min_particles = {floor} within the budget (the node's warning): "
+          "the RTF criterion does not apply; checked instead that the count stays at the floor", flush=True)
+elif not q(rtfs, RTF_QUANTILE) >= RTF_MIN:
+    fail.append(f"steady RTF p{RTF_QUANTILE * 100:.0f} = {q(rtfs, RTF_QUANTILE):.3f} < {RTF_MIN}"
+                + (f" (the node warned that min_particles = {floor} cannot hold the budget, "
+                   "but the count left the floor)" if floor is not None else ""))
 if held:
     fail.append(f"tool held by the dead-man check in {held} seconds (poses were published)")
 # Under load the node may cut the count or move to one thread (the model
@@ -247,6 +268,9 @@ lines = [
     f"range [{min((r['count'] for r in rows if r['count']), default=None)}, "
     f"{max((r['count'] for r in rows if r['count']), default=None)}]",
     f"rates: ~/state {states_per_s} /s, ~/particles {clouds_per_s} /s received (medians)",
+    *([f"floor: the node warned that min_particles = {floor} cannot hold the budget; "
+       + ("the count stayed there, so the RTF criterion was not applied" if at_floor
+          else "the count left it, so the RTF criterion applied")] if floor is not None else []),
     "RESULT: " + ("PASS" if not fail else "FAIL: " + "; ".join(fail)),
 ]
 with open(args.report, "w") as f:
