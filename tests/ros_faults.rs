@@ -546,7 +546,7 @@ fn subscriber_that_vanishes_and_comes_back() {
     // covers a loaded machine; a blocked writer would give 0)
     let min_rate = *rates.iter().min().unwrap();
     assert!(min_rate >= 20, "~/state per second while gone: {rates:?}");
-    // real time kept: the 500-particle scene needs a fraction of a core
+    // real time kept: the 108-particle tank needs a fifth of a core
     let mut sorted = rtfs.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
