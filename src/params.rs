@@ -52,8 +52,9 @@ pub enum PressureGain {
     Local,
     /// One K for every particle, the lattice's times the interior's mean
     /// K_i/K (particles with no boundary neighbour whose K_i is within
-    /// 10 % of K), followed with a time constant of about 0.5 s: the packing's gain, uniform, so the
-    /// pair force stays the gradient of one energy at any instant.
+    /// 10 % of K), followed with a time constant of about 0.5 s: the
+    /// packing's gain, uniform, so the pair force stays the gradient of
+    /// one energy at any instant.
     Packing,
 }
 

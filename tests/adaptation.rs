@@ -350,7 +350,7 @@ fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
 /// paper's reproduction runs every arm so) stepped other bits: the
 /// neighbour lists built for the state the first arm left were kept for
 /// the restored one, and the checkpoint did not hold the solver's
-/// `packing_ratio` (`pressure_gain: packing`, the default), so the second
+/// `packing_ratio` (`pressure_gain: packing`), so the second
 /// arm started with the ratio the first had left. Now the same bits, for
 /// both gains.
 #[test]
