@@ -43,7 +43,6 @@ pub enum ViscosityModel {
 pub enum PressureGain {
     /// One K for every particle, from the cubic lattice of the initial
     /// spacing (`kernel::gradient_gain`).
-    #[default]
     Lattice,
     /// Each particle's own K_i = Σ_j (m_j/ρ_i)·(−r_ij·w'(r_ij))/3 over its
     /// fluid and boundary neighbours, summed in the density pass, so a
@@ -55,6 +54,7 @@ pub enum PressureGain {
     /// 10 % of K), followed with a time constant of about 0.5 s: the
     /// packing's gain, uniform, so the pair force stays the gradient of
     /// one energy at any instant.
+    #[default]
     Packing,
 }
 
@@ -85,8 +85,8 @@ pub struct SolverParams {
     /// wants friction on its floor only: its side walls are not in the
     /// flow it models (docs/forces.md). Default unset.
     pub floor_friction: Option<f64>,
-    /// The pressure forces' gain K: `lattice` or `local` (`PressureGain`).
-    /// Default `lattice`.
+    /// The pressure forces' gain K: `lattice`, `local` or `packing`
+    /// (`PressureGain`). Default `packing`.
     pub pressure_gain: PressureGain,
     /// Clamp negative pressure to zero (no tension; avoids tensile clumping
     /// at the free surface). Default true.
@@ -123,7 +123,7 @@ impl Default for SolverParams {
             viscosity: 0.01,
             boundary_friction: 0.0,
             floor_friction: None,
-            pressure_gain: PressureGain::Lattice,
+            pressure_gain: PressureGain::Packing,
             clamp_negative_pressure: true,
             cfl_max: 0.4,
             max_substeps: 16,

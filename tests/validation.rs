@@ -6,12 +6,23 @@ use adaptive_sph::params::PressureGain;
 use adaptive_sph::Scene;
 use std::sync::OnceLock;
 
-/// The `hydrostatic` scene's column, run once for the three tests that
-/// read it (`validate::hydrostatic_column`: the same trajectory the
-/// separate measurements each ran).
+/// The `hydrostatic` scene's column as shipped (`pressure_gain: packing`),
+/// run once for the tests that read it (`validate::hydrostatic_column`:
+/// the probes and the planes from one trajectory).
 fn column() -> &'static validate::HydrostaticColumn {
     static COLUMN: OnceLock<validate::HydrostaticColumn> = OnceLock::new();
     COLUMN.get_or_init(|| validate::hydrostatic_column(&Scene::builtin("hydrostatic").unwrap()))
+}
+
+/// The same column with `pressure_gain: lattice`, the gain the other two
+/// are measured against.
+fn lattice_column() -> &'static validate::HydrostaticColumn {
+    static COLUMN: OnceLock<validate::HydrostaticColumn> = OnceLock::new();
+    COLUMN.get_or_init(|| {
+        let mut scene = Scene::builtin("hydrostatic").unwrap();
+        scene.solver.pressure_gain = PressureGain::Lattice;
+        validate::hydrostatic_column(&scene)
+    })
 }
 
 fn assert_pass(c: &validate::Check) {
@@ -69,7 +80,7 @@ fn hydrostatic_profile_to_the_floor() {
 #[test]
 fn the_local_gain_balances_the_settled_column() {
     let mut scene = Scene::builtin("hydrostatic").unwrap();
-    let lattice = &column().profile;
+    let lattice = &lattice_column().profile;
     scene.solver.pressure_gain = PressureGain::Local;
     let local = validate::hydrostatic_profile_scene(&scene);
     // The scene's ρ0·g: 1000 kg/m³, 9.81 m/s².
@@ -177,28 +188,29 @@ fn the_drag_sphere_settles_where_its_travel_starts() {
     assert!(r.noise < 0.3, "force noise {} of the mean", r.noise);
 }
 
-/// `pressure_gain: packing` (one K for all, the lattice's times the
-/// interior's mean K_i/K) balances the settled column's weight in the bulk:
+/// `pressure_gain: packing` (the default: one K for all, the lattice's
+/// times the interior's mean K_i/K) balances the settled column's weight
+/// in the bulk:
 /// fitted dp/dz 1.0051 ρ0·g where the lattice gain's is 1.0183, and the 10
 /// axis probes' worst error 2.82 % where the lattice's is 4.99 %
 /// (docs/forces.md, "One gain from the packing"). 1 % on the slope and 4 %
 /// on the probes lie between the two with margin on both sides.
 #[test]
 fn the_packing_gain_balances_the_column_with_margin() {
-    let mut scene = Scene::builtin("hydrostatic").unwrap();
-    scene.solver.pressure_gain = PressureGain::Packing;
-    let packing = validate::hydrostatic_column(&scene);
+    let scene = Scene::builtin("hydrostatic").unwrap();
+    assert_eq!(scene.solver.pressure_gain, PressureGain::Packing);
+    let (packing, lattice) = (column(), lattice_column());
     let rho_g = 1000.0 * 9.81;
     let (gp, gl) = (
         packing.profile.fitted_gradient() / rho_g,
-        column().profile.fitted_gradient() / rho_g,
+        lattice.profile.fitted_gradient() / rho_g,
     );
     assert!(
         (gp - 1.0).abs() <= 0.01,
         "packing gain: dp/dz = {gp} rho0 g"
     );
     assert!(gl - 1.0 > 0.01, "lattice gain: dp/dz = {gl} rho0 g");
-    let (wp, wl) = (packing.probes.worst_rel, column().probes.worst_rel);
+    let (wp, wl) = (packing.probes.worst_rel, lattice.probes.worst_rel);
     assert!(wp < 0.04, "packing gain: worst probe {wp}");
     assert!(wl > 0.04, "lattice gain: worst probe {wl}");
 }

@@ -470,11 +470,12 @@ pub fn hydrostatic_profile_check(r: &Hydrostatic) -> Check {
 }
 
 /// Tolerance of `hydrostatic_profile_check` [%]. Issue 16 asks for 3 % (1.5 %
-/// measured); the model measures 5.1 % at the shallowest plane and +1.45
-/// to +3.7 % below it (the fitted pressure gradient is 1.8 % over ρ0·g:
-/// the compressibility at β = 50 kPa, docs/forces.md), so 7 % is the
+/// measured); with `pressure_gain: packing` the model measures 3.86 % at
+/// the shallowest plane (a seventh of a spacing of depth there) and −0.14
+/// to +1.72 % below it (the `lattice` gain: 5.08 %, the gradient 1.8 % over
+/// ρ0·g; docs/forces.md, "One gain from the packing"), so 5 % is the
 /// tolerance with margin and the target is not met.
-pub const HYDROSTATIC_PROFILE_TOLERANCE_PCT: f64 = 7.0;
+pub const HYDROSTATIC_PROFILE_TOLERANCE_PCT: f64 = 5.0;
 
 /// One submerged-tool check of `sph validate`: a still tool of each shape
 /// in a resting column (`forces::SubmergedCase`, dx 0.03 m, a 0.4 × 0.4 m
