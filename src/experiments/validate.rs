@@ -470,11 +470,12 @@ pub fn hydrostatic_profile_check(r: &Hydrostatic) -> Check {
 }
 
 /// Tolerance of `hydrostatic_profile_check` [%]. Issue 16 asks for 3 % (1.5 %
-/// measured); with `pressure_gain: packing` the model measures 3.86 % at
-/// the shallowest plane (a seventh of a spacing of depth there) and −0.14
-/// to +1.72 % below it (the `lattice` gain: 5.08 %, the gradient 1.8 % over
-/// ρ0·g; docs/forces.md, "One gain from the packing"), so 5 % is the
-/// tolerance with margin and the target is not met.
+/// measured); with `pressure_gain: packing` the model measures 3.44 % at
+/// the worst plane (3.86 % before the Tait equation's `powf` became a
+/// product chain: a few ulp per pressure move the worst plane by up to 1.3
+/// points; the `lattice` gain 4.9–5.1 %, its gradient 1.8–2.4 % over ρ0·g;
+/// docs/forces.md, "One gain from the packing"), so 5 % is the tolerance
+/// with margin and the target is not met.
 pub const HYDROSTATIC_PROFILE_TOLERANCE_PCT: f64 = 5.0;
 
 /// One submerged-tool check of `sph validate`: a still tool of each shape

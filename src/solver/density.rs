@@ -22,6 +22,36 @@ const PACKING_BULK: f64 = 0.1;
 /// time constant of 0.5 s at dt = 1 ms with one pass a step; CFL
 /// sub-steps shorten it in simulated time).
 const PACKING_RATE: f64 = 0.002;
+
+/// x^γ of the Tait equation: by squaring when γ is a whole number (a fixed
+/// chain of at most nine products, a few ulp from `powf`, which was about
+/// 3 % of a step: docs/performance.md), else `powf`. `whole` is γ as an
+/// integer when it is one (`whole_exponent`).
+#[inline(always)]
+fn tait_power(x: f64, gamma: f64, whole: Option<u32>) -> f64 {
+    match whole {
+        Some(mut e) => {
+            let (mut acc, mut b) = (1.0, x);
+            loop {
+                if e & 1 == 1 {
+                    acc *= b;
+                }
+                e >>= 1;
+                if e == 0 {
+                    return acc;
+                }
+                b *= b;
+            }
+        }
+        None => x.powf(gamma),
+    }
+}
+
+/// γ as an integer if it is a whole number (`SolverParams::validate` keeps
+/// it in [1, 20]).
+fn whole_exponent(gamma: f64) -> Option<u32> {
+    (gamma.fract() == 0.0 && (1.0..=20.0).contains(&gamma)).then_some(gamma as u32)
+}
 use crate::kernel;
 use rayon::prelude::*;
 
@@ -33,6 +63,7 @@ impl Solver {
         let rho0 = self.params.rest_density;
         let beta = self.stiffness;
         let gamma = self.params.exponent;
+        let whole = whole_exponent(gamma);
         let clamp = self.params.clamp_negative_pressure;
         let n = self.fluid.len();
         debug_assert_eq!(self.nl.n, n);
@@ -84,7 +115,7 @@ impl Solver {
                 // A particle of vanishing mass alone could have ρ → 0.
                 let rho = rho_c[li].max(1e-6 * rho0);
                 rho_c[li] = rho;
-                let mut p = beta * ((rho / rho0).powf(gamma) - 1.0);
+                let mut p = beta * (tait_power(rho / rho0, gamma, whole) - 1.0);
                 if clamp && p < 0.0 {
                     p = 0.0;
                 }
@@ -194,5 +225,25 @@ mod tests {
         assert!(p < 0.0);
         let want = p / (rho * rho) * (1.0 / (LOCAL_GAIN_FLOOR * s.grad_gain));
         assert_eq!(s.fsoa.b[i].0[3], want);
+    }
+
+    /// The squaring chain agrees with `powf` to a few ulp for every whole γ
+    /// the parameters allow. Bound: each product rounds by ≤ ε/2 relative,
+    /// and a rounding in b^(2^k) is raised to the remaining power, so the
+    /// error is at most about (γ + log2 γ)·ε/2 ≈ 1.4e-15 at γ = 20 (ε =
+    /// 2.2e-16); 1e-14 leaves a factor 7 for `powf`'s own error.
+    #[test]
+    fn tait_power_by_squaring_matches_powf() {
+        for g in 1..=20u32 {
+            let gamma = g as f64;
+            assert_eq!(whole_exponent(gamma), Some(g));
+            for k in 0..=200 {
+                let x = 0.5 + k as f64 / 200.0;
+                let (a, b) = (tait_power(x, gamma, Some(g)), x.powf(gamma));
+                assert!((a / b - 1.0).abs() < 1e-14, "{x}^{g}: {a} vs {b}");
+            }
+        }
+        assert_eq!(whole_exponent(7.5), None);
+        assert_eq!(tait_power(1.01, 7.5, None), 1.01f64.powf(7.5));
     }
 }

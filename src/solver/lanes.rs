@@ -230,8 +230,8 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             }
             // dw/dr / r, zero for coincident particles. (Sharing one
             // division between this quotient and the viscous one measured
-            // 4 % faster but moved the hydrostatic validation by +0.3
-            // points, over its 5 % limit: docs/performance.md.)
+            // 4 % faster on the AVX-512 VM, and no faster on the AVX2 EPYC
+            // VM (forces 0.98, step 1.00): docs/performance.md.)
             let gs = dq2.div(r).keep_gt(r2, reps2);
             if VISC {
                 // −ν·min(v·d, 0)/(r² + η²), ν = 2αhc/(ρi + ρj)
