@@ -498,3 +498,44 @@ fn a_load_after_a_thread_switch_is_answered_by_one_cut() {
     let c = p.steady_cost();
     assert!(c <= 0.7 * DT * 1.03, "steady cost {c} at {}", p.n);
 }
+
+/// Measured under a busy process (`sph realtime --hog 20:40`, six runs,
+/// 2026-12-23): the level at the count the first cut chose rose by 7–15 %
+/// over the next 2–5 s in four runs, and each cut again. Here the load's
+/// level rises by 8 % 3 s after the cut's decision: the first cut after a
+/// load aims 10 % below the budget (`LOAD_CUT_MARGIN`), so one cut holds it.
+/// Checked: with the 3 % margin of other cuts, a second cut 3.9 s after
+/// the first.
+#[test]
+fn a_load_that_rises_after_the_first_cut_is_not_cut_twice() {
+    let truth = Coefficients {
+        a: 140e-6,
+        c: 30e-6,
+        b: 6e-9,
+    };
+    let mut p = Plant::new(1700, 0.05);
+    p.truth = truth;
+    p.p.budget = 0.7;
+    // the model right (the calibration's fit), so the margin is what is tested
+    p.planner = Planner::new(truth, 1.0, 1700, 0.0);
+    p.run_until(60.0);
+    let quiet = p.n;
+    let t_load = p.load_with_thread_switch(1.2);
+    p.run_until(t_load + 1.0);
+    let first = p.changes_since(t_load);
+    assert_eq!(first.len(), 1, "a cut within 1 s: {first:?}");
+    p.run_until(first[0].0 + 3.0);
+    p.load = 1.2 * 1.08;
+    p.run_until(t_load + 30.0);
+    let under = p.changes_since(t_load);
+    assert_eq!(under.len(), 1, "one cut (quiet {quiet}): {under:?}");
+    // The margin's price: the count under the load costs no less than 80 %
+    // of the budget (10 % of margin, the 8 % rise, 2 % for the noise's
+    // filtered residue and the model's fit).
+    let c = p.steady_cost();
+    assert!(
+        c >= 0.7 * DT * 0.8 && c <= 0.7 * DT,
+        "steady cost {c} at {}",
+        p.n
+    );
+}

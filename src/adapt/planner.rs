@@ -451,6 +451,8 @@ pub struct Planner {
     /// planner has not looked since: its first look waits only for the
     /// filter, not for the decision period the switch restarted.
     load_arrived: bool,
+    /// A load came and no cut has answered it yet (`LOAD_CUT_MARGIN`).
+    load_uncut: bool,
     decisions: Vec<Decision>,
     decision_total: usize,
     warned_min: bool,
@@ -467,6 +469,13 @@ pub const DANGER: f64 = 0.9;
 /// narrowest dead band, so that the model's error at the new count must
 /// pass twice that band before it cuts again.
 const CUT_MARGIN: f64 = MIN_DEAD_BAND;
+/// The first cut after a load arrived (the thread choice went to fewer
+/// threads) aims this far below the budget [-]: a level measured over the
+/// first half second of a load under-states it. Measured, 2026-12-23, six
+/// runs of `sph realtime --hog 20:40`: the level at the cut count rose by
+/// 7–15 % over the 2–5 s after that cut in four of them, and each cut
+/// again, another transition on one thread, all its steps late.
+const LOAD_CUT_MARGIN: f64 = 0.1;
 /// A cut that real time forces may go this far below the budget's count
 /// (the level just measured is the worst one yet).
 const FAR_MARGIN: f64 = 0.9;
@@ -530,6 +539,7 @@ impl Planner {
             before_load: None,
             held_before_load: None,
             load_arrived: false,
+            load_uncut: false,
             decisions: Vec::new(),
             decision_total: 0,
             warned_min: false,
@@ -684,6 +694,7 @@ impl Planner {
         }
         self.held_before_load = self.before_load.take();
         self.load_arrived = false;
+        self.load_uncut = false;
     }
 
     /// The thread choice went to fewer threads (a load came): the count
@@ -696,6 +707,7 @@ impl Planner {
             self.before_load = self.low;
         }
         self.load_arrived = true;
+        self.load_uncut = true;
     }
 
     /// Forgets the state at the current count (after a transition, a reset
@@ -1017,15 +1029,13 @@ impl Planner {
             let t = if far {
                 (ideal_now * FAR_MARGIN).max(nmin)
             } else {
-                let inside = self.largest_within(
-                    level,
-                    n,
-                    budget * (1.0 - CUT_MARGIN),
-                    nmin,
-                    nmax,
-                    now,
-                    false,
-                );
+                let margin = if self.load_uncut {
+                    LOAD_CUT_MARGIN
+                } else {
+                    CUT_MARGIN
+                };
+                let inside =
+                    self.largest_within(level, n, budget * (1.0 - margin), nmin, nmax, now, false);
                 inside.max(nf * (1.0 - p.max_change))
             };
             (ideal_now, t)
@@ -1117,6 +1127,7 @@ impl Planner {
         }
         if to < n {
             self.last_cut = Some((n, level, now));
+            self.load_uncut = false;
             // The count before the first of a run of cuts, if it had held
             // for GROWTH_WINDOWS seconds: a count that never held (an
             // authored start too large for the machine) is no goal. Every
