@@ -534,7 +534,7 @@ fn a_load_that_rises_after_the_first_cut_is_not_cut_twice() {
     // filtered residue and the model's fit).
     let c = p.steady_cost();
     assert!(
-        c >= 0.7 * DT * 0.8 && c <= 0.7 * DT,
+        (0.7 * DT * 0.8..=0.7 * DT).contains(&c),
         "steady cost {c} at {}",
         p.n
     );

@@ -5,7 +5,9 @@ use super::lanes;
 use super::neighbours::NbrChunk;
 use super::records::{KernelConsts, R4};
 use super::{Solver, CHUNK};
+use crate::kernel;
 use crate::params::PressureGain;
+use rayon::prelude::*;
 
 /// The least local gain K_i, as a fraction of the lattice's K
 /// (`PressureGain::Local`). A sparse neighbourhood (a splash, coincident
@@ -25,7 +27,7 @@ const PACKING_RATE: f64 = 0.002;
 
 /// x^γ of the Tait equation: by squaring when γ is a whole number (a fixed
 /// chain of at most nine products, a few ulp from `powf`, which was about
-/// 3 % of a step: docs/performance.md), else `powf`. `whole` is γ as an
+/// 4 % of a step: docs/performance.md), else `powf`. `whole` is γ as an
 /// integer when it is one (`whole_exponent`).
 #[inline(always)]
 fn tait_power(x: f64, gamma: f64, whole: Option<u32>) -> f64 {
@@ -52,8 +54,6 @@ fn tait_power(x: f64, gamma: f64, whole: Option<u32>) -> f64 {
 fn whole_exponent(gamma: f64) -> Option<u32> {
     (gamma.fract() == 0.0 && (1.0..=20.0).contains(&gamma)).then_some(gamma as u32)
 }
-use crate::kernel;
-use rayon::prelude::*;
 
 impl Solver {
     /// Density (eq 3, with the boundary's Ψ) and pressure (eq 5).
