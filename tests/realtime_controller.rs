@@ -458,6 +458,28 @@ fn count_returns_to_its_cost_before_the_load_after_a_thread_switch_back() {
     p.assert_back_within_10_s(t_free, quiet);
 }
 
+/// The plant of the hog runs' tests: 1700 particles, steps with a fixed
+/// 0.14 ms, a 0.70 ms budget, 60 s quiet. With `model_has_fixed_part`
+/// false the planner's model has none (a calibration's fit can miss it).
+fn hog_plant(model_has_fixed_part: bool) -> Plant {
+    let truth = Coefficients {
+        a: 140e-6,
+        c: 30e-6,
+        b: 6e-9,
+    };
+    let prior = if model_has_fixed_part {
+        truth
+    } else {
+        Coefficients { a: 0.0, ..truth }
+    };
+    let mut p = Plant::new(1700, 0.05);
+    p.truth = truth;
+    p.p.budget = 0.7;
+    p.planner = Planner::new(prior, 1.0, 1700, 0.0);
+    p.run_until(60.0);
+    p
+}
+
 /// The hog runs' cut (2026-12-22): a busy process comes, the thread choice
 /// goes to one thread (`load_came`, `new_regime`), and the level at the
 /// calibrated count is 1.2× (0.80 ms against a 0.70 ms budget, as measured).
@@ -469,20 +491,11 @@ fn count_returns_to_its_cost_before_the_load_after_a_thread_switch_back() {
 /// the model's error cut again 3 s later. Now: one cut, within 0.8 s of the
 /// switch (0.5 s of filter at about 1 ms per step; the period alone is 1 s).
 /// Checked: without the margin two cuts (the second at 3.4 s), without the
-/// period's skip the cut at 1.0 s.
+/// period's skip the cut at 1.0 s. (That first cut after a load now aims
+/// at `LOAD_CUT_MARGIN`'s 10 %, the next test.)
 #[test]
 fn a_load_after_a_thread_switch_is_answered_by_one_cut() {
-    let truth = Coefficients {
-        a: 140e-6,
-        c: 30e-6,
-        b: 6e-9,
-    };
-    let prior = Coefficients { a: 0.0, ..truth };
-    let mut p = Plant::new(1700, 0.05);
-    p.truth = truth;
-    p.p.budget = 0.7;
-    p.planner = Planner::new(prior, 1.0, 1700, 0.0);
-    p.run_until(60.0);
+    let mut p = hog_plant(false);
     let quiet = p.n;
     let t_load = p.load_with_thread_switch(1.2);
     p.run_until(t_load + 30.0);
@@ -508,17 +521,8 @@ fn a_load_after_a_thread_switch_is_answered_by_one_cut() {
 /// the first.
 #[test]
 fn a_load_that_rises_after_the_first_cut_is_not_cut_twice() {
-    let truth = Coefficients {
-        a: 140e-6,
-        c: 30e-6,
-        b: 6e-9,
-    };
-    let mut p = Plant::new(1700, 0.05);
-    p.truth = truth;
-    p.p.budget = 0.7;
     // the model right (the calibration's fit), so the margin is what is tested
-    p.planner = Planner::new(truth, 1.0, 1700, 0.0);
-    p.run_until(60.0);
+    let mut p = hog_plant(true);
     let quiet = p.n;
     let t_load = p.load_with_thread_switch(1.2);
     p.run_until(t_load + 1.0);
