@@ -512,6 +512,28 @@ fn a_load_after_a_thread_switch_is_answered_by_one_cut() {
     assert!(c <= 0.7 * DT * 1.03, "steady cost {c} at {}", p.n);
 }
 
+/// Measured under a busy process (2026-12-23): after the switch to one
+/// thread the count cost 0.95–1.0 ms per 1 ms step, every step late, and
+/// the first look waited for the filter's 500 steps, 0.75 s of wall time.
+/// Over the danger line (0.9 dt) just after a switch, the look comes after
+/// `FAR_BEHIND_AFTER` (250 steps) instead. Here the load's level is 1.4×
+/// (0.97 ms per step: danger, not far behind). Checked: without it the cut
+/// comes 0.5 s after the switch.
+#[test]
+fn a_thread_switch_into_danger_is_answered_within_a_quarter_second() {
+    let mut p = hog_plant(false);
+    let quiet = p.n;
+    let t_load = p.load_with_thread_switch(1.4);
+    p.run_until(t_load + 30.0);
+    let under = p.changes_since(t_load);
+    assert!(!under.is_empty() && under[0].1 < quiet, "a cut: {under:?}");
+    // 250 steps at 0.97 ms, paced at dt: 0.25 s, and a step of slack
+    assert!(
+        under[0].0 - t_load <= 0.26,
+        "cut after the switch: {under:?}"
+    );
+}
+
 /// Measured under a busy process (`sph realtime --hog 20:40`, six runs,
 /// 2026-12-23): the level at the count the first cut chose rose by 7–15 %
 /// over the next 2–5 s in four runs, and each cut again. Here the load's

@@ -939,10 +939,13 @@ impl Planner {
         let settled = self.settled_since.unwrap_or(last);
         let far = f > FAR_BEHIND * dt;
         let danger = f > DANGER * dt;
-        // Far behind: decide as soon as FAR_BEHIND_AFTER of steps is in,
-        // dwell or not. Otherwise wait for the filter, the period and the
-        // dwell.
-        let steps_needed = if far {
+        // Far behind, or just after a switch to fewer threads with the
+        // cost over the danger line: decide as soon as FAR_BEHIND_AFTER of
+        // steps is in, dwell or not. Otherwise wait for the filter, the
+        // period and the dwell. (Under a busy process the count on one
+        // thread cost 0.95–1.0 ms per 1 ms step, every step late, for the
+        // 0.75 s the filter's 500 steps took.)
+        let steps_needed = if far || (self.load_arrived && danger) {
             Self::far_steps(dt)
         } else {
             (p.filter_time / dt).max(1.0) as u64
