@@ -199,7 +199,7 @@ fn the_drag_sphere_settles_where_its_travel_starts() {
 /// packing and lattice: 1.0051 and 1.0183 with `powf` in the Tait
 /// equation, 1.0089 and 1.0238 with the product chain that replaced it
 /// (docs/forces.md, "One gain from the packing"). A few ulp in every
-/// pressure moved each slope by 0.4–0.55 points, both the same way, and
+/// pressure moved each slope by 0.38–0.55 points, both the same way, and
 /// their gap by 0.17 (1.32, 1.49 points). So: packing within 1.5 % (0.6
 /// points of margin at the worse run), and the lattice's slope at least
 /// 0.8 points steeper (0.5 of margin). The 10 probes' worst error is not
