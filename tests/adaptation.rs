@@ -346,6 +346,94 @@ fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
     assert_eq!(sim.solver().threads(), 2, "back on two threads");
 }
 
+/// Regression (the `sph realtime` hog runs of 2026-12-23, the count 18–33 %
+/// low for 8–20 s after the busy process ended): a probe of two threads
+/// that was kept already ran on two threads, and the simulation read the
+/// switch's direction from the solver's thread count, so every switch back
+/// to more threads was taken for a load that came. The growth back by the
+/// count's own cost before the load never ran, and the growth that did
+/// needed the model's count 20 % above the count. Synthetic clock, per
+/// particle and step: two threads 0.5 µs (2.5 µs under the load), one
+/// thread 1.05 µs (840 µs at 800 particles, over the budget of 0.8 ms),
+/// 1.12 µs from 2 s into the load on (so that one thread cannot grow
+/// back: a level that rose after the cut, as measured under a busy
+/// process); paper box, 800 particles, T_b 2 s (the default), the
+/// load from 6 s to 14 s. Under it: one thread and one cut, to what holds
+/// 0.9 of the budget (686). After it: two threads, and back to 800, which
+/// held 0.4 ms before the load, as soon as two one-second windows on two
+/// threads are in and the transition is predicted to hold (checked: with
+/// the direction read from the solver, 800 came back 9.2 s after the
+/// switch instead of 3.0 s).
+#[test]
+fn a_kept_probe_of_more_threads_is_the_load_gone() {
+    if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
+        return; // one core: no thread choice to test
+    }
+    let mut sc = paper_box(2.0);
+    sc.adaptation.enabled = true;
+    sc.adaptation.calibrate = false;
+    sc.adaptation.min_particles = 100;
+    sc.adaptation.max_particles = 800;
+    sc.adaptation.budget = 0.8;
+    sc.solver.threads = 0;
+    let (load_on, load_off, end) = (6.0, 14.0, 26.0);
+    let cost = Arc::new(AtomicU64::new(0));
+    let mut sim = Simulation::with_clock(&sc, synthetic_clock(&cost)).unwrap();
+    let now_ns = Arc::new(AtomicU64::new(0));
+    let clock_seen = now_ns.clone();
+    let mut last: Option<f64> = None;
+    sim.set_idle_source(Box::new(move || {
+        let now = clock_seen.load(Ordering::SeqCst) as f64 * 1e-9;
+        let from = last.replace(now)?;
+        let busy = (now.min(load_off) - from.max(load_on)).max(0.0);
+        (now > from).then(|| 1.0 - busy / (now - from))
+    }));
+    let mut t = 0.0;
+    let mut changes = Vec::new();
+    let mut back_on_two = None;
+    let mut target = sim.target_count();
+    while t < end {
+        let loaded = (load_on..load_off).contains(&t);
+        let per = match (sim.solver().threads(), loaded) {
+            (1, _) if t < load_on + 2.0 => 1.05e3,
+            (1, _) => 1.12e3,
+            (_, true) => 2.5e3,
+            _ => 0.5e3,
+        };
+        let c = (per * sim.solver().fluid().len() as f64) as u64;
+        cost.store(c, Ordering::SeqCst);
+        now_ns.store(((t + 1e-6) * 1e9) as u64 + c, Ordering::SeqCst);
+        let r = sim.step().unwrap();
+        t += 1e-6 + c as f64 * 1e-9;
+        let chosen = sim.thread_chooser().map(|c| (c.current(), c.probing()));
+        if t > load_off && back_on_two.is_none() && chosen == Some((2, false)) {
+            back_on_two = Some(t);
+        }
+        if r.target_particles != target {
+            target = r.target_particles;
+            changes.push((t, target));
+        }
+    }
+    let back = back_on_two.expect("back on two threads after the load");
+    assert_eq!(changes.len(), 2, "one cut, one growth back: {changes:?}");
+    let (cut_at, cut_to) = changes[0];
+    assert!(
+        (load_on..load_on + 2.0).contains(&cut_at) && cut_to < 720,
+        "the cut under the load: {changes:?}"
+    );
+    // Two one-second windows on two threads, the filter's half second and
+    // the decision's alignment to them: 3.0 s here; 4 s leaves a window's
+    // slack, and the bug's 9.2 s (the growth waited for the model's count
+    // to clear 1.2 times the count) fails it.
+    let (grew_at, grew_to) = changes[1];
+    assert_eq!(grew_to, 800, "back to the count before the load");
+    assert!(
+        grew_at > back && grew_at - back < 4.0,
+        "growth back {:.2} s after the switch: {changes:?}",
+        grew_at - back
+    );
+}
+
 /// Regression (2026-12-22): two arms restored from one checkpoint (the
 /// paper's reproduction runs every arm so) stepped other bits: the
 /// neighbour lists built for the state the first arm left were kept for

@@ -606,12 +606,16 @@ impl Simulation {
                 self.solver.use_threads(n);
                 choosing = c.probing();
             }
-            Some(ThreadEvent::Switched(n)) => {
-                let more = n > self.solver.threads();
+            Some(ThreadEvent::Switched { from, to }) => {
+                // The direction from the event: a kept probe already runs
+                // on `to`, so the solver's count cannot tell it (read from
+                // there, every switch back to more threads was taken for a
+                // load that came, and the growth back after it never ran).
+                let more = to > from;
                 if !more {
                     self.planner.load_came();
                 }
-                self.solver.use_threads(n);
+                self.solver.use_threads(to);
                 self.planner.new_regime(t1);
                 if more {
                     self.planner.load_gone();

@@ -99,8 +99,12 @@ struct Probe {
 pub enum ThreadEvent {
     /// Run the next steps on this many threads (a probe starts or ends).
     Use(usize),
-    /// A probe ended and its count was kept: the cost level changed.
-    Switched(usize),
+    /// The choice moved from `from` threads to `to` (a probe ended and
+    /// its count was kept, or one thread was forced): the cost level
+    /// changed. Both counts are given because a probe already runs on `to`
+    /// when it is kept, so the solver's thread count no longer tells the
+    /// direction.
+    Switched { from: usize, to: usize },
 }
 
 /// The chooser.
@@ -245,14 +249,24 @@ impl ThreadChooser {
         if self.current == 1 {
             return None;
         }
-        self.probe = None;
+        let from = match self.probe.take() {
+            // a probe of more threads from one: it fails, one thread stays
+            Some(p) if p.from == 1 => {
+                self.current = 1;
+                self.period = (self.period * 2.0).min(MAX_PROBE_PERIOD);
+                self.next_probe = now + self.period;
+                return Some(ThreadEvent::Use(1));
+            }
+            Some(p) => p.from,
+            None => self.current,
+        };
         self.current = 1;
         self.base = None;
         self.base_steps = 0.0;
         self.switches += 1;
         self.period = PROBE_PERIOD;
         self.next_probe = now + self.period;
-        Some(ThreadEvent::Switched(1))
+        Some(ThreadEvent::Switched { from, to: 1 })
     }
 
     /// Whether a cut for lost real time should wait: more than one thread
@@ -295,7 +309,10 @@ impl ThreadChooser {
                     self.switches += 1;
                     self.period = PROBE_PERIOD;
                     self.next_probe = now + self.period;
-                    return Some(ThreadEvent::Switched(p.to));
+                    return Some(ThreadEvent::Switched {
+                        from: p.from,
+                        to: p.to,
+                    });
                 }
                 self.current = p.from;
                 self.period = (self.period * 2.0).min(MAX_PROBE_PERIOD);
@@ -366,11 +383,15 @@ mod tests {
         // what the last steps cost
         assert_eq!(c.far_behind(t, 5.4), Some(ThreadEvent::Use(1)));
         let ev = run(&mut c, &mut t, 400, |n| if n == 2 { 5.4 } else { 1.8 });
-        assert_eq!(ev, vec![ThreadEvent::Switched(1)]);
+        assert_eq!(ev, vec![ThreadEvent::Switched { from: 2, to: 1 }]);
         assert_eq!(c.current(), 1);
         // the load goes: within a probe period, two threads are back
         let ev = run(&mut c, &mut t, 31_000, |n| if n == 2 { 1.0 } else { 1.8 });
-        assert_eq!(ev.last(), Some(&ThreadEvent::Switched(2)), "{ev:?}");
+        assert_eq!(
+            ev.last(),
+            Some(&ThreadEvent::Switched { from: 1, to: 2 }),
+            "{ev:?}"
+        );
         assert_eq!(c.current(), 2);
     }
 
@@ -391,7 +412,11 @@ mod tests {
         c.idle_hint(0.9, t);
         c.idle_hint(0.9, t + 1.0);
         let ev = run(&mut c, &mut t, 400, |n| if n == 2 { 1.0 } else { 1.8 });
-        assert_eq!(ev.last(), Some(&ThreadEvent::Switched(2)), "{ev:?}");
+        assert_eq!(
+            ev.last(),
+            Some(&ThreadEvent::Switched { from: 1, to: 2 }),
+            "{ev:?}"
+        );
     }
 
     /// Runs a probe of one thread whose steps cost `one` (two threads cost
