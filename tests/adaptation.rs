@@ -277,6 +277,61 @@ fn offline_runs_adapt_and_move_tools_on_their_paths() {
     assert!(worst < 1e-9, "off the path by {worst} m");
 }
 
+/// The paper box's 800 particles with the adaptation on, uncalibrated,
+/// budget 0.8 of dt = 1 ms, the thread choice on (`threads` 0) and T_b
+/// `tb`, on a synthetic clock whose machine has one idle core outside
+/// [load_on, load_off) and none inside. The idle source reads like
+/// /proc/stat: the idle share of the clock time since its last call (the
+/// first call knows nothing).
+struct LoadedBox {
+    sim: Simulation,
+    cost: Arc<AtomicU64>,
+    now_ns: Arc<AtomicU64>,
+    /// Clock time [s].
+    t: f64,
+}
+
+impl LoadedBox {
+    fn new(tb: f64, load_on: f64, load_off: f64) -> LoadedBox {
+        let mut sc = paper_box(tb);
+        sc.adaptation.enabled = true;
+        sc.adaptation.calibrate = false;
+        sc.adaptation.min_particles = 100;
+        sc.adaptation.max_particles = 800;
+        sc.adaptation.budget = 0.8;
+        sc.solver.threads = 0;
+        let cost = Arc::new(AtomicU64::new(0));
+        let mut sim = Simulation::with_clock(&sc, synthetic_clock(&cost)).unwrap();
+        let now_ns = Arc::new(AtomicU64::new(0));
+        let clock_seen = now_ns.clone();
+        let mut last: Option<f64> = None;
+        sim.set_idle_source(Box::new(move || {
+            let now = clock_seen.load(Ordering::SeqCst) as f64 * 1e-9;
+            let from = last.replace(now)?;
+            let busy = (now.min(load_off) - from.max(load_on)).max(0.0);
+            (now > from).then(|| 1.0 - busy / (now - from))
+        }));
+        LoadedBox {
+            sim,
+            cost,
+            now_ns,
+            t: 0.0,
+        }
+    }
+
+    /// One step costing `per` ns of clock per fluid particle.
+    fn step(&mut self, per: f64) -> adaptive_sph::SimReport {
+        let c = (per * self.sim.solver().fluid().len() as f64) as u64;
+        self.cost.store(c, Ordering::SeqCst);
+        // The step reads the clock before (+1 µs) and after (+c).
+        self.now_ns
+            .store(((self.t + 1e-6) * 1e9) as u64 + c, Ordering::SeqCst);
+        let r = self.sim.step().unwrap();
+        self.t += 1e-6 + c as f64 * 1e-9;
+        r
+    }
+}
+
 /// Regression (the `sph realtime` hog run of 2026-12-22 whose count was cut
 /// 2 s after the busy process ended): on one thread after a load, the load
 /// goes, and at the same moment the one-thread step becomes dearer than the
@@ -294,56 +349,32 @@ fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
     if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
         return; // one core: no thread choice to test
     }
-    let mut sc = paper_box(0.2);
-    sc.adaptation.enabled = true;
-    sc.adaptation.calibrate = false;
-    sc.adaptation.min_particles = 100;
-    sc.adaptation.max_particles = 800;
-    sc.adaptation.budget = 0.8;
-    sc.solver.threads = 0;
     let (load_on, load_off, end) = (6.0, 14.0, 22.0);
-    let cost = Arc::new(AtomicU64::new(0));
-    let mut sim = Simulation::with_clock(&sc, synthetic_clock(&cost)).unwrap();
-    // One idle core outside [load_on, load_off), none inside, averaged over
-    // the clock time since the last call (the first call knows nothing).
-    let now_ns = Arc::new(AtomicU64::new(0));
-    let clock_seen = now_ns.clone();
-    let mut last: Option<f64> = None;
-    sim.set_idle_source(Box::new(move || {
-        let now = clock_seen.load(Ordering::SeqCst) as f64 * 1e-9;
-        let from = last.replace(now)?;
-        let busy = (now.min(load_off) - from.max(load_on)).max(0.0);
-        (now > from).then(|| 1.0 - busy / (now - from))
-    }));
-    let mut t = 0.0;
+    let mut m = LoadedBox::new(0.2, load_on, load_off);
     let mut changes = Vec::new();
-    let target = sim.target_count();
+    let target = m.sim.target_count();
     let mut threads_at_off = 0;
-    while t < end {
+    while m.t < end {
+        let t = m.t;
         let loaded = (load_on..load_off).contains(&t);
         let after = t >= load_off;
         if after && threads_at_off == 0 {
-            threads_at_off = sim.solver().threads();
+            threads_at_off = m.sim.solver().threads();
         }
-        let per = match (sim.solver().threads(), loaded, after) {
+        let per = match (m.sim.solver().threads(), loaded, after) {
             (1, _, false) => 0.75e3,
             (1, _, true) => 1.2e3,
             (_, true, _) => 2.5e3,
             _ => 0.5e3,
         };
-        let c = (per * sim.solver().fluid().len() as f64) as u64;
-        cost.store(c, Ordering::SeqCst);
-        // The step reads the clock before (+1 µs) and after (+c).
-        now_ns.store(((t + 1e-6) * 1e9) as u64 + c, Ordering::SeqCst);
-        let r = sim.step().unwrap();
-        t += 1e-6 + c as f64 * 1e-9;
+        let r = m.step(per);
         if r.target_particles != target {
-            changes.push((t, r.target_particles));
+            changes.push((m.t, r.target_particles));
         }
     }
     assert_eq!(threads_at_off, 1, "the load moved the choice to one thread");
     assert_eq!(changes.first(), None, "no change of the count");
-    assert_eq!(sim.solver().threads(), 2, "back on two threads");
+    assert_eq!(m.sim.solver().threads(), 2, "back on two threads");
 }
 
 /// Regression (the `sph realtime` hog runs of 2026-12-23, the count 18–33 %
@@ -369,49 +400,28 @@ fn a_kept_probe_of_more_threads_is_the_load_gone() {
     if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
         return; // one core: no thread choice to test
     }
-    let mut sc = paper_box(2.0);
-    sc.adaptation.enabled = true;
-    sc.adaptation.calibrate = false;
-    sc.adaptation.min_particles = 100;
-    sc.adaptation.max_particles = 800;
-    sc.adaptation.budget = 0.8;
-    sc.solver.threads = 0;
     let (load_on, load_off, end) = (6.0, 14.0, 26.0);
-    let cost = Arc::new(AtomicU64::new(0));
-    let mut sim = Simulation::with_clock(&sc, synthetic_clock(&cost)).unwrap();
-    let now_ns = Arc::new(AtomicU64::new(0));
-    let clock_seen = now_ns.clone();
-    let mut last: Option<f64> = None;
-    sim.set_idle_source(Box::new(move || {
-        let now = clock_seen.load(Ordering::SeqCst) as f64 * 1e-9;
-        let from = last.replace(now)?;
-        let busy = (now.min(load_off) - from.max(load_on)).max(0.0);
-        (now > from).then(|| 1.0 - busy / (now - from))
-    }));
-    let mut t = 0.0;
+    let mut m = LoadedBox::new(2.0, load_on, load_off);
     let mut changes = Vec::new();
     let mut back_on_two = None;
-    let mut target = sim.target_count();
-    while t < end {
+    let mut target = m.sim.target_count();
+    while m.t < end {
+        let t = m.t;
         let loaded = (load_on..load_off).contains(&t);
-        let per = match (sim.solver().threads(), loaded) {
+        let per = match (m.sim.solver().threads(), loaded) {
             (1, _) if t < load_on + 2.0 => 1.05e3,
             (1, _) => 1.12e3,
             (_, true) => 2.5e3,
             _ => 0.5e3,
         };
-        let c = (per * sim.solver().fluid().len() as f64) as u64;
-        cost.store(c, Ordering::SeqCst);
-        now_ns.store(((t + 1e-6) * 1e9) as u64 + c, Ordering::SeqCst);
-        let r = sim.step().unwrap();
-        t += 1e-6 + c as f64 * 1e-9;
-        let chosen = sim.thread_chooser().map(|c| (c.current(), c.probing()));
-        if t > load_off && back_on_two.is_none() && chosen == Some((2, false)) {
-            back_on_two = Some(t);
+        let r = m.step(per);
+        let chosen = m.sim.thread_chooser().map(|c| (c.current(), c.probing()));
+        if m.t > load_off && back_on_two.is_none() && chosen == Some((2, false)) {
+            back_on_two = Some(m.t);
         }
         if r.target_particles != target {
             target = r.target_particles;
-            changes.push((t, target));
+            changes.push((m.t, target));
         }
     }
     let back = back_on_two.expect("back on two threads after the load");
