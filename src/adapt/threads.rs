@@ -419,6 +419,29 @@ mod tests {
         );
     }
 
+    /// One thread forced while a probe of two threads from one runs (a
+    /// transition's steps too dear): the probe ends as a failed one, one
+    /// thread stays, and no switch is reported (the planner would take it
+    /// for a load that came).
+    #[test]
+    fn forcing_one_thread_during_a_probe_from_one_ends_the_probe() {
+        let mut c = ThreadChooser::new(2, 0.0);
+        let mut t = 0.0;
+        run(&mut c, &mut t, 1000, |n| if n == 2 { 5.0 } else { 1.8 });
+        c.far_behind(t, 5.0);
+        run(&mut c, &mut t, 400, |n| if n == 2 { 5.0 } else { 1.8 });
+        assert_eq!(c.current(), 1);
+        c.idle_hint(0.9, t);
+        c.idle_hint(0.9, t);
+        let ev = run(&mut c, &mut t, 100, |n| if n == 2 { 1.0 } else { 1.8 });
+        assert_eq!(ev.first(), Some(&ThreadEvent::Use(2)), "{ev:?}");
+        assert!(c.probing());
+        let switches = c.switches;
+        assert_eq!(c.force_one(t), Some(ThreadEvent::Use(1)));
+        assert_eq!((c.current(), c.probing()), (1, false));
+        assert_eq!(c.switches, switches);
+    }
+
     /// Runs a probe of one thread whose steps cost `one` (two threads cost
     /// 1) against `limit`; returns the probe's steps and the count kept.
     fn probe_of_one(one: f64, limit: f64) -> (u64, usize) {
