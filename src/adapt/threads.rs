@@ -395,16 +395,23 @@ mod tests {
         assert_eq!(c.current(), 2);
     }
 
-    /// On one thread with the other core idle for two seconds, the next
-    /// probe comes at once instead of after the backed-off period.
-    #[test]
-    fn idle_cores_bring_the_probe_forward() {
+    /// A chooser that a load (two threads at 5.0 per unit, one at 1.8) moved
+    /// to one thread through a far-behind probe, and its clock.
+    fn moved_to_one_by_a_load() -> (ThreadChooser, f64) {
         let mut c = ThreadChooser::new(2, 0.0);
         let mut t = 0.0;
         run(&mut c, &mut t, 1000, |n| if n == 2 { 5.0 } else { 1.8 });
         c.far_behind(t, 5.0);
         run(&mut c, &mut t, 400, |n| if n == 2 { 5.0 } else { 1.8 });
         assert_eq!(c.current(), 1);
+        (c, t)
+    }
+
+    /// On one thread with the other core idle for two seconds, the next
+    /// probe comes at once instead of after the backed-off period.
+    #[test]
+    fn idle_cores_bring_the_probe_forward() {
+        let (mut c, mut t) = moved_to_one_by_a_load();
         c.idle_hint(0.1, t); // the hog still runs
         c.idle_hint(0.9, t + 1.0);
         run(&mut c, &mut t, 1000, |n| if n == 2 { 1.0 } else { 1.8 });
@@ -425,12 +432,7 @@ mod tests {
     /// for a load that came).
     #[test]
     fn forcing_one_thread_during_a_probe_from_one_ends_the_probe() {
-        let mut c = ThreadChooser::new(2, 0.0);
-        let mut t = 0.0;
-        run(&mut c, &mut t, 1000, |n| if n == 2 { 5.0 } else { 1.8 });
-        c.far_behind(t, 5.0);
-        run(&mut c, &mut t, 400, |n| if n == 2 { 5.0 } else { 1.8 });
-        assert_eq!(c.current(), 1);
+        let (mut c, mut t) = moved_to_one_by_a_load();
         c.idle_hint(0.9, t);
         c.idle_hint(0.9, t);
         let ev = run(&mut c, &mut t, 100, |n| if n == 2 { 1.0 } else { 1.8 });
