@@ -279,20 +279,33 @@ fn offline_runs_adapt_and_move_tools_on_their_paths() {
 
 /// The paper box's 800 particles with the adaptation on, uncalibrated,
 /// budget 0.8 of dt = 1 ms, the thread choice on (`threads` 0) and T_b
-/// `tb`, on a synthetic clock whose machine has one idle core outside
-/// [load_on, load_off) and none inside. The idle source reads like
-/// /proc/stat: the idle share of the clock time since its last call (the
-/// first call knows nothing).
+/// `tb`, on a synthetic clock whose machine has a busy process on one core
+/// over [load_on, load_off). The idle source reads like /proc/stat: the
+/// idle share of the machine's cores over the clock time since its last
+/// call (the first call knows nothing), with this simulation's own
+/// threads busy for each step's cost on each of them (a step's idle
+/// workers poll). Steps run back to back, or `paced` at the ticks of dt
+/// as the live loop runs them (the thread idle in between).
 struct LoadedBox {
     sim: Simulation,
     cost: Arc<AtomicU64>,
-    now_ns: Arc<AtomicU64>,
-    /// Clock time [s].
+    /// Clock time at the start of the next step [ns].
+    start_ns: Arc<AtomicU64>,
+    /// Thread-nanoseconds this simulation's steps were busy for since the
+    /// idle source's last call.
+    busy_ns: Arc<AtomicU64>,
+    paced: bool,
+    /// Clock time [ns] and [s].
+    now_ns: u64,
     t: f64,
 }
 
 impl LoadedBox {
     fn new(tb: f64, load_on: f64, load_off: f64) -> LoadedBox {
+        LoadedBox::with_pace(tb, load_on, load_off, false)
+    }
+
+    fn with_pace(tb: f64, load_on: f64, load_off: f64, paced: bool) -> LoadedBox {
         let mut sc = paper_box(tb);
         sc.adaptation.enabled = true;
         sc.adaptation.calibrate = false;
@@ -301,33 +314,55 @@ impl LoadedBox {
         sc.adaptation.budget = 0.8;
         sc.solver.threads = 0;
         let cost = Arc::new(AtomicU64::new(0));
-        let mut sim = Simulation::with_clock(&sc, synthetic_clock(&cost)).unwrap();
-        let now_ns = Arc::new(AtomicU64::new(0));
-        let clock_seen = now_ns.clone();
+        let start_ns = Arc::new(AtomicU64::new(0));
+        let busy_ns = Arc::new(AtomicU64::new(0));
+        // A step reads the clock twice: at its start and at its end.
+        let (c, s0) = (cost.clone(), start_ns.clone());
+        let mut end = false;
+        let clock = Box::new(move || {
+            let at = s0.load(Ordering::SeqCst) + if end { c.load(Ordering::SeqCst) } else { 0 };
+            end = !end;
+            at as f64 * 1e-9
+        });
+        let mut sim = Simulation::with_clock(&sc, clock).unwrap();
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        let (s1, c1, b) = (start_ns.clone(), cost.clone(), busy_ns.clone());
         let mut last: Option<f64> = None;
+        // Read at the end of a step.
         sim.set_idle_source(Box::new(move || {
-            let now = clock_seen.load(Ordering::SeqCst) as f64 * 1e-9;
+            let now = (s1.load(Ordering::SeqCst) + c1.load(Ordering::SeqCst)) as f64 * 1e-9;
+            let ours = b.swap(0, Ordering::SeqCst) as f64 * 1e-9;
             let from = last.replace(now)?;
-            let busy = (now.min(load_off) - from.max(load_on)).max(0.0);
-            (now > from).then(|| 1.0 - busy / (now - from))
+            let load = (now.min(load_off) - from.max(load_on)).max(0.0);
+            (now > from).then(|| (cores - (load + ours) / (now - from)).max(0.0))
         }));
         LoadedBox {
             sim,
             cost,
-            now_ns,
+            start_ns,
+            busy_ns,
+            paced,
+            now_ns: 0,
             t: 0.0,
         }
     }
 
-    /// One step costing `per` ns of clock per fluid particle.
+    /// One step costing `per` ns of clock per fluid particle, 1 µs after
+    /// the last one ended (paced: at the next tick of dt).
     fn step(&mut self, per: f64) -> adaptive_sph::SimReport {
         let c = (per * self.sim.solver().fluid().len() as f64) as u64;
+        let threads = self.sim.solver().threads() as u64;
         self.cost.store(c, Ordering::SeqCst);
-        // The step reads the clock before (+1 µs) and after (+c).
-        self.now_ns
-            .store(((self.t + 1e-6) * 1e9) as u64 + c, Ordering::SeqCst);
+        let start = self.now_ns + 1_000;
+        self.start_ns.store(start, Ordering::SeqCst);
+        self.busy_ns.fetch_add(c * threads, Ordering::SeqCst);
         let r = self.sim.step().unwrap();
-        self.t += 1e-6 + c as f64 * 1e-9;
+        self.now_ns = start + c;
+        if self.paced {
+            let tick = (self.sim.solver().params().dt * 1e9) as u64;
+            self.now_ns = self.now_ns.div_ceil(tick) * tick;
+        }
+        self.t = self.now_ns as f64 * 1e-9;
         r
     }
 }
@@ -442,6 +477,54 @@ fn a_kept_probe_of_more_threads_is_the_load_gone() {
         "growth back {:.2} s after the switch: {changes:?}",
         grew_at - back
     );
+}
+
+/// Regression (the `sph realtime` hog runs of 2026-12-23 whose first cut
+/// went to 0.25–0.37 of the count): /proc/stat's idle CPU counted this
+/// simulation's own idle time. One thread that steps for a third of each
+/// tick leaves two thirds of its core idle, a busy process on the other
+/// core does not hide that, and two threads were probed under the load
+/// every 5 s (each aborted, with late steps). Synthetic clock, paced at
+/// the ticks of dt = 1 ms, per particle and step: two threads 0.2 µs
+/// (2.5 µs under the load: real time lost), one thread 0.35 µs (0.28 ms at
+/// 800, the machine's idle CPU 0.72 cores under the load, all of it ours);
+/// the load from 3 s to 15 s. The load moves the choice to one thread, no
+/// probe of two threads runs until it goes (checked: with the machine's
+/// figure, the idle probes came), and two threads are back after it.
+#[test]
+fn the_simulations_own_idle_time_does_not_bring_a_probe_under_a_load() {
+    if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
+        return; // one core: no thread choice to test
+    }
+    let (load_on, load_off, end) = (3.0, 15.0, 22.0);
+    let mut m = LoadedBox::with_pace(2.0, load_on, load_off, true);
+    let mut on_one_at = None;
+    let mut probes_under_load = 0;
+    let mut was_probing = false;
+    while m.t < end {
+        let t = m.t;
+        let loaded = (load_on..load_off).contains(&t);
+        let per = match (m.sim.solver().threads(), loaded) {
+            (1, _) => 0.35e3,
+            (_, true) => 2.5e3,
+            _ => 0.2e3,
+        };
+        m.step(per);
+        let c = m.sim.thread_chooser().unwrap();
+        if loaded && on_one_at.is_none() && (c.current(), c.probing()) == (1, false) {
+            on_one_at = Some(m.t);
+        }
+        if on_one_at.is_some() && loaded && c.probing() && !was_probing {
+            probes_under_load += 1;
+        }
+        was_probing = c.probing();
+    }
+    let on_one = on_one_at.expect("the load moved the choice to one thread");
+    // 1.17 s after the load here (the far-behind look, then the probe of
+    // one thread); 2 s is slack for that, not the point of the test
+    assert!(on_one < load_on + 2.0, "on one thread at {on_one:.2} s");
+    assert_eq!(probes_under_load, 0, "probes of two threads under the load");
+    assert_eq!(m.sim.solver().threads(), 2, "back on two threads after it");
 }
 
 /// Regression (2026-12-22): two arms restored from one checkpoint (the

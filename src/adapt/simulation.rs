@@ -13,7 +13,7 @@ use super::calibrate::{calibrate, scene_at_count, Calibration};
 use super::compensation::TransitionTerms;
 use super::planner::{transition_time, work, Coefficients, CostSample, PlanParams, Planner};
 use super::threads::{
-    machine_idle, IdleSource, ThreadChooser, ThreadEvent, OVER_BUDGET_IDLE_PERIOD,
+    machine_idle, others_idle, IdleSource, ThreadChooser, ThreadEvent, OVER_BUDGET_IDLE_PERIOD,
 };
 use super::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
@@ -169,6 +169,9 @@ pub struct Simulation {
     idle: IdleSource,
     /// Clock time of the last idle sample.
     idle_at: f64,
+    /// Thread-seconds the steps since the last idle sample kept this
+    /// simulation's threads busy (compute time × threads) [s].
+    stepping_since_idle: f64,
     /// Compute time per step, every step (transitions too), over about 50
     /// steps [s]: what says real time is lost badly in a transition.
     raw_cost: f64,
@@ -216,6 +219,7 @@ impl Simulation {
             chooser: None,
             idle: machine_idle(),
             idle_at: f64::NEG_INFINITY,
+            stepping_since_idle: 0.0,
             raw_cost: 0.0,
             last_time: 0.0,
             cores: crate::solver::available_cores(),
@@ -579,9 +583,17 @@ impl Simulation {
             1.0
         };
         let mut idle_ev = None;
+        // The step just taken ran on the solver's threads (a switch below
+        // applies to the next one).
+        self.stepping_since_idle += dtc * self.solver.threads() as f64;
         if t1 - self.idle_at >= idle_period {
+            let window = t1 - self.idle_at;
             self.idle_at = t1;
-            if let Some(idle) = (self.idle)() {
+            let stepping = std::mem::take(&mut self.stepping_since_idle);
+            let machine = (self.idle)();
+            if let Some(idle) =
+                machine.map(|m| others_idle(m, self.solver.threads(), window, stepping))
+            {
                 c.idle_hint(idle, t1);
                 if fewer && over_budget {
                     idle_ev = c.over_budget_idle(idle, t1);

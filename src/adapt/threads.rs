@@ -25,9 +25,10 @@ pub const MAX_PROBE_PERIOD: f64 = 240.0;
 /// Steps that the base (the current choice's cost per unit of work)
 /// averages over.
 const BASE_STEPS: f64 = 250.0;
-/// On fewer threads than cores: this much idle CPU on the machine [cores
-/// beyond the ones in use, fraction of each] in two one-second samples in a
-/// row means the contention went away, and the next probe comes at once.
+/// On fewer threads than cores: this much idle CPU on the cores the
+/// simulation leaves unused [fraction of each; `others_idle`] in two
+/// one-second samples in a row means the contention went away, and the
+/// next probe comes at once.
 pub const IDLE_FOR_PROBE: f64 = 0.6;
 /// Probes because real time is lost come at most this often [s]: when
 /// one thread is no faster, the count has to be cut, and the planner needs
@@ -83,6 +84,27 @@ impl IdleMeter {
         let cores = crate::solver::available_cores() as f64;
         Some(idle.saturating_sub(pi) as f64 / dt as f64 * cores)
     }
+}
+
+/// The idle CPU of the cores the simulation leaves to others [cores]: the
+/// machine's idle CPU over a window of `window` seconds less this
+/// simulation's own idle time on the `threads` it runs on, which a step
+/// keeps busy for `stepping` thread-seconds of the window (every thread of
+/// a step's pool is busy while it runs: the idle ones poll).
+///
+/// /proc/stat cannot tell whose core is idle: one thread that steps for a
+/// third of each tick leaves two thirds of its core idle, which a busy
+/// process on the other core then does not hide, and two threads were
+/// probed under the load. Steps on more threads than `threads` in the
+/// window (a probe's) only make the own idle time smaller, so the
+/// correction errs towards the machine's figure. Not finite or no window:
+/// the machine's figure.
+pub fn others_idle(machine_idle: f64, threads: usize, window: f64, stepping: f64) -> f64 {
+    if !(window > 0.0 && window.is_finite() && stepping.is_finite()) {
+        return machine_idle;
+    }
+    let own = (threads as f64 - stepping / window).clamp(0.0, threads as f64);
+    (machine_idle - own).max(0.0)
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -146,9 +168,10 @@ impl ThreadChooser {
         }
     }
 
-    /// The machine's idle CPU over the last second [cores]: on fewer threads
-    /// than cores, two such samples with the unused cores mostly idle bring
-    /// the next probe forward (the contention is gone).
+    /// The idle CPU of the cores left unused over the last second [cores;
+    /// `others_idle`]: on fewer threads than cores, two such samples with
+    /// the unused cores mostly idle bring the next probe forward (the
+    /// contention is gone).
     pub fn idle_hint(&mut self, idle_cores: f64, now: f64) {
         if self.probe.is_some() || self.current >= self.max {
             self.idle_seen = 0;
@@ -166,8 +189,9 @@ impl ThreadChooser {
         }
     }
 
-    /// On fewer threads than cores with the cost over the budget: the
-    /// machine's idle CPU since the last sample [cores]. If the unused
+    /// On fewer threads than cores with the cost over the budget: the idle
+    /// CPU of the unused cores since the last sample [cores;
+    /// `others_idle`]. If the unused
     /// cores are mostly idle, more threads are probed at once (one sample
     /// is enough: the alternative is a cut, which disturbs the fluid and
     /// takes tens of seconds to grow back), at most every
@@ -354,6 +378,26 @@ mod tests {
             }
         }
         ev
+    }
+
+    /// The idle CPU left to others: the machine's figure less this
+    /// simulation's own idle share of its threads (exact sums of binary
+    /// fractions, so compared exactly).
+    #[test]
+    fn others_idle_removes_the_simulations_own_idle_time() {
+        // one thread busy a quarter of a 1-s window, a busy process on the
+        // other core: the machine's 0.75 idle cores are all ours
+        assert_eq!(others_idle(0.75, 1, 1.0, 0.25), 0.0);
+        // the other core free as well
+        assert_eq!(others_idle(1.75, 1, 1.0, 0.25), 1.0);
+        // a probe's two-thread steps in the window: more busy time than one
+        // thread holds, no own idle time, the machine's figure
+        assert_eq!(others_idle(0.5, 1, 0.5, 0.75), 0.5);
+        // never below zero (the machine's figure lags by a tick)
+        assert_eq!(others_idle(0.25, 2, 1.0, 1.5), 0.0);
+        // no window yet (the first sample), or one not finite
+        assert_eq!(others_idle(0.5, 1, f64::INFINITY, 0.0), 0.5);
+        assert_eq!(others_idle(0.5, 1, 0.0, 0.0), 0.5);
     }
 
     /// Quiet machine: two threads are 1.8x faster; every probe of one
