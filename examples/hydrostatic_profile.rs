@@ -7,9 +7,13 @@
 //! of pressure against depth, over ρ0·g (docs/forces.md).
 //!
 //! `cargo run --release --example hydrostatic_profile [-- BETA_PA]
-//! [--pressure-gain lattice|local]` (default the scene's 50000 and gain)
+//! [--pressure-gain lattice|local] [--settle S] [--average A] [--grid K]
+//! [--perturb J]` (default the scene's 50000 and gain, and `sph
+//! validate`'s measure: 2 s, 0.5 s, 3 × 3 points per plane). `--perturb J`
+//! multiplies β by 1 + J·1e-12: a change of the bits and of nothing else,
+//! to see how much of a figure is the packing's chaos (docs/forces.md).
 
-use adaptive_sph::experiments::validate;
+use adaptive_sph::experiments::validate::{self, ColumnMeasure};
 use adaptive_sph::params::PressureGain;
 use adaptive_sph::Scene;
 
@@ -20,6 +24,18 @@ struct Args {
     /// `solver.pressure_gain`: `lattice`, `local` or `packing` (default: the scene's).
     #[arg(long, value_parser = parse_gain)]
     pressure_gain: Option<PressureGain>,
+    /// Settling time before the average [s].
+    #[arg(long, default_value_t = ColumnMeasure::default().settle)]
+    settle: f64,
+    /// Averaging time [s] (50 samples).
+    #[arg(long, default_value_t = ColumnMeasure::default().average)]
+    average: f64,
+    /// Points per side of each plane's grid.
+    #[arg(long, default_value_t = ColumnMeasure::default().grid)]
+    grid: usize,
+    /// β × (1 + J·1e-12).
+    #[arg(long, default_value_t = 0)]
+    perturb: i32,
 }
 
 fn parse_gain(s: &str) -> Result<PressureGain, String> {
@@ -40,8 +56,15 @@ fn main() {
     if let Some(g) = args.pressure_gain {
         scene.solver.pressure_gain = g;
     }
+    scene.solver.stiffness *= 1.0 + args.perturb as f64 * 1e-12;
     let t0 = std::time::Instant::now();
-    let r = validate::hydrostatic_profile_scene(&scene);
+    let measure = ColumnMeasure {
+        settle: args.settle,
+        average: args.average,
+        grid: args.grid,
+    };
+    let c = validate::hydrostatic_column_with(&scene, measure);
+    let r = c.profile;
     let (beta, gamma) = (scene.solver.stiffness, scene.solver.exponent);
     let (rho0, g) = (scene.solver.rest_density, 9.81);
     println!(
@@ -64,9 +87,10 @@ fn main() {
     }
     let slope = r.fitted_gradient();
     println!(
-        "beta {beta} Pa: worst {:.2} %, fitted dp/dz / (rho0 g) {:.4}, {:.1} s",
+        "beta {beta} Pa: worst {:.2} %, fitted dp/dz / (rho0 g) {:.4}; the axis probes' worst {:.2} %; {:.1} s",
         100.0 * r.worst_rel,
         slope / (rho0 * g),
+        100.0 * c.probes.worst_rel,
         t0.elapsed().as_secs_f64()
     );
 }

@@ -360,12 +360,37 @@ pub struct HydrostaticColumn {
     pub profile: Hydrostatic,
 }
 
+/// How a resting column is measured: settled for `settle` [s], then
+/// averaged over `average` [s] (50 samples), each plane the mean of
+/// `grid` × `grid` points at least h from the side walls.
+#[derive(Debug, Clone, Copy)]
+pub struct ColumnMeasure {
+    pub settle: f64,
+    pub average: f64,
+    pub grid: usize,
+}
+
+impl Default for ColumnMeasure {
+    fn default() -> ColumnMeasure {
+        ColumnMeasure {
+            settle: 2.0,
+            average: 0.5,
+            grid: 3,
+        }
+    }
+}
+
 /// `HydrostaticColumn` of a resting-column scene.
 pub fn hydrostatic_column(scene: &Scene) -> HydrostaticColumn {
+    hydrostatic_column_with(scene, ColumnMeasure::default())
+}
+
+/// `HydrostaticColumn` of a resting-column scene, measured as `m` says.
+pub fn hydrostatic_column_with(scene: &Scene, m: ColumnMeasure) -> HydrostaticColumn {
     let mut s = Solver::new(scene).expect("valid");
     let mut stats = RunStats::start(&s);
     let dt = s.params().dt;
-    for _ in 0..(2.0 / dt).round() as usize {
+    for _ in 0..(m.settle / dt).round() as usize {
         stats.step(&mut s);
     }
     let (lo, hi) = s.container();
@@ -374,15 +399,23 @@ pub fn hydrostatic_column(scene: &Scene) -> HydrostaticColumn {
     let rho0 = s.params().rest_density;
     let g = s.gravity().norm();
     let (nprobe, nplane) = (10, 12);
-    let xy: Vec<(f64, f64)> = (0..9)
-        .map(|k| {
-            let f = |i: usize, a: usize| lo[a] + h + (hi[a] - lo[a] - 2.0 * h) * i as f64 / 2.0;
-            (f(k % 3, 0), f(k / 3, 1))
+    let k = m.grid.max(1);
+    let xy: Vec<(f64, f64)> = (0..k * k)
+        .map(|j| {
+            let f = |i: usize, a: usize| {
+                let t = if k > 1 {
+                    i as f64 / (k - 1) as f64
+                } else {
+                    0.5
+                };
+                lo[a] + h + (hi[a] - lo[a] - 2.0 * h) * t
+            };
+            (f(j % k, 0), f(j / k, 1))
         })
         .collect();
     let area = (hi.x - lo.x) * (hi.y - lo.y);
     let samples = 50;
-    let every = ((0.5 / dt) / samples as f64).round() as usize;
+    let every = ((m.average / dt) / samples as f64).round().max(1.0) as usize;
     let mut probe_acc = vec![0.0; nprobe];
     let mut surface = 0.0;
     let mut plane_acc = vec![0.0; nplane];
