@@ -191,11 +191,10 @@ impl ThreadChooser {
 
     /// On fewer threads than cores with the cost over the budget: the idle
     /// CPU of the unused cores since the last sample [cores;
-    /// `others_idle`]. If the unused
-    /// cores are mostly idle, more threads are probed at once (one sample
-    /// is enough: the alternative is a cut, which disturbs the fluid and
-    /// takes tens of seconds to grow back), at most every
-    /// `IDLE_PROBE_MIN`.
+    /// `others_idle`]. If the unused cores are mostly idle, more threads
+    /// are probed at once (one sample is enough: the alternative is a cut,
+    /// which disturbs the fluid and takes tens of seconds to grow back), at
+    /// most every `IDLE_PROBE_MIN`.
     pub fn over_budget_idle(&mut self, idle_cores: f64, now: f64) -> Option<ThreadEvent> {
         if self.probe.is_some() || self.current >= self.max {
             return None;
