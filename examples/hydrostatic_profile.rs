@@ -8,10 +8,11 @@
 //!
 //! `cargo run --release --example hydrostatic_profile [-- BETA_PA]
 //! [--pressure-gain lattice|local] [--settle S] [--average A] [--grid K]
-//! [--perturb J]` (default the scene's 50000 and gain, and `sph
-//! validate`'s measure: 2 s, 0.5 s, 3 × 3 points per plane). `--perturb J`
-//! multiplies β by 1 + J·1e-12: a change of the bits and of nothing else,
-//! to see how much of a figure is the packing's chaos (docs/forces.md).
+//! [--perturb J] [--spacing DX]`: by default the scene's β (50000 Pa),
+//! gain and spacing, and `sph validate`'s measure (2 s, 0.5 s, 3 × 3
+//! points per plane). `--perturb J` multiplies β by 1 + J·1e-12: a change
+//! of the bits and of nothing else, to see how much of a figure is the
+//! packing's chaos (docs/forces.md).
 
 use adaptive_sph::experiments::validate::{self, ColumnMeasure};
 use adaptive_sph::params::PressureGain;
@@ -36,6 +37,10 @@ struct Args {
     /// β × (1 + J·1e-12).
     #[arg(long, default_value_t = 0)]
     perturb: i32,
+    /// The fluid's spacing [m] (default: the scene's 0.04; h stays 2
+    /// spacings).
+    #[arg(long)]
+    spacing: Option<f64>,
 }
 
 fn parse_gain(s: &str) -> Result<PressureGain, String> {
@@ -57,6 +62,9 @@ fn main() {
         scene.solver.pressure_gain = g;
     }
     scene.solver.stiffness *= 1.0 + args.perturb as f64 * 1e-12;
+    if let Some(dx) = args.spacing {
+        scene.fluid.spacing = dx;
+    }
     let t0 = std::time::Instant::now();
     let measure = ColumnMeasure {
         settle: args.settle,
