@@ -14,6 +14,13 @@ fn column() -> &'static validate::HydrostaticColumn {
     COLUMN.get_or_init(|| validate::hydrostatic_column(&Scene::builtin("hydrostatic").unwrap()))
 }
 
+/// The column of the hydrostatic checks (`validate::check_column`: the
+/// same scene at half its spacing, settled 4 s), run once.
+fn check_column() -> &'static validate::HydrostaticColumn {
+    static COLUMN: OnceLock<validate::HydrostaticColumn> = OnceLock::new();
+    COLUMN.get_or_init(validate::check_column)
+}
+
 /// The same column with `pressure_gain: lattice`, the gain the other two
 /// are measured against.
 fn lattice_column() -> &'static validate::HydrostaticColumn {
@@ -46,10 +53,11 @@ fn resting_lattice_density() {
     assert_pass(&validate::resting_lattice());
 }
 
-/// Pressure against ρ0·g·depth at 10 probes within 5 % (issue 2).
+/// Pressure against ρ0·g·depth at 10 probes within 5 % (issue 2), on the
+/// checks' column (`validate::check_column`).
 #[test]
 fn hydrostatic_pressure() {
-    let r = &column().probes;
+    let r = &check_column().probes;
     assert_eq!(r.probes.len(), 10);
     assert_pass(&validate::hydrostatic_check(r));
     for (depth, m, refp) in &r.probes {
@@ -62,10 +70,11 @@ fn hydrostatic_pressure() {
 
 /// Pressure against ρ0·g·depth on 12 planes from 0.15 of the depth to one
 /// kernel radius above the floor, each the mean of 3 × 3 points (issue
-/// 16); tolerance `HYDROSTATIC_PROFILE_TOLERANCE_PCT`, why beside it.
+/// 16), on the checks' column; tolerance
+/// `HYDROSTATIC_PROFILE_TOLERANCE_PCT`, why beside it.
 #[test]
 fn hydrostatic_profile_to_the_floor() {
-    let c = validate::hydrostatic_profile_check(&column().profile);
+    let c = validate::hydrostatic_profile_check(&check_column().profile);
     assert!(c.note.starts_with("12 planes"), "{}", c.note);
     assert_pass(&c);
 }
@@ -76,9 +85,12 @@ fn hydrostatic_profile_to_the_floor() {
 /// chain (docs/forces.md, "Each particle's own gain"); a few ulp in every
 /// pressure moved both slopes the same way by 0.3–0.55 points. So: local
 /// within 1 % (0.5 points of margin), the lattice's at least 1.2 points
-/// steeper (gaps 1.64 and 1.89). The worst plane must pass the profile's
-/// own tolerance (`HYDROSTATIC_PROFILE_TOLERANCE_PCT`): it read 2.53 % and
-/// 3.80 % in the two runs, too noisy for issue 16's 3 %.
+/// steeper (gaps 1.64 and 1.89). On this coarse column (the scene's own
+/// spacing) the worst plane is the top one, 1.4 h below the surface, at
+/// 3.3–6.1 % for every gain however long it settles (docs/forces.md, "How
+/// long the column has settled"); local read 2.53 % and 3.80 % in the two
+/// runs above, so it must stay under 5 % (the tolerance the checks had on
+/// this column).
 #[test]
 fn the_local_gain_balances_the_settled_column() {
     let mut scene = Scene::builtin("hydrostatic").unwrap();
@@ -97,7 +109,7 @@ fn the_local_gain_balances_the_settled_column() {
         "lattice gain: dp/dz = {gk} rho0 g against local's {gl}"
     );
     assert!(
-        local.worst_rel * 100.0 < validate::HYDROSTATIC_PROFILE_TOLERANCE_PCT,
+        local.worst_rel * 100.0 < 5.0,
         "local gain: worst plane {}",
         local.worst_rel
     );

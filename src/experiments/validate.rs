@@ -190,6 +190,8 @@ pub struct Hydrostatic {
     pub weight: Vec<f64>,
     pub worst_rel: f64,
     pub stats: RunStats,
+    /// The simulated time the probes were averaged over [s].
+    pub window: (f64, f64),
 }
 
 /// Cost and accuracy gathered while a validation run steps.
@@ -273,6 +275,7 @@ impl Hydrostatic {
             weight: Vec::new(),
             worst_rel: worst,
             stats,
+            window: (0.0, 0.0),
         }
     }
 
@@ -450,19 +453,49 @@ pub fn hydrostatic_column_with(scene: &Scene, m: ColumnMeasure) -> HydrostaticCo
     let zs = surface / samples as f64;
     let depths = (0..nprobe).map(|p| zs * (0.15 + 0.7 * p as f64 / (nprobe - 1) as f64));
     let measured = probe_acc.iter().map(|a| a / samples as f64);
-    let probes = Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats.clone());
+    let mut probes =
+        Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats.clone());
     let planes = (samples / 2) as f64;
     let depths = depth_acc.iter().map(|d| d / planes);
     let measured = plane_acc.iter().map(|a| a / planes);
     let mut profile = Hydrostatic::against_rho_g_depth(depths.zip(measured), rho0 * g, stats);
     profile.weight = weight_acc.iter().map(|w| w / planes).collect();
+    let window = (m.settle, m.settle + (samples * every) as f64 * dt);
+    (probes.window, profile.window) = (window, window);
     HydrostaticColumn { probes, profile }
 }
 
-/// Both hydrostatic checks of `sph validate` on the `hydrostatic` scene,
-/// from one run: `hydrostatic_check` and `hydrostatic_profile_check`.
+/// The spacing of the column the hydrostatic checks read [m]: half the
+/// `hydrostatic` scene's 0.04 (20 × 20 × 40 = 16000 particles). At the
+/// scene's own spacing the column is 10 particles across and its top plane
+/// 1.4 h below the surface, where it reads +3.3 to +6.1 % however long it
+/// settles, while the planes below read 1–3 %; at 0.02 m, settled, every
+/// plane reads 0.8–1.6 % (docs/forces.md, "How long the column has
+/// settled": a sweep of spacing, settling time and bit-level
+/// perturbations).
+pub const CHECK_COLUMN_SPACING: f64 = 0.02;
+/// How the checks' column is measured: settled 4 s (at 0.02 m the column
+/// is still settling at 2 s, its slope 2.2–2.7 % steep; from 4 s on the
+/// figures hold: 4, 8 and 16 s read alike), averaged over 2 s (a longer
+/// average thins the packing's chaos).
+pub const CHECK_COLUMN_MEASURE: ColumnMeasure = ColumnMeasure {
+    settle: 4.0,
+    average: 2.0,
+    grid: 3,
+};
+
+/// The column of `sph validate`'s hydrostatic checks: the `hydrostatic`
+/// scene at `CHECK_COLUMN_SPACING`, measured as `CHECK_COLUMN_MEASURE`.
+pub fn check_column() -> HydrostaticColumn {
+    let mut scene = Scene::builtin("hydrostatic").expect("built-in");
+    scene.fluid.spacing = CHECK_COLUMN_SPACING;
+    hydrostatic_column_with(&scene, CHECK_COLUMN_MEASURE)
+}
+
+/// Both hydrostatic checks of `sph validate`, from one run of
+/// `check_column`: `hydrostatic_check` and `hydrostatic_profile_check`.
 pub fn hydrostatic_checks() -> Vec<Check> {
-    let c = hydrostatic_column(&Scene::builtin("hydrostatic").expect("built-in"));
+    let c = check_column();
     vec![
         hydrostatic_check(&c.probes),
         hydrostatic_profile_check(&c.profile),
@@ -479,8 +512,10 @@ pub fn hydrostatic_check(r: &Hydrostatic) -> Check {
         5.0,
         "%",
         format!(
-            "{} probes, 0.15-0.85 of depth, averaged 2.0-2.5 s",
-            r.probes.len()
+            "{} probes, 0.15-0.85 of depth, averaged {:.1}-{:.1} s",
+            r.probes.len(),
+            r.window.0,
+            r.window.1
         ),
     )
 }
@@ -496,20 +531,21 @@ pub fn hydrostatic_profile_check(r: &Hydrostatic) -> Check {
         HYDROSTATIC_PROFILE_TOLERANCE_PCT,
         "%",
         format!(
-            "{} planes of 3 x 3 points, 0.15 of the depth to h above the floor ({deepest:.3} m deep), averaged 2.0-2.5 s",
-            r.probes.len()
+            "{} planes of 3 x 3 points, 0.15 of the depth to h above the floor ({deepest:.3} m deep), averaged {:.1}-{:.1} s",
+            r.probes.len(),
+            r.window.0,
+            r.window.1
         ),
     )
 }
 
-/// Tolerance of `hydrostatic_profile_check` [%]. Issue 16 asks for 3 % (1.5 %
-/// measured); with `pressure_gain: packing` the model measures 3.44 % at
-/// the worst plane (3.86 % before the Tait equation's `powf` became a
-/// product chain: a few ulp per pressure move the worst plane by up to 1.3
-/// points; the `lattice` gain 4.9–5.1 %, its gradient 1.8–2.4 % over ρ0·g;
-/// docs/forces.md, "One gain from the packing"), so 5 % is the tolerance
-/// with margin and the target is not met.
-pub const HYDROSTATIC_PROFILE_TOLERANCE_PCT: f64 = 5.0;
+/// Tolerance of `hydrostatic_profile_check` [%]: issue 16's 3 % (its
+/// target 1.5 %). On `check_column` the worst plane read 1.10–1.50 % in
+/// six runs whose bits differed (β × (1 + J·1e-12), J = 0…5; the slope
+/// 1.0035–1.0118 ρ0·g), so the 0.4-point spread of the packing's chaos
+/// leaves 1.5 points of margin. (On the scene's own spacing, 2 s into
+/// settling as the check read before, 3.3–3.9 %, the top plane's.)
+pub const HYDROSTATIC_PROFILE_TOLERANCE_PCT: f64 = 3.0;
 
 /// One submerged-tool check of `sph validate`: a still tool of each shape
 /// in a resting column (`forces::SubmergedCase`, dx 0.03 m, a 0.4 × 0.4 m
