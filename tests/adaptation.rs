@@ -277,6 +277,11 @@ fn offline_runs_adapt_and_move_tools_on_their_paths() {
     assert!(worst < 1e-9, "off the path by {worst} m");
 }
 
+/// One core: the thread choice does not run (it needs several).
+fn one_core() -> bool {
+    std::thread::available_parallelism().map_or(1, |n| n.get()) < 2
+}
+
 /// The paper box's 800 particles with the adaptation on, uncalibrated,
 /// budget 0.8 of dt = 1 ms, the thread choice on (`threads` 0) and T_b
 /// `tb`, on a synthetic clock whose machine has a busy process on one core
@@ -381,8 +386,8 @@ impl LoadedBox {
 /// went; with no idle core after the load, the same cut.
 #[test]
 fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
-    if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
-        return; // one core: no thread choice to test
+    if one_core() {
+        return; // no thread choice to test
     }
     let (load_on, load_off, end) = (6.0, 14.0, 22.0);
     let mut m = LoadedBox::new(0.2, load_on, load_off);
@@ -432,8 +437,8 @@ fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
 /// switch instead of 3.0 s).
 #[test]
 fn a_kept_probe_of_more_threads_is_the_load_gone() {
-    if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
-        return; // one core: no thread choice to test
+    if one_core() {
+        return; // no thread choice to test
     }
     let (load_on, load_off, end) = (6.0, 14.0, 26.0);
     let mut m = LoadedBox::new(2.0, load_on, load_off);
@@ -493,8 +498,8 @@ fn a_kept_probe_of_more_threads_is_the_load_gone() {
 /// figure, the idle probes came), and two threads are back after it.
 #[test]
 fn the_simulations_own_idle_time_does_not_bring_a_probe_under_a_load() {
-    if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
-        return; // one core: no thread choice to test
+    if one_core() {
+        return; // no thread choice to test
     }
     let (load_on, load_off, end) = (3.0, 15.0, 22.0);
     let mut m = LoadedBox::with_pace(2.0, load_on, load_off, true);
