@@ -25,10 +25,14 @@ impl Isa {
         }
     }
 
-    /// The widest build this CPU supports.
+    /// The widest build this CPU supports. (The SIMD scans count their
+    /// hits with POPCNT, which every AVX2 CPU has; it is checked anyway.)
     pub fn best() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
+            if !std::is_x86_feature_detected!("popcnt") {
+                return Isa::Portable;
+            }
             if std::is_x86_feature_detected!("avx512f") {
                 return Isa::Avx512;
             }

@@ -76,13 +76,34 @@ unsafe fn scan32_tail(
 
 #[cfg(target_arch = "x86_64")]
 mod scan_simd {
-    use super::{scan32_tail, Pos32, Query};
+    use super::{Pos32, Query};
     use std::arch::x86_64::*;
 
+    /// For each 8-bit lane mask, the positions of its set lanes in
+    /// ascending order, one per byte from the lowest (the rest 0): the
+    /// AVX2 scan's compress, 2 KiB.
+    const COMPRESS8: [u64; 256] = {
+        let mut t = [0u64; 256];
+        let mut m = 0;
+        while m < 256 {
+            let (mut v, mut k, mut l) = (0u64, 0, 0);
+            while l < 8 {
+                if m & (1 << l) != 0 {
+                    v |= (l as u64) << (8 * k);
+                    k += 1;
+                }
+                l += 1;
+            }
+            t[m] = v;
+            m += 1;
+        }
+        t
+    };
+
     /// # Safety
-    /// AVX2 present; every run within `p`; `dst` has room for the runs'
-    /// total length.
-    #[target_feature(enable = "avx2")]
+    /// AVX2 and POPCNT present; every run within `p`; `dst` has room for
+    /// the runs' total length + 8.
+    #[target_feature(enable = "avx2,popcnt")]
     pub(super) unsafe fn avx2(
         p: &Pos32,
         runs: &[(usize, usize)],
@@ -96,36 +117,51 @@ mod scan_simd {
             _mm256_set1_ps(q[2]),
         );
         let r2v = _mm256_set1_ps(r2);
+        let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
         let mut k = 0usize;
         for &(start, end) in runs {
             let mut s = start;
-            while s + 8 <= end {
-                let dx = _mm256_sub_ps(qx, _mm256_loadu_ps(p.x.as_ptr().add(s)));
-                let dy = _mm256_sub_ps(qy, _mm256_loadu_ps(p.y.as_ptr().add(s)));
-                let dz = _mm256_sub_ps(qz, _mm256_loadu_ps(p.z.as_ptr().add(s)));
+            while s < end {
+                // The last block of a run loads only its live lanes (masked
+                // lanes are not read, so nothing past the run is touched).
+                let live = (end - s).min(8);
+                let lm = _mm256_cmpgt_epi32(_mm256_set1_epi32(live as i32), iota);
+                let ld = |v: &[f32]| {
+                    if live == 8 {
+                        _mm256_loadu_ps(v.as_ptr().add(s))
+                    } else {
+                        _mm256_maskload_ps(v.as_ptr().add(s), lm)
+                    }
+                };
+                let dx = _mm256_sub_ps(qx, ld(&p.x));
+                let dy = _mm256_sub_ps(qy, ld(&p.y));
+                let dz = _mm256_sub_ps(qz, ld(&p.z));
                 let d2 = _mm256_add_ps(
                     _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
                     _mm256_mul_ps(dz, dz),
                 );
                 let mut m = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d2, r2v)) as u32;
+                m &= (1u32 << live) - 1;
                 if skip.wrapping_sub(s) < 8 {
                     m &= !(1u32 << (skip - s));
                 }
-                for l in 0..8 {
-                    *dst.add(k) = (s + l) as u32;
-                    k += ((m >> l) & 1) as usize;
-                }
+                // The selected slots s + l, packed to the front and stored
+                // whole: the 8 − popcount entries past them are overwritten
+                // by the next block or lie in the reserved slack.
+                let pos = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(COMPRESS8[m as usize] as i64));
+                let idx = _mm256_add_epi32(_mm256_set1_epi32(s as i32), pos);
+                _mm256_storeu_si256(dst.add(k) as *mut __m256i, idx);
+                k += m.count_ones() as usize;
                 s += 8;
             }
-            k = scan32_tail(p, s, end, qq, dst, k);
         }
         k
     }
 
     /// # Safety
-    /// AVX-512F present; every run within `p`; `dst` has room for the
-    /// runs' total length + 16.
-    #[target_feature(enable = "avx512f")]
+    /// AVX-512F and POPCNT present; every run within `p`; `dst` has room
+    /// for the runs' total length + 16.
+    #[target_feature(enable = "avx512f,popcnt")]
     pub(super) unsafe fn avx512(
         p: &Pos32,
         runs: &[(usize, usize)],
