@@ -28,6 +28,10 @@ pub struct CaseArgs {
     /// `solver.tool_inset` [spacings].
     #[arg(long, default_value_t = 0.25)]
     pub inset: f64,
+    /// β × (1 + J·1e-12): the same case with other bits, for the spread of
+    /// a reading under round-off.
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
+    pub perturb: i32,
 }
 
 impl CaseArgs {
@@ -37,6 +41,7 @@ impl CaseArgs {
         case.settle = self.settle;
         case.average = self.average;
         case.tool_inset = self.inset;
+        case.perturb = self.perturb;
     }
 }
 

@@ -61,6 +61,10 @@ pub struct SubmergedCase {
     pub threads: usize,
     /// `solver.tool_inset` [spacings].
     pub tool_inset: f64,
+    /// β × (1 + perturb·1e-12): changes the bits of the run and nothing
+    /// else, to measure a reading's spread under round-off (0: the scene's
+    /// β).
+    pub perturb: i32,
 }
 
 impl SubmergedCase {
@@ -78,6 +82,7 @@ impl SubmergedCase {
             average: 1.0,
             threads: 0,
             tool_inset: crate::params::SolverParams::default().tool_inset,
+            perturb: 0,
         }
     }
 
@@ -113,6 +118,7 @@ impl SubmergedCase {
         };
         scene.solver.threads = self.threads;
         scene.solver.tool_inset = self.tool_inset;
+        scene.solver.stiffness *= 1.0 + self.perturb as f64 * 1e-12;
         scene.tools = vec![ToolSpec {
             name: "probe".into(),
             shape: self.shape,
