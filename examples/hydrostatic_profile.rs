@@ -61,7 +61,7 @@ fn main() {
     if let Some(g) = args.pressure_gain {
         scene.solver.pressure_gain = g;
     }
-    scene.solver.stiffness *= 1.0 + args.perturb as f64 * 1e-12;
+    adaptive_sph::experiments::perturb_bits(&mut scene, args.perturb);
     if let Some(dx) = args.spacing {
         scene.fluid.spacing = dx;
     }

@@ -61,9 +61,7 @@ pub struct SubmergedCase {
     pub threads: usize,
     /// `solver.tool_inset` [spacings].
     pub tool_inset: f64,
-    /// β × (1 + perturb·1e-12): changes the bits of the run and nothing
-    /// else, to measure a reading's spread under round-off (0: the scene's
-    /// β).
+    /// `experiments::perturb_bits` of the scene (0: the scene's own bits).
     pub perturb: i32,
 }
 
@@ -118,7 +116,7 @@ impl SubmergedCase {
         };
         scene.solver.threads = self.threads;
         scene.solver.tool_inset = self.tool_inset;
-        scene.solver.stiffness *= 1.0 + self.perturb as f64 * 1e-12;
+        super::perturb_bits(&mut scene, self.perturb);
         scene.tools = vec![ToolSpec {
             name: "probe".into(),
             shape: self.shape,

@@ -15,3 +15,9 @@ pub mod run;
 pub mod snapshot;
 pub mod tradeoff;
 pub mod validate;
+
+/// β × (1 + j·1e-12): the same run with other bits and nothing else, for a
+/// reading's spread under round-off (the examples' `--perturb J`).
+pub fn perturb_bits(scene: &mut crate::scene::Scene, j: i32) {
+    scene.solver.stiffness *= 1.0 + j as f64 * 1e-12;
+}

@@ -47,12 +47,13 @@ struct Query {
     skip: usize,
 }
 
-/// Scalar scan of `s..end` from `k` on; returns the new count.
+/// Scalar scan of `s..end` from `k` on (the portable build); returns the
+/// new count.
 ///
 /// # Safety
 /// `end <= p.len()`, and `dst` has room for `end - s` more entries.
 #[inline(always)]
-unsafe fn scan32_tail(
+unsafe fn scan32_scalar(
     p: &Pos32,
     mut s: usize,
     end: usize,
@@ -249,7 +250,7 @@ pub(super) fn scan32(
             Isa::Avx2 => scan_simd::avx2(p, runs, qq, dst),
             _ => runs
                 .iter()
-                .fold(0, |k, &(a, b)| scan32_tail(p, a, b, qq, dst, k)),
+                .fold(0, |k, &(a, b)| scan32_scalar(p, a, b, qq, dst, k)),
         };
         out.set_len(base + k);
     }
