@@ -8,11 +8,13 @@
 //!
 //! `cargo run --release --example hydrostatic_profile [-- BETA_PA]
 //! [--pressure-gain lattice|local] [--settle S] [--average A] [--grid K]
-//! [--perturb J] [--spacing DX]`: by default the scene's β (50000 Pa),
+//! [--perturb J] [--shift S] [--spacing DX]`: by default the scene's β (50000 Pa),
 //! gain and spacing, and `sph validate`'s measure (2 s, 0.5 s, 3 × 3
 //! points per plane). `--perturb J` multiplies β by 1 + J·1e-12: a change
 //! of the bits and of nothing else, to see how much of a figure is the
-//! packing's chaos (docs/forces.md).
+//! packing's chaos (docs/forces.md). `--shift S` moves the lattice by
+//! (S, 2S, 0) m, off the container's symmetries (docs/performance.md,
+//! "Eighth pass").
 
 use adaptive_sph::experiments::validate::{self, ColumnMeasure};
 use adaptive_sph::params::PressureGain;
@@ -37,6 +39,11 @@ struct Args {
     /// β × (1 + J·1e-12).
     #[arg(long, default_value_t = 0)]
     perturb: i32,
+    /// Moves the blocks' lower corner, and so the lattice, by (S, 2S, 0)
+    /// m: off the container's mirror planes and its x/y swap, by far less
+    /// than a spacing (the particle count stays).
+    #[arg(long, default_value_t = 0.0)]
+    shift: f64,
     /// The fluid's spacing [m] (default: the scene's 0.04; h stays 2
     /// spacings).
     #[arg(long)]
@@ -62,6 +69,11 @@ fn main() {
         scene.solver.pressure_gain = g;
     }
     adaptive_sph::experiments::perturb_bits(&mut scene, args.perturb);
+    for b in &mut scene.fluid.blocks {
+        for (a, d) in [(0, args.shift), (1, 2.0 * args.shift)] {
+            b.min[a] += d;
+        }
+    }
     if let Some(dx) = args.spacing {
         scene.fluid.spacing = dx;
     }

@@ -249,7 +249,12 @@ fn tool_scene() -> Scene {
 /// downwards, and the fluid's force on the tool points up (opposing the
 /// motion). Coupling is momentum consistent: with walls far away and no
 /// gravity, the fluid's momentum change equals the impulse of the force the
-/// tool exerts, −Σ wrench·dt, to round-off (1e-9 relative).
+/// tool exerts, −Σ wrench·dt, to round-off. The fluid–tool terms are f64
+/// and the wrench sums the same values; the fluid–fluid terms run in f32,
+/// and each particle's sum of them rounds by about 2⁻²⁴ of its terms, so
+/// the internal forces cancel only to that: measured 2.7e-9 of the
+/// impulse over the 150 steps, tolerance 1e-7. A fluid–tool term the
+/// wrench did not mirror would be off by whole terms, above 1e-3.
 #[test]
 fn tool_pushes_fluid_and_feels_it() {
     let sc = tool_scene();
@@ -277,7 +282,7 @@ fn tool_pushes_fluid_and_feels_it() {
     assert!(dp.z < 0.0, "fluid pushed down: {dp}");
     let scale: f64 = impulse.norm().max(1e-12);
     assert!(
-        (dp - impulse).norm() / scale < 1e-9,
+        (dp - impulse).norm() / scale < 1e-7,
         "dp {dp} impulse {impulse}"
     );
 }

@@ -137,7 +137,8 @@ fn dam_break_front() {
     assert_pass(&c);
 }
 
-/// Momentum to 1e-9 relative, mass exact, with no walls and no gravity.
+/// Momentum to 1e-8 relative (the f32 fluid rows' round-off, reasoned in
+/// `validate::conservation`), mass exact, with no walls and no gravity.
 #[test]
 fn conservation() {
     for c in validate::conservation() {

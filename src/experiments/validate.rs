@@ -847,7 +847,14 @@ pub fn conservation() -> Vec<Check> {
             "conservation: momentum drift",
             dp,
             0.0,
-            1e-9,
+            // The fluid–fluid pair terms are exactly antisymmetric, but run
+            // in f32 (issue 19): each particle's sum of them rounds by about
+            // 2⁻²⁴ of its terms, so they cancel only to that, and the
+            // roundings add up like a random walk over the particles and
+            // steps (measured 2.3e-10; with f64 rows it was 3e-17). One
+            // pressure term 0.1 % off its mirror drifted by 2.5e-6 here
+            // (measured), 250 times this limit.
+            1e-8,
             "rel",
             "no walls, no gravity, random velocities, 200 steps",
         ),

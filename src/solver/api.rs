@@ -42,7 +42,8 @@ impl Solver {
             + b(&f.density)
             + b(&f.pressure)
             + b(&f.id);
-        let kernel_records = b(&self.fsoa.a) + b(&self.fsoa.b) + b(&self.gain_scratch);
+        let fr = &self.fsoa;
+        let kernel_records = b(&fr.a) + b(&fr.b) + b(&fr.rho) + b(&fr.pk) + b(&self.gain_scratch);
         let lists: usize = self
             .nbrs
             .iter()

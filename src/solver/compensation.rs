@@ -7,7 +7,7 @@
 
 use super::neighbours::NbrChunk;
 use super::particles::FluidParticles;
-use super::records::{Soa, R4};
+use super::records::{FluidRecs, R4f};
 use super::V3;
 use crate::kernel;
 
@@ -56,7 +56,7 @@ pub(super) struct RunningTransition {
 /// ignores j; the phantom's entry is 0), then the explicit limit
 /// Σ|k_j|·dt ≤ `COMPENSATION_RATE_LIMIT`.
 pub(super) struct Comp<'a> {
-    pub(super) kj: &'a [f64],
+    pub(super) kj: &'a [f32],
     pub(super) h2: f64,
     pub(super) dt: f64,
 }
@@ -70,14 +70,14 @@ pub(super) fn unweighted_rates(
     f: &FluidParticles,
     ramp_rate: f64,
     vanishing: bool,
-    kj: &mut Vec<f64>,
+    kj: &mut Vec<f32>,
 ) {
     kj.clear();
     kj.extend((0..f.len()).map(|j| {
         let m = f.mass[j].max(PAPER_MASS_FLOOR * f.mass_start[j].max(f.mass_target[j]));
         let mdot = ramp_rate * (f.mass_target[j] - f.mass_start[j]);
         if (mdot >= 0.0 || vanishing) && m > 0.0 {
-            2.0 * mdot / m
+            (2.0 * mdot / m) as f32
         } else {
             0.0
         }
@@ -89,11 +89,13 @@ pub(super) fn unweighted_rates(
 /// w(r, h); the unweighted one runs in the force loop,
 /// `lanes::force_chunk`), added to the chunk's accelerations `a_c`.
 /// Positions and velocities come from the kernel records (the particles of
-/// chunks already integrated have moved). `masses` = (m_start, m_target,
+/// chunks already integrated have moved), in f32: the term is a damping
+/// that runs only through transitions, and 2⁻²⁴ of the container's size in
+/// r moves w by far less than the mass ramp's own step. `masses` = (m_start, m_target,
 /// ramp rate): ṁ_j = rate·(m_target − m_start).
 pub(super) fn kernel_weighted_compensation(
     nc: &NbrChunk,
-    fs: &Soa,
+    fs: &FluidRecs,
     rho: &[f64],
     masses: (&[f64], &[f64], f64),
     h: f64,
@@ -103,7 +105,7 @@ pub(super) fn kernel_weighted_compensation(
     let (m_start, m_target, ramp) = masses;
     let n = rho.len();
     let h2 = h * h;
-    let xyz = |r: &R4| V3::new(r.0[0], r.0[1], r.0[2]);
+    let xyz = |r: &R4f| V3::new(r.0[0].into(), r.0[1].into(), r.0[2].into());
     for (li, a) in a_c.iter_mut().enumerate() {
         let i = nc.start + li;
         let (pi, vi) = (xyz(&fs.a[i]), xyz(&fs.b[i]));

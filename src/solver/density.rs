@@ -1,9 +1,9 @@
 //! The density pass: summed density (eq 3, with the boundary's Ψ), the
 //! Tait pressure (eq 5), and the force pass's velocity records.
 
-use super::lanes;
+use super::lanes::{self, DensityInputs};
 use super::neighbours::NbrChunk;
-use super::records::{KernelConsts, R4};
+use super::records::{power_of_two_near, KernelConsts, R4f};
 use super::{Solver, CHUNK};
 use crate::kernel;
 use crate::params::PressureGain;
@@ -68,21 +68,20 @@ impl Solver {
         let n = self.fluid.len();
         debug_assert_eq!(self.nl.n, n);
         self.refresh_boundary_soa();
-        if !std::mem::take(&mut self.records_fresh) || self.fsoa.a.len() != n + 1 {
+        if !std::mem::take(&mut self.records_fresh) || self.fsoa.len() != n + 1 {
             let s = &mut self.fsoa;
-            s.resize(n + 1);
-            let f = &self.fluid;
+            s.resize(n);
+            let (f, o, inv_sm) = (&self.fluid, s.origin, 1.0 / s.mass_scale);
             self.pool.install(|| {
                 s.a[..n]
                     .par_chunks_mut(CHUNK)
                     .zip(f.pos.par_chunks(CHUNK).zip(f.mass.par_chunks(CHUNK)))
                     .for_each(|(a, (p, m))| {
                         for ((r, p), m) in a.iter_mut().zip(p).zip(m) {
-                            *r = R4([p.x, p.y, p.z, *m]);
+                            *r = R4f::position(o, p, m * inv_sm);
                         }
                     })
             });
-            s.set_phantom(n);
         }
         let kc = KernelConsts::new(h);
         let (sum_gains, packing) = match self.params.pressure_gain {
@@ -99,18 +98,32 @@ impl Solver {
         if sum_gains {
             self.gain_scratch.resize(n, 0.0);
         }
+        // The f32 records' P/ρ²/K scale: the pressure's (β) over ρ0² and K.
+        self.fsoa.pk_scale = power_of_two_near(beta / (rho0 * rho0) / self.grad_gain);
         let f = &mut self.fluid;
-        let (fa, fb, bs) = (&self.fsoa.a, &mut self.fsoa.b, &self.bsoa);
+        let fr = &mut self.fsoa;
+        let (inv_sm, inv_sp) = (1.0 / fr.mass_scale, 1.0 / fr.pk_scale);
+        let (fb, frho, pk) = (&mut fr.b, &mut fr.rho, &mut fr.pk);
+        let inp = DensityInputs {
+            fa: &fr.a,
+            mass_scale: fr.mass_scale,
+            pos: &f.pos,
+            mass: &f.mass,
+            bnd: &self.bsoa,
+        };
         let nbrs = &self.nbrs;
         let isa = self.isa;
         let (density, pressure, vel) = (&mut f.density, &mut f.pressure, &f.vel);
         let gain = &mut self.gain_scratch;
+        // The force pass's records of one chunk: velocity and P/ρ²/K, ρ, and
+        // P/ρ²/K in f64.
+        type Out<'a> = (&'a mut [R4f], &'a mut [f32], &'a mut [f64]);
         let body = |rho_c: &mut [f64],
                     p_c: &mut [f64],
-                    b_c: &mut [R4],
+                    (b_c, r32_c, pk_c): Out,
                     nc: &NbrChunk,
                     mut g_c: Option<&mut [f64]>| {
-            lanes::density_chunk(isa, nc, fa, bs, &kc, w0, rho_c, g_c.as_deref_mut());
+            lanes::density_chunk(isa, nc, inp, &kc, w0, rho_c, g_c.as_deref_mut());
             for li in 0..rho_c.len() {
                 // A particle of vanishing mass alone could have ρ → 0.
                 let rho = rho_c[li].max(1e-6 * rho0);
@@ -124,23 +137,36 @@ impl Solver {
                     Some(g_c) if !packing => 1.0 / (wc * g_c[li] / rho).max(gain_floor),
                     _ => inv_k,
                 };
-                // The force pass's velocity record (no pass of its own).
+                // The force pass's records (no pass of their own).
                 let v = vel[nc.start + li];
-                b_c[li] = R4([v.x, v.y, v.z, p / (rho * rho) * inv_k]);
+                let pk = p / (rho * rho) * inv_k;
+                let pk32 = (pk * inv_sp) as f32;
+                b_c[li] = R4f([v.x as f32, v.y as f32, v.z as f32, pk32]);
+                r32_c[li] = (rho * inv_sm) as f32;
+                pk_c[li] = pk;
             }
         };
         self.pool.install(|| {
             let chunks = density
                 .par_chunks_mut(CHUNK)
                 .zip(pressure.par_chunks_mut(CHUNK))
-                .zip(fb[..n].par_chunks_mut(CHUNK))
+                .zip(
+                    fb[..n]
+                        .par_chunks_mut(CHUNK)
+                        .zip(frho[..n].par_chunks_mut(CHUNK))
+                        .zip(pk.par_chunks_mut(CHUNK)),
+                )
                 .zip(nbrs.par_iter());
             if sum_gains {
                 chunks.zip(gain[..n].par_chunks_mut(CHUNK)).for_each(
-                    |((((rho_c, p_c), b_c), nc), g_c)| body(rho_c, p_c, b_c, nc, Some(g_c)),
+                    |((((rho_c, p_c), ((b_c, r_c), k_c)), nc), g_c)| {
+                        body(rho_c, p_c, (b_c, r_c, k_c), nc, Some(g_c))
+                    },
                 );
             } else {
-                chunks.for_each(|(((rho_c, p_c), b_c), nc)| body(rho_c, p_c, b_c, nc, None));
+                chunks.for_each(|(((rho_c, p_c), ((b_c, r_c), k_c)), nc)| {
+                    body(rho_c, p_c, (b_c, r_c, k_c), nc, None)
+                });
             }
         });
         if packing {
@@ -185,7 +211,12 @@ mod tests {
 
     /// On the initial cubic lattice, a particle whose support lies inside
     /// the block sums the lattice's own gain (`kernel::gradient_gain`): the
-    /// same terms in another order, so 1e-12 relative.
+    /// same terms, but the fluid rows run in f32. Bound: positions relative
+    /// to the centre round by ≤ 2⁻²⁴·0.3 m, so r by ≤ 6.2e-8 m and q by
+    /// ≤ 7.8e-7 (h = 0.08 m); over the 26 neighbours the gain sum (1.60
+    /// times m) and ρ each move by ≤ 5e-6 relative, plus f32
+    /// rounding of ~1e-6: 1e-5. Measured 1.3e-7; a term lost or doubled
+    /// by a lane would be ≥ 1 %.
     #[test]
     fn the_local_gain_of_an_interior_lattice_particle_is_the_lattice_gain() {
         let mut s = solver("");
@@ -198,7 +229,7 @@ mod tests {
             if (0..3).all(|a| p[a] > h && p[a] < hi[a] - h) {
                 let k = wc * s.gain_scratch[i] / s.fluid.density[i];
                 assert!(
-                    (k / s.grad_gain - 1.0).abs() < 1e-12,
+                    (k / s.grad_gain - 1.0).abs() < 1e-5,
                     "K_i {k} vs {}",
                     s.grad_gain
                 );
@@ -206,6 +237,54 @@ mod tests {
             }
         }
         assert!(inside >= 8, "{inside} interior particles");
+    }
+
+    /// The f32 fluid rows against an f64 sum over every pair, in a
+    /// disordered state (0.15 s into the block's collapse), for every
+    /// particle. Bound, first order per particle: each coordinate relative
+    /// to the centre rounds by ≤ 2⁻²⁴·|x − c|, so r by δr ≤ 2·√3 of that
+    /// with |x − c| at most the half-diagonal (0.47 m), q by δr/h, and a
+    /// term m·w_c·q³ by 3·m·w_c·q²·δq; plus 1e-6 ρ_i for the f32 sums
+    /// (about 30 roundings of 6e-8 on terms below ρ_i). The round-offs do
+    /// not align, so the worst particle reads 0.08 of its bound; a lane
+    /// that lost its mask or a row summed twice is off by whole terms,
+    /// ≥ 1 % of ρ_i, hundreds of bounds.
+    #[test]
+    fn the_f32_fluid_rows_match_an_f64_sum_within_their_round_off() {
+        let mut s = solver("");
+        for _ in 0..150 {
+            s.step().unwrap();
+        }
+        s.compute_density_only();
+        let (h, wc) = (s.h, kernel::w_coefficient(s.h));
+        let far = (0.5 * (s.hi - s.lo)).norm();
+        let dq = 2.0 * 3f64.sqrt() * (f32::EPSILON as f64 / 2.0) * far / h;
+        let f = &s.fluid;
+        let n = f.len();
+        let mut worst: f64 = 0.0;
+        for i in 0..n {
+            let (mut rho, mut bound) = (f.mass[i] * kernel::w(0.0, h), 0.0);
+            for j in (0..n).filter(|&j| j != i) {
+                let q = (1.0 - (f.pos[i] - f.pos[j]).norm() / h).max(0.0);
+                rho += f.mass[j] * wc * q * q * q;
+                bound += 3.0 * f.mass[j] * wc * q * q * dq;
+            }
+            for r in &s.bsoa.a {
+                let [x, y, z, psi] = r.0;
+                let q = (1.0 - (f.pos[i] - Vector3::new(x, y, z)).norm() / h).max(0.0);
+                rho += psi * wc * q * q * q;
+            }
+            let err = (f.density[i] - rho).abs();
+            let bound = bound + 1e-6 * rho;
+            assert!(
+                err <= bound,
+                "particle {i}: ρ {} vs {rho}, bound {bound}",
+                f.density[i]
+            );
+            worst = worst.max(err / bound);
+        }
+        // Not the f64 sums' bits: the rows did run in f32.
+        assert!(worst > 0.0);
     }
 
     /// A particle with no neighbour sums no gain: it keeps the floor,
@@ -224,7 +303,8 @@ mod tests {
         let (p, rho) = (s.fluid.pressure[i], s.fluid.density[i]);
         assert!(p < 0.0);
         let want = p / (rho * rho) * (1.0 / (LOCAL_GAIN_FLOOR * s.grad_gain));
-        assert_eq!(s.fsoa.b[i].0[3], want);
+        assert_eq!(s.fsoa.pk[i], want);
+        assert_eq!(s.fsoa.b[i].0[3], (want / s.fsoa.pk_scale) as f32);
     }
 
     /// The squaring chain agrees with `powf` to a few ulp for every whole γ

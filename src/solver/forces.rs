@@ -3,7 +3,7 @@
 //! the tools.
 
 use super::compensation::{kernel_weighted_compensation, unweighted_rates, Comp, VelocityTerm};
-use super::lanes;
+use super::lanes::{self, ForceInputs};
 use super::neighbours::NbrChunk;
 use super::records::{viscosity_eta2, ForceConsts, KernelConsts, BOUNDARY_PRESSURE_FACTOR};
 use super::{Solver, Wrench, CHUNK, V3};
@@ -92,7 +92,8 @@ impl Solver {
         let h = self.h;
         let n = self.fluid.len();
         debug_assert_eq!(self.nl.n, n);
-        // (The velocity records `fsoa.b` were written by the density pass.)
+        // (The records `fsoa.b`, `rho` and `pk` were written by the density
+        // pass.)
         let fc = self.force_consts();
         // The mass ramp's rate and the velocity term, while a transition runs.
         let (ramp, vterm) = match self.transition {
@@ -126,7 +127,14 @@ impl Solver {
                 if xsph {
                     x_c.resize(p_c.len(), V3::zeros());
                 }
-                lanes::force_chunk(isa, nc, fs, rho, bs, &fc, unweighted, a_c, x_c);
+                let inp = ForceInputs {
+                    fluid: fs,
+                    rho,
+                    pos_c: p_c,
+                    vel_c: v_c,
+                    bnd: bs,
+                };
+                lanes::force_chunk(isa, nc, inp, &fc, unweighted, a_c, x_c);
                 if matches!(vterm, VelocityTerm::KernelWeighted) {
                     let masses = (&m_start[..], &m_target[..], ramp);
                     kernel_weighted_compensation(nc, fs, rho, masses, h, dt, a_c);
@@ -189,7 +197,7 @@ impl Solver {
         // Local and packing gains: the density pass wrote P/ρ² over the
         // gain (K_i, or the packing's one K) in the record; read it there.
         let gain_in_record = self.params.pressure_gain != PressureGain::Lattice;
-        let fb = &self.fsoa.b;
+        let pk = &self.fsoa.pk;
         let (parts, nbrs) = (&mut self.wrench_parts, &self.nbrs);
         let chunk_part = |part: &mut [Wrench], nc: &NbrChunk| {
             part.fill(Wrench::default());
@@ -212,7 +220,7 @@ impl Solver {
                     let ri = f.density[i];
                     let grad = d * (kernel::dw_dr(r, h) / r);
                     let mut coef = if gain_in_record {
-                        BOUNDARY_PRESSURE_FACTOR * fb[i].0[3]
+                        BOUNDARY_PRESSURE_FACTOR * pk[i]
                     } else {
                         BOUNDARY_PRESSURE_FACTOR * f.pressure[i] / (ri * ri) / grad_gain
                     };

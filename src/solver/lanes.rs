@@ -3,30 +3,49 @@
 //! partial sum per lane, added in a fixed order at the end. (The list
 //! build's candidate scan, in f32, is `neighbours::scan`.)
 //!
+//! Fluid rows run in f32 (`single`: 8 lanes in one AVX2 register, 16-byte
+//! records, positions relative to the container's centre); boundary rows
+//! in f64 (`wide`), so that each pair term between the fluid and a tool is
+//! the same f64 value the wrench pass sums, and the coupling stays
+//! momentum-exact. The error this costs is bounded in the tests and
+//! measured in docs/performance.md (issue 19).
+//!
 //! The loops are written once, generic over [`Lanes`], and compiled three
-//! times: portable (`[f64; 8]`), AVX2 (two 4-wide registers) and AVX-512
-//! (one 8-wide register); the widest the CPU has is chosen at run time.
-//! Every build performs the same IEEE operations in the same order with the
-//! same lane assignment (no FMA contraction, no approximate instructions),
-//! so all three give the same bits. `sqrt` and division are IEEE
-//! operations, exactly rounded, so they too agree. (Replacing them by
-//! Newton iterations from an f32 or a bit-pattern guess measured 15–30 %
-//! slower: docs/performance.md.)
+//! times: portable, AVX2 and AVX-512 (the AVX2 lanes, compiled with
+//! AVX-512 enabled); the widest the CPU has is chosen at run time. Every
+//! build performs the same IEEE operations in the same order with the same
+//! lane assignment (no FMA contraction, no approximate instructions), so
+//! all three give the same bits. `sqrt` and division are IEEE operations,
+//! exactly rounded, so they too agree. (Replacing them by Newton iterations
+//! from an f32 or a bit-pattern guess measured 15–30 % slower:
+//! docs/performance.md.)
 
 use super::compensation::{Comp, COMPENSATION_RATE_LIMIT};
 use super::neighbours::pair_list::Row;
 use super::neighbours::NbrChunk;
-use super::records::{ForceConsts, KernelConsts, Soa, BOUNDARY_PRESSURE_FACTOR, LANES, R4};
+use super::records::{
+    FluidRecs, ForceConsts, KernelConsts, R4f, Soa, BOUNDARY_PRESSURE_FACTOR, LANES, R4,
+};
 use super::{Isa, V3};
 use crate::kernel::R_EPS;
 
-/// Eight f64 lanes. Every method is one IEEE operation per lane (or a data
-/// movement), so all implementations agree bitwise.
+mod portable;
+mod single;
+mod wide;
+
+use single::Lanes32;
+
+/// Eight lanes of f64 (`wide`) or f32 (`single`). Every method is one IEEE
+/// operation per lane (or a data movement), so all implementations of one
+/// precision agree bitwise.
 ///
 /// # Safety
 /// Implementations may use CPU features: call them only from code compiled
 /// for (and running on) a CPU that has them.
 pub(super) unsafe trait Lanes: Copy {
+    /// The record type `load8` reads.
+    type Rec;
+    /// `x` in every lane, rounded to the lanes' precision.
     unsafe fn splat(x: f64) -> Self;
     unsafe fn add(self, o: Self) -> Self;
     unsafe fn sub(self, o: Self) -> Self;
@@ -38,11 +57,10 @@ pub(super) unsafe trait Lanes: Copy {
     /// `self` where `a > b`, else +0.
     unsafe fn keep_gt(self, a: Self, b: Self) -> Self;
     /// Fields (0, 1, 2, 3) of the records at `recs + j[l]`, with field 3
-    /// (the mass or Ψ) +0 in the lanes l ≥ `live`. All eight entries and
-    /// their records are readable.
-    unsafe fn load8<I: Idx>(recs: *const R4, j: *const I, live: usize) -> [Self; 4];
-    /// `v[j[l]]` in the lanes l < `live`, +0 in the others (not read).
-    unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize) -> Self;
+    /// (the mass, Ψ or P/ρ²/K) +0 in the lanes l ≥ `live`. All eight
+    /// entries and their records are readable.
+    unsafe fn load8<I: Idx>(recs: *const Self::Rec, j: *const I, live: usize) -> [Self; 4];
+    /// The lanes, in f64, added as
     /// ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)).
     unsafe fn hsum(self) -> f64;
 }
@@ -115,11 +133,13 @@ macro_rules! for_blocks {
 }
 
 /// Σ_j m_j w(r_ij) over one list row and, with GAIN, Σ_j m_j q²(1 − q):
-/// times w_c/ρ_i, the local gradient gain (−r·w' = 3·w_c·q²·(1 − q)).
+/// times w_c/ρ_i, the local gradient gain (−r·w' = 3·w_c·q²·(1 − q)). In
+/// the lanes' precision (f32 for fluid rows, f64 for boundary rows), the
+/// lanes added in f64.
 #[inline(always)]
 unsafe fn kernel_sum<T: Lanes, const GAIN: bool>(
     list: Row,
-    recs: &[R4],
+    recs: &[T::Rec],
     k: &KernelConsts,
     xi: [T; 3],
 ) -> (f64, f64) {
@@ -138,27 +158,46 @@ unsafe fn kernel_sum<T: Lanes, const GAIN: bool>(
     (acc.hsum(), if GAIN { gain.hsum() } else { 0.0 })
 }
 
-/// Summed density of one chunk, and with LG each particle's gain sum
-/// (`kernel_sum`) into `g_c`.
 #[inline(always)]
-unsafe fn density<T: Lanes, const LG: bool>(
+unsafe fn splat3<T: Lanes>(x: [f64; 3]) -> [T; 3] {
+    [T::splat(x[0]), T::splat(x[1]), T::splat(x[2])]
+}
+
+/// What the density loop reads besides the lists and constants: the
+/// fluid's position records and their mass scale S_m, its f64 positions and
+/// masses (for the boundary rows and the self term), and the boundary's
+/// records.
+#[derive(Clone, Copy)]
+pub(super) struct DensityInputs<'a> {
+    pub(super) fa: &'a [R4f],
+    pub(super) mass_scale: f64,
+    pub(super) pos: &'a [V3],
+    pub(super) mass: &'a [f64],
+    pub(super) bnd: &'a Soa,
+}
+
+/// Summed density of one chunk, and with LG each particle's gain sum
+/// (`kernel_sum`) into `g_c`: fluid rows from the f32 records, boundary
+/// rows and the self term in f64.
+#[inline(always)]
+unsafe fn density<T: Lanes32, const LG: bool>(
     nc: &NbrChunk,
-    fa: &[R4],
-    bs: &Soa,
+    inp: DensityInputs,
     k: &KernelConsts,
     w0: f64,
     rho_c: &mut [f64],
     g_c: &mut [f64],
 ) {
+    let (fa, sm) = (inp.fa, inp.mass_scale);
     for (li, rho_out) in rho_c.iter_mut().enumerate() {
         let i = nc.start + li;
-        let [xi, yi, zi, mi] = fa[i].0;
-        let xv = [T::splat(xi), T::splat(yi), T::splat(zi)];
+        let [xi, yi, zi, _] = fa[i].0.map(f64::from);
         let (fl, bl) = (nc.f.row(li), nc.b.row(li));
-        let (s, mut g) = kernel_sum::<T, LG>(fl, fa, k, xv);
-        let mut rho = mi * w0 + s;
+        let (s, g) = kernel_sum::<T, LG>(fl, fa, k, splat3([xi, yi, zi]));
+        let (mut rho, mut g) = (inp.mass[i] * w0 + s * sm, g * sm);
         if bl.len() > 0 {
-            let (sb, gb) = kernel_sum::<T, LG>(bl, &bs.a, k, xv);
+            let xw = splat3::<T::Wide>(inp.pos[i].into());
+            let (sb, gb) = kernel_sum::<T::Wide, LG>(bl, &inp.bnd.a, k, xw);
             rho += sb;
             g += gb;
         }
@@ -169,29 +208,168 @@ unsafe fn density<T: Lanes, const LG: bool>(
     }
 }
 
+/// The boundary rows' part of particle i's acceleration, in f64: boundary
+/// pressure and, with BF, boundary friction. `xi`, `vi`: its position and
+/// velocity; `pki` = P_i/ρ_i²/K; `ri` = ρ_i. The wrench pass sums the same
+/// pair terms (`Solver::wrench_pass`).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn boundary_force<W: Lanes<Rec = R4>, const BF: bool>(
+    bl: Row,
+    bs: &Soa,
+    c: &ForceConsts,
+    xi: V3,
+    vi: V3,
+    pki: f64,
+    ri: f64,
+) -> V3 {
+    let k = &c.k;
+    let (one, inv_h, dwc) = (W::splat(1.0), W::splat(k.inv_h), W::splat(k.dwc));
+    let (reps2, eta2) = (W::splat(R_EPS * R_EPS), W::splat(c.eta2));
+    let [xiv, yiv, ziv] = splat3::<W>(xi.into());
+    let [vxiv, vyiv, vziv] = splat3::<W>(vi.into());
+    let (mut bx, mut by, mut bz) = (zero::<W>(), zero::<W>(), zero::<W>());
+    let pbf = W::splat(BOUNDARY_PRESSURE_FACTOR * pki);
+    let neg_nu = W::splat(-(c.knu_b / ri));
+    for_blocks!(bl, |blk, live, base| {
+        let [x, y, z, psi] = W::load8(bs.a.as_ptr().add(base), blk, live);
+        let (dx, dy, dz) = (xiv.sub(x), yiv.sub(y), ziv.sub(z));
+        let r2 = dist2(dx, dy, dz);
+        let r = r2.sqrt();
+        let q = one.sub(r.mul(inv_h)).max(zero());
+        let gs = dwc.mul(q).mul(q).div(r).keep_gt(r2, reps2);
+        let mut coef = pbf;
+        if BF {
+            let [bvx, bvy, bvz, ab] = W::load8(bs.b.as_ptr().add(base), blk, LANES);
+            let vr = vxiv
+                .sub(bvx)
+                .mul(dx)
+                .add(vyiv.sub(bvy).mul(dy))
+                .add(vziv.sub(bvz).mul(dz));
+            let nu = neg_nu.mul(ab);
+            coef = coef.add(nu.mul(vr.min(zero())).div(r2.add(eta2)));
+        }
+        let f = psi.mul(coef);
+        bx = bx.sub(dx.mul(gs).mul(f));
+        by = by.sub(dy.mul(gs).mul(f));
+        bz = bz.sub(dz.mul(gs).mul(f));
+    });
+    V3::new(bx.hsum(), by.hsum(), bz.hsum())
+}
+
+/// What the force loop reads besides the lists and constants: the fluid's
+/// f32 records, its f64 density, the chunk's own positions and velocities
+/// (f64, for the boundary rows; not yet moved by the integration), and the
+/// boundary's records.
+#[derive(Clone, Copy)]
+pub(super) struct ForceInputs<'a> {
+    pub(super) fluid: &'a FluidRecs,
+    pub(super) rho: &'a [f64],
+    pub(super) pos_c: &'a [V3],
+    pub(super) vel_c: &'a [V3],
+    pub(super) bnd: &'a Soa,
+}
+
+/// One particle's sums over its fluid row.
+struct FluidSums {
+    /// Pressure and viscous acceleration [m/s²].
+    a: V3,
+    /// XSPH correction [m/s].
+    xsph: V3,
+    /// Unweighted compensation term, before its limit [m/s²], and its rate
+    /// Σ|k_j| [1/s].
+    comp: V3,
+    rate: f64,
+}
+
+impl FluidSums {
+    fn finite(&self) -> bool {
+        let v = |x: &V3| x.iter().all(|e| e.is_finite());
+        v(&self.a) && v(&self.xsph) && v(&self.comp) && self.rate.is_finite()
+    }
+}
+
+/// `force`'s fluid row of particle i in scalar f64 from the same records,
+/// with P/ρ²/K and ρ from their f64 copies: the fallback where an f32 value
+/// overflowed. The same on every build.
+#[cold]
+fn fluid_row_f64<const VISC: bool, const XS: bool, const CP: bool>(
+    nc: &NbrChunk,
+    li: usize,
+    inp: ForceInputs,
+    c: &ForceConsts,
+    cp: &Comp,
+) -> FluidSums {
+    let (fr, k, i) = (inp.fluid, &c.k, nc.start + li);
+    let f64s = |r: &R4f| r.0.map(f64::from);
+    let [xi, yi, zi, _] = f64s(&fr.a[i]);
+    let [vxi, vyi, vzi, _] = f64s(&fr.b[i]);
+    let (ri, pki) = (inp.rho[i], fr.pk[i]);
+    let mut s = FluidSums {
+        a: V3::zeros(),
+        xsph: V3::zeros(),
+        comp: V3::zeros(),
+        rate: 0.0,
+    };
+    let n = inp.rho.len();
+    nc.f.for_each(li, |j| {
+        let j = j as usize;
+        if j >= n {
+            return;
+        }
+        let [x, y, z, ms] = f64s(&fr.a[j]);
+        let [vx, vy, vz, _] = f64s(&fr.b[j]);
+        let (d, v) = (
+            V3::new(xi - x, yi - y, zi - z),
+            V3::new(vxi - vx, vyi - vy, vzi - vz),
+        );
+        let (mj, rirj) = (ms * fr.mass_scale, ri + inp.rho[j]);
+        let r2 = d.norm_squared();
+        let r = r2.sqrt();
+        let q = (1.0 - r * k.inv_h).max(0.0);
+        let gs = if r2 > R_EPS * R_EPS {
+            k.dwc * q * q / r
+        } else {
+            0.0
+        };
+        let mut coef = pki + fr.pk[j];
+        if VISC {
+            coef += -c.knu * v.dot(&d).min(0.0) / (rirj * (r2 + c.eta2));
+        }
+        s.a -= d * (gs * mj * coef);
+        if XS {
+            s.xsph -= v * (c.e2 * mj / rirj * k.wc * q * q * q);
+        }
+        if CP && r2 < cp.h2 {
+            let kj = f64::from(cp.kj[j]);
+            s.comp -= v * kj;
+            s.rate += kj.abs();
+        }
+    });
+    s
+}
+
 /// Accelerations and XSPH corrections of one chunk: fluid pressure (eq 4),
 /// artificial viscosity (VISC), XSPH (XS), boundary pressure and boundary
 /// friction (BF), gravity, and the unweighted compensation term (CP, during
 /// transitions), summed over the same fluid list in the same pass.
 ///
-/// One function of about 120 lines on purpose: every term of a pair shares
+/// One function of about 100 lines on purpose: every term of a pair shares
 /// one walk of the row (its loads, r and q computed once), the per-lane
 /// partial sums must be added in this fixed order for the bits to match
 /// across builds, and the row walks are `for_blocks!` bodies (a macro:
 /// closures do not inherit `#[target_feature]`).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, const CP: bool>(
+unsafe fn force<T: Lanes32, const VISC: bool, const XS: bool, const BF: bool, const CP: bool>(
     nc: &NbrChunk,
-    fs: &Soa,
-    rho: &[f64],
-    bs: &Soa,
+    inp: ForceInputs,
     c: &ForceConsts,
     cp: &Comp,
     a_c: &mut [V3],
     x_c: &mut [V3],
 ) {
     let k = &c.k;
+    let fr = inp.fluid;
     let (one, inv_h, wc, dwc) = (
         T::splat(1.0),
         T::splat(k.inv_h),
@@ -199,24 +377,27 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
         T::splat(k.dwc),
     );
     let reps2 = T::splat(R_EPS * R_EPS);
-    let (neg_knu, eta2, e2) = (T::splat(-c.knu), T::splat(c.eta2), T::splat(c.e2));
+    // The records hold m/S_m, P/ρ²/K/S_p and ρ/S_m: the pressure and
+    // viscous sum comes out divided by S_m·S_p, so ν is too; XSPH's m/ρ
+    // needs no scale.
+    let scale = fr.mass_scale * fr.pk_scale;
+    let neg_knu = T::splat(-c.knu / scale);
+    let (eta2, e2) = (T::splat(c.eta2), T::splat(c.e2));
     let h2v = T::splat(cp.h2);
+    let (fa, fb, frho) = (fr.a.as_ptr(), fr.b.as_ptr(), fr.rho.as_ptr());
     for li in 0..a_c.len() {
         let i = nc.start + li;
-        let [xi, yi, zi, _] = fs.a[i].0;
-        let [vxi, vyi, vzi, pri] = fs.b[i].0;
-        let ri = rho[i];
-        let (xiv, yiv, ziv) = (T::splat(xi), T::splat(yi), T::splat(zi));
-        let (vxiv, vyiv, vziv) = (T::splat(vxi), T::splat(vyi), T::splat(vzi));
-        let (riv, priv_) = (T::splat(ri), T::splat(pri));
+        let [xiv, yiv, ziv, _] = fr.a[i].0.map(|x| T::splat(x.into()));
+        let [vxiv, vyiv, vziv, priv_] = fr.b[i].0.map(|x| T::splat(x.into()));
+        let riv = T::splat(fr.rho[i].into());
         let (fl, bl) = (nc.f.row(li), nc.b.row(li));
         let (mut ax, mut ay, mut az) = (zero::<T>(), zero::<T>(), zero::<T>());
         let (mut ux, mut uy, mut uz) = (zero::<T>(), zero::<T>(), zero::<T>());
         let (mut cx, mut cy, mut cz) = (zero::<T>(), zero::<T>(), zero::<T>());
         let mut rate = zero::<T>();
         for_blocks!(fl, |blk, live, base| {
-            let [x, y, z, mj] = T::load8(fs.a.as_ptr().add(base), blk, live);
-            let [vx, vy, vz, ptj] = T::load8(fs.b.as_ptr().add(base), blk, LANES);
+            let [x, y, z, mj] = T::load8(fa.add(base), blk, live);
+            let [vx, vy, vz, ptj] = T::load8(fb.add(base), blk, LANES);
             let (dx, dy, dz) = (xiv.sub(x), yiv.sub(y), ziv.sub(z));
             let r2 = dist2(dx, dy, dz);
             let r = r2.sqrt();
@@ -226,12 +407,9 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
             let (vx, vy, vz) = (vxiv.sub(vx), vyiv.sub(vy), vziv.sub(vz));
             let mut rirj = zero::<T>();
             if VISC || XS {
-                rirj = riv.add(T::gather(rho.as_ptr().add(base), blk, LANES));
+                rirj = riv.add(T::gather(frho.add(base), blk, LANES));
             }
-            // dw/dr / r, zero for coincident particles. (Sharing one
-            // division between this quotient and the viscous one measured
-            // 4 % faster on the AVX-512 VM, and no faster on the AVX2 EPYC
-            // VM (forces 0.98, step 1.00): docs/performance.md.)
+            // dw/dr / r, zero for coincident particles.
             let gs = dq2.div(r).keep_gt(r2, reps2);
             if VISC {
                 // −ν·min(v·d, 0)/(r² + η²), ν = 2αhc/(ρi + ρj)
@@ -259,41 +437,28 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
                 rate = rate.add(k.max(zero::<T>().sub(k)));
             }
         });
-        let mut a = c.g + V3::new(ax.hsum(), ay.hsum(), az.hsum());
+        let mut sums = FluidSums {
+            a: V3::new(ax.hsum(), ay.hsum(), az.hsum()) * scale,
+            xsph: V3::new(ux.hsum(), uy.hsum(), uz.hsum()),
+            comp: V3::new(cx.hsum(), cy.hsum(), cz.hsum()),
+            rate: rate.hsum(),
+        };
+        if !sums.finite() {
+            // An f32 product or sum overflowed (a pressure far out of
+            // scale, as when ρ0 is changed by orders of magnitude): this
+            // row again in f64, so the state stays what the f64 loop gave.
+            sums = fluid_row_f64::<VISC, XS, CP>(nc, li, inp, c, cp);
+        }
+        let mut a = c.g + sums.a;
         if bl.len() > 0 {
-            let (mut bx, mut by, mut bz) = (zero::<T>(), zero::<T>(), zero::<T>());
-            let pbf = T::splat(BOUNDARY_PRESSURE_FACTOR * pri);
-            let neg_nu = T::splat(-(c.knu_b / ri));
-            for_blocks!(bl, |blk, live, base| {
-                let [x, y, z, psi] = T::load8(bs.a.as_ptr().add(base), blk, live);
-                let (dx, dy, dz) = (xiv.sub(x), yiv.sub(y), ziv.sub(z));
-                let r2 = dist2(dx, dy, dz);
-                let r = r2.sqrt();
-                let q = one.sub(r.mul(inv_h)).max(zero());
-                let gs = dwc.mul(q).mul(q).div(r).keep_gt(r2, reps2);
-                let mut coef = pbf;
-                if BF {
-                    let [bvx, bvy, bvz, ab] = T::load8(bs.b.as_ptr().add(base), blk, LANES);
-                    let vr = vxiv
-                        .sub(bvx)
-                        .mul(dx)
-                        .add(vyiv.sub(bvy).mul(dy))
-                        .add(vziv.sub(bvz).mul(dz));
-                    let nu = neg_nu.mul(ab);
-                    coef = coef.add(nu.mul(vr.min(zero())).div(r2.add(eta2)));
-                }
-                let f = psi.mul(coef);
-                bx = bx.sub(dx.mul(gs).mul(f));
-                by = by.sub(dy.mul(gs).mul(f));
-                bz = bz.sub(dz.mul(gs).mul(f));
-            });
-            a += V3::new(bx.hsum(), by.hsum(), bz.hsum());
+            let (xi, vi) = (inp.pos_c[li], inp.vel_c[li]);
+            let (pki, ri) = (fr.pk[i], inp.rho[i]);
+            a += boundary_force::<T::Wide, BF>(bl, inp.bnd, c, xi, vi, pki, ri);
         }
         if CP {
             // Added to the summed rest, not lane by lane, after its
             // explicit limit on dt·Σ|k_j|.
-            let mut comp = V3::new(cx.hsum(), cy.hsum(), cz.hsum());
-            let rate = rate.hsum();
+            let (mut comp, rate) = (sums.comp, sums.rate);
             if rate * cp.dt > COMPENSATION_RATE_LIMIT {
                 comp *= COMPENSATION_RATE_LIMIT / (rate * cp.dt);
             }
@@ -301,398 +466,30 @@ unsafe fn force<T: Lanes, const VISC: bool, const XS: bool, const BF: bool, cons
         }
         a_c[li] = a;
         if XS {
-            x_c[li] = V3::new(ux.hsum(), uy.hsum(), uz.hsum());
-        }
-    }
-}
-
-// ----- portable build --------------------------------------------------
-
-#[derive(Clone, Copy)]
-struct P8([f64; LANES]);
-
-impl P8 {
-    #[inline(always)]
-    fn map2(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        let mut r = [0.0; LANES];
-        for l in 0..LANES {
-            r[l] = f(self.0[l], o.0[l]);
-        }
-        P8(r)
-    }
-}
-
-// SAFETY: plain f64 arithmetic, no CPU features.
-unsafe impl Lanes for P8 {
-    #[inline(always)]
-    unsafe fn splat(x: f64) -> Self {
-        P8([x; LANES])
-    }
-    #[inline(always)]
-    unsafe fn add(self, o: Self) -> Self {
-        self.map2(o, |a, b| a + b)
-    }
-    #[inline(always)]
-    unsafe fn sub(self, o: Self) -> Self {
-        self.map2(o, |a, b| a - b)
-    }
-    #[inline(always)]
-    unsafe fn mul(self, o: Self) -> Self {
-        self.map2(o, |a, b| a * b)
-    }
-    #[inline(always)]
-    unsafe fn div(self, o: Self) -> Self {
-        self.map2(o, |a, b| a / b)
-    }
-    #[inline(always)]
-    unsafe fn sqrt(self) -> Self {
-        self.map2(self, |a, _| a.sqrt())
-    }
-    // max/min as the SIMD instructions compute them: the second operand
-    // when the comparison is false (so NaN handling matches too).
-    #[inline(always)]
-    unsafe fn max(self, o: Self) -> Self {
-        self.map2(o, |a, b| if a > b { a } else { b })
-    }
-    #[inline(always)]
-    unsafe fn min(self, o: Self) -> Self {
-        self.map2(o, |a, b| if a < b { a } else { b })
-    }
-    #[inline(always)]
-    unsafe fn keep_gt(self, a: Self, b: Self) -> Self {
-        let mut r = [0.0; LANES];
-        for l in 0..LANES {
-            r[l] = if a.0[l] > b.0[l] { self.0[l] } else { 0.0 };
-        }
-        P8(r)
-    }
-    #[inline(always)]
-    unsafe fn load8<I: Idx>(recs: *const R4, j: *const I, live: usize) -> [Self; 4] {
-        let mut f = [[0.0; LANES]; 4];
-        for l in 0..LANES {
-            let r = &(*recs.add((*j.add(l)).get())).0;
-            for (c, fc) in f.iter_mut().enumerate() {
-                fc[l] = if c == 3 && l >= live { 0.0 } else { r[c] };
-            }
-        }
-        [P8(f[0]), P8(f[1]), P8(f[2]), P8(f[3])]
-    }
-    #[inline(always)]
-    unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize) -> Self {
-        let mut r = [0.0; LANES];
-        for (l, rl) in r.iter_mut().enumerate().take(live) {
-            *rl = *v.add((*j.add(l)).get());
-        }
-        P8(r)
-    }
-    #[inline(always)]
-    unsafe fn hsum(self) -> f64 {
-        let a = self.0;
-        ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))
-    }
-}
-
-// ----- AVX2 build: two 4-wide registers ---------------------------------
-
-#[cfg(target_arch = "x86_64")]
-mod avx2 {
-    use super::{Idx, Lanes, LANES, R4};
-    use std::arch::x86_64::*;
-
-    #[derive(Clone, Copy)]
-    pub(super) struct A2([__m256d; 2]);
-
-    #[inline(always)]
-    unsafe fn both(a: A2, b: A2, f: impl Fn(__m256d, __m256d) -> __m256d) -> A2 {
-        A2([f(a.0[0], b.0[0]), f(a.0[1], b.0[1])])
-    }
-
-    /// Records at four pointers, transposed into (field 0, 1, 2, 3).
-    #[inline(always)]
-    pub(super) unsafe fn transpose4(p: [*const f64; 4]) -> [__m256d; 4] {
-        let r0 = _mm256_load_pd(p[0]);
-        let r1 = _mm256_load_pd(p[1]);
-        let r2 = _mm256_load_pd(p[2]);
-        let r3 = _mm256_load_pd(p[3]);
-        let t0 = _mm256_unpacklo_pd(r0, r1); // x0 x1 z0 z1
-        let t1 = _mm256_unpackhi_pd(r0, r1); // y0 y1 m0 m1
-        let t2 = _mm256_unpacklo_pd(r2, r3);
-        let t3 = _mm256_unpackhi_pd(r2, r3);
-        [
-            _mm256_permute2f128_pd::<0x20>(t0, t2),
-            _mm256_permute2f128_pd::<0x20>(t1, t3),
-            _mm256_permute2f128_pd::<0x31>(t0, t2),
-            _mm256_permute2f128_pd::<0x31>(t1, t3),
-        ]
-    }
-
-    #[inline(always)]
-    unsafe fn rec<I: Idx>(recs: *const R4, j: *const I, l: usize) -> *const f64 {
-        recs.add((*j.add(l)).get()) as *const f64
-    }
-
-    /// Lanes 4h..4h + 4 below `live`, as a blend mask.
-    #[inline(always)]
-    unsafe fn live_mask(live: usize, h: usize) -> __m256d {
-        let iota = _mm256_setr_epi64x(0, 1, 2, 3);
-        let lim = _mm256_set1_epi64x(live as i64 - 4 * h as i64);
-        _mm256_castsi256_pd(_mm256_cmpgt_epi64(lim, iota))
-    }
-
-    /// Four entries as 32-bit indices.
-    #[inline(always)]
-    pub(super) unsafe fn idx4<I: Idx>(j: *const I) -> __m128i {
-        if I::WIDE {
-            _mm_loadu_si128(j as *const __m128i)
-        } else {
-            _mm_cvtepu16_epi32(_mm_loadl_epi64(j as *const __m128i))
-        }
-    }
-
-    #[inline(always)]
-    unsafe fn hsum4(v: __m256d) -> f64 {
-        let mut a = [0.0; 4];
-        _mm256_storeu_pd(a.as_mut_ptr(), v);
-        (a[0] + a[1]) + (a[2] + a[3])
-    }
-
-    // SAFETY: used only inside `#[target_feature(enable = "avx2")]`
-    // functions, which run only after AVX2 was detected.
-    unsafe impl Lanes for A2 {
-        #[inline(always)]
-        unsafe fn splat(x: f64) -> Self {
-            let v = _mm256_set1_pd(x);
-            A2([v, v])
-        }
-        #[inline(always)]
-        unsafe fn add(self, o: Self) -> Self {
-            both(self, o, |a, b| _mm256_add_pd(a, b))
-        }
-        #[inline(always)]
-        unsafe fn sub(self, o: Self) -> Self {
-            both(self, o, |a, b| _mm256_sub_pd(a, b))
-        }
-        #[inline(always)]
-        unsafe fn mul(self, o: Self) -> Self {
-            both(self, o, |a, b| _mm256_mul_pd(a, b))
-        }
-        #[inline(always)]
-        unsafe fn max(self, o: Self) -> Self {
-            both(self, o, |a, b| _mm256_max_pd(a, b))
-        }
-        #[inline(always)]
-        unsafe fn min(self, o: Self) -> Self {
-            both(self, o, |a, b| _mm256_min_pd(a, b))
-        }
-        #[inline(always)]
-        unsafe fn div(self, o: Self) -> Self {
-            both(self, o, |a, b| _mm256_div_pd(a, b))
-        }
-        #[inline(always)]
-        unsafe fn sqrt(self) -> Self {
-            A2([_mm256_sqrt_pd(self.0[0]), _mm256_sqrt_pd(self.0[1])])
-        }
-        #[inline(always)]
-        unsafe fn keep_gt(self, a: Self, b: Self) -> Self {
-            let m0 = _mm256_cmp_pd::<_CMP_GT_OQ>(a.0[0], b.0[0]);
-            let m1 = _mm256_cmp_pd::<_CMP_GT_OQ>(a.0[1], b.0[1]);
-            A2([_mm256_and_pd(m0, self.0[0]), _mm256_and_pd(m1, self.0[1])])
-        }
-        #[inline(always)]
-        unsafe fn load8<I: Idx>(recs: *const R4, j: *const I, live: usize) -> [Self; 4] {
-            let mut a = transpose4([
-                rec(recs, j, 0),
-                rec(recs, j, 1),
-                rec(recs, j, 2),
-                rec(recs, j, 3),
-            ]);
-            let mut b = transpose4([
-                rec(recs, j, 4),
-                rec(recs, j, 5),
-                rec(recs, j, 6),
-                rec(recs, j, 7),
-            ]);
-            if live < LANES {
-                a[3] = _mm256_and_pd(a[3], live_mask(live, 0));
-                b[3] = _mm256_and_pd(b[3], live_mask(live, 1));
-            }
-            [
-                A2([a[0], b[0]]),
-                A2([a[1], b[1]]),
-                A2([a[2], b[2]]),
-                A2([a[3], b[3]]),
-            ]
-        }
-        #[inline(always)]
-        unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize) -> Self {
-            let (i0, i1) = (idx4(j), idx4(j.add(4)));
-            if live < LANES {
-                let f = _mm256_setzero_pd();
-                A2([
-                    _mm256_mask_i32gather_pd::<8>(f, v, i0, live_mask(live, 0)),
-                    _mm256_mask_i32gather_pd::<8>(f, v, i1, live_mask(live, 1)),
-                ])
-            } else {
-                A2([
-                    _mm256_i32gather_pd::<8>(v, i0),
-                    _mm256_i32gather_pd::<8>(v, i1),
-                ])
-            }
-        }
-        #[inline(always)]
-        unsafe fn hsum(self) -> f64 {
-            debug_assert_eq!(LANES, 8);
-            hsum4(self.0[0]) + hsum4(self.0[1])
-        }
-    }
-}
-
-// ----- AVX-512 build: one 8-wide register -------------------------------
-
-#[cfg(target_arch = "x86_64")]
-mod avx512 {
-    use super::{Idx, Lanes, LANES, R4};
-    use std::arch::x86_64::*;
-
-    #[derive(Clone, Copy)]
-    pub(super) struct A5(__m512d);
-
-    /// Two 4-field records in one register.
-    #[inline(always)]
-    unsafe fn pair(p: *const f64, q: *const f64) -> __m512d {
-        _mm512_insertf64x4::<1>(_mm512_castpd256_pd512(_mm256_load_pd(p)), _mm256_load_pd(q))
-    }
-
-    /// Eight records, transposed into (field 0, 1, 2, 3), lanes in order.
-    #[inline(always)]
-    unsafe fn transpose8(p: [*const f64; 8]) -> [__m512d; 4] {
-        let z0 = pair(p[0], p[1]); // x0 y0 z0 m0 x1 y1 z1 m1
-        let z1 = pair(p[2], p[3]);
-        let z2 = pair(p[4], p[5]);
-        let z3 = pair(p[6], p[7]);
-        let t0 = _mm512_unpacklo_pd(z0, z1); // x0 x2 z0 z2 x1 x3 z1 z3
-        let t1 = _mm512_unpackhi_pd(z0, z1); // y0 y2 m0 m2 y1 y3 m1 m3
-        let t2 = _mm512_unpacklo_pd(z2, z3); // x4 x6 z4 z6 x5 x7 z5 z7
-        let t3 = _mm512_unpackhi_pd(z2, z3);
-        let ia = _mm512_setr_epi64(0, 4, 1, 5, 8, 12, 9, 13);
-        let ib = _mm512_setr_epi64(2, 6, 3, 7, 10, 14, 11, 15);
-        [
-            _mm512_permutex2var_pd(t0, ia, t2),
-            _mm512_permutex2var_pd(t1, ia, t3),
-            _mm512_permutex2var_pd(t0, ib, t2),
-            _mm512_permutex2var_pd(t1, ib, t3),
-        ]
-    }
-
-    #[inline(always)]
-    unsafe fn hsum4(v: __m256d) -> f64 {
-        let mut a = [0.0; 4];
-        _mm256_storeu_pd(a.as_mut_ptr(), v);
-        (a[0] + a[1]) + (a[2] + a[3])
-    }
-
-    // SAFETY: used only inside `#[target_feature(enable = "avx512f")]`
-    // functions, which run only after AVX-512F was detected.
-    unsafe impl Lanes for A5 {
-        #[inline(always)]
-        unsafe fn splat(x: f64) -> Self {
-            A5(_mm512_set1_pd(x))
-        }
-        #[inline(always)]
-        unsafe fn add(self, o: Self) -> Self {
-            A5(_mm512_add_pd(self.0, o.0))
-        }
-        #[inline(always)]
-        unsafe fn sub(self, o: Self) -> Self {
-            A5(_mm512_sub_pd(self.0, o.0))
-        }
-        #[inline(always)]
-        unsafe fn mul(self, o: Self) -> Self {
-            A5(_mm512_mul_pd(self.0, o.0))
-        }
-        #[inline(always)]
-        unsafe fn max(self, o: Self) -> Self {
-            A5(_mm512_max_pd(self.0, o.0))
-        }
-        #[inline(always)]
-        unsafe fn min(self, o: Self) -> Self {
-            A5(_mm512_min_pd(self.0, o.0))
-        }
-        #[inline(always)]
-        unsafe fn div(self, o: Self) -> Self {
-            A5(_mm512_div_pd(self.0, o.0))
-        }
-        #[inline(always)]
-        unsafe fn sqrt(self) -> Self {
-            A5(_mm512_sqrt_pd(self.0))
-        }
-        #[inline(always)]
-        unsafe fn keep_gt(self, a: Self, b: Self) -> Self {
-            let m = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(a.0, b.0);
-            A5(_mm512_maskz_mov_pd(m, self.0))
-        }
-        #[inline(always)]
-        unsafe fn load8<I: Idx>(recs: *const R4, j: *const I, live: usize) -> [Self; 4] {
-            let p = |l: usize| recs.add((*j.add(l)).get()) as *const f64;
-            let mut t = transpose8([p(0), p(1), p(2), p(3), p(4), p(5), p(6), p(7)]);
-            if live < LANES {
-                let m = ((1u32 << live) - 1) as __mmask8;
-                t[3] = _mm512_maskz_mov_pd(m, t[3]);
-            }
-            [A5(t[0]), A5(t[1]), A5(t[2]), A5(t[3])]
-        }
-        #[inline(always)]
-        unsafe fn gather<I: Idx>(v: *const f64, j: *const I, live: usize) -> Self {
-            let idx = if I::WIDE {
-                _mm256_loadu_si256(j as *const __m256i)
-            } else {
-                _mm256_cvtepu16_epi32(_mm_loadu_si128(j as *const __m128i))
-            };
-            if live < LANES {
-                let m = ((1u32 << live) - 1) as __mmask8;
-                A5(_mm512_mask_i32gather_pd::<8>(
-                    _mm512_setzero_pd(),
-                    m,
-                    idx,
-                    v,
-                ))
-            } else {
-                A5(_mm512_i32gather_pd::<8>(idx, v))
-            }
-        }
-        #[inline(always)]
-        unsafe fn hsum(self) -> f64 {
-            let lo = _mm512_castpd512_pd256(self.0);
-            let hi = _mm512_extractf64x4_pd::<1>(self.0);
-            hsum4(lo) + hsum4(hi)
+            x_c[li] = sums.xsph;
         }
     }
 }
 
 // ----- dispatch ----------------------------------------------------------
 
-fn check(nc: &NbrChunk, fs: &Soa, bs: &Soa) {
-    // Every list index decodes below the bounds recorded at the build, so
-    // the unchecked loads stay in bounds.
-    assert!(nc.f.bound() as usize <= fs.len() && nc.b.bound() as usize <= bs.len());
-    assert!(fs.b.len() >= fs.len());
-    assert!(nc.start + nc.f.particles() <= fs.len());
-}
-
 /// Instantiates a generic loop for each build, behind `#[target_feature]`.
+/// The AVX-512 build runs the AVX2 lanes (eight, in one register): the
+/// same lanes, so the same bits, with the wider instruction set's registers
+/// and encodings.
 macro_rules! builds {
     ($name:ident < $($c:ident),* > ($($a:ident : $t:ty),*) => $body:ident) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
         #[allow(clippy::too_many_arguments)]
         unsafe fn avx2_build<$(const $c: bool),*>($($a: $t),*) {
-            $body::<avx2::A2 $(, $c)*>($($a),*)
+            $body::<single::avx2::F8 $(, $c)*>($($a),*)
         }
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx512f")]
         #[allow(clippy::too_many_arguments)]
         unsafe fn avx512_build<$(const $c: bool),*>($($a: $t),*) {
-            $body::<avx512::A5 $(, $c)*>($($a),*)
+            $body::<single::avx2::F8 $(, $c)*>($($a),*)
         }
         /// # Safety
         /// `isa` runs on this CPU; list indices are in bounds.
@@ -703,7 +500,7 @@ macro_rules! builds {
                 Isa::Avx512 => avx512_build::<$($c),*>($($a),*),
                 #[cfg(target_arch = "x86_64")]
                 Isa::Avx2 => avx2_build::<$($c),*>($($a),*),
-                _ => $body::<P8 $(, $c)*>($($a),*),
+                _ => $body::<portable::Portable<f32> $(, $c)*>($($a),*),
             }
         }
     };
@@ -711,67 +508,72 @@ macro_rules! builds {
 
 mod d {
     use super::*;
-    builds!(run<LG>(nc: &NbrChunk, fa: &[R4], bs: &Soa, k: &KernelConsts, w0: f64, rho_c: &mut [f64], g_c: &mut [f64]) => density);
+    builds!(run<LG>(nc: &NbrChunk, inp: DensityInputs, k: &KernelConsts, w0: f64, rho_c: &mut [f64], g_c: &mut [f64]) => density);
 }
 
 mod f {
     use super::*;
-    builds!(run<VISC, XS, BF, CP>(nc: &NbrChunk, fs: &Soa, rho: &[f64], bs: &Soa, c: &ForceConsts, cp: &Comp, a_c: &mut [V3], x_c: &mut [V3]) => force);
+    builds!(run<VISC, XS, BF, CP>(nc: &NbrChunk, inp: ForceInputs, c: &ForceConsts, cp: &Comp, a_c: &mut [V3], x_c: &mut [V3]) => force);
+}
+
+/// The chunk's list indices decode below the bounds recorded at the
+/// build, so the unchecked loads of `n` fluid records (the phantom
+/// included) and of the boundary's stay in bounds.
+fn check(nc: &NbrChunk, n: usize, bs: &Soa, chunk_len: usize) {
+    assert!(nc.f.bound() as usize <= n && nc.b.bound() as usize <= bs.len());
+    assert!(nc.start + chunk_len < n && nc.f.particles() == chunk_len);
 }
 
 /// Summed density of one chunk (before the floor and the EOS), and when
 /// `g_c` is given, each particle's local gradient gain's sum
 /// Σ_j m_j q²(1 − q) (`kernel_sum`).
-#[allow(clippy::too_many_arguments)]
 pub(super) fn density_chunk(
     isa: Isa,
     nc: &NbrChunk,
-    fa: &[R4],
-    bs: &Soa,
+    inp: DensityInputs,
     k: &KernelConsts,
     w0: f64,
     rho_c: &mut [f64],
     g_c: Option<&mut [f64]>,
 ) {
-    // Every entry decodes below the bounds recorded at the build.
-    assert!(nc.f.bound() as usize <= fa.len() && nc.b.bound() as usize <= bs.len());
-    assert!(nc.start + rho_c.len() <= fa.len());
+    let n = inp.fa.len();
+    check(nc, n, inp.bnd, rho_c.len());
+    assert!(inp.pos.len() + 1 == n && inp.mass.len() + 1 == n);
     // SAFETY: `isa` runs on this CPU; indices checked above.
     unsafe {
         match g_c {
             Some(g_c) => {
                 assert!(g_c.len() == rho_c.len());
-                d::run::<true>(isa, nc, fa, bs, k, w0, rho_c, g_c)
+                d::run::<true>(isa, nc, inp, k, w0, rho_c, g_c)
             }
-            None => d::run::<false>(isa, nc, fa, bs, k, w0, rho_c, &mut []),
+            None => d::run::<false>(isa, nc, inp, k, w0, rho_c, &mut []),
         }
     }
 }
 
 /// Accelerations and the XSPH correction of one chunk, with the unweighted
-/// compensation term when `cp` is given. `rho` is the fluid's density;
-/// `x_c` is written only with XSPH (`c.eps_xsph > 0`) and may be empty
-/// otherwise.
-#[allow(clippy::too_many_arguments)]
+/// compensation term when `cp` is given. `x_c` is written only with XSPH
+/// (`c.eps_xsph > 0`) and may be empty otherwise.
 pub(super) fn force_chunk(
     isa: Isa,
     nc: &NbrChunk,
-    fs: &Soa,
-    rho: &[f64],
-    bs: &Soa,
+    inp: ForceInputs,
     c: &ForceConsts,
     cp: Option<&Comp>,
     a_c: &mut [V3],
     x_c: &mut [V3],
 ) {
-    check(nc, fs, bs);
-    // Fluid indices (real ones: the lanes past a row's end gather nothing).
-    assert!(nc.f.bound() as usize <= rho.len().max(1) && nc.start + a_c.len() <= rho.len());
+    let fr = inp.fluid;
+    let n = fr.len();
+    check(nc, n, inp.bnd, a_c.len());
+    assert!(fr.b.len() == n && fr.rho.len() == n && fr.pk.len() + 1 == n);
+    assert!(inp.rho.len() + 1 == n);
+    assert!(inp.pos_c.len() == a_c.len() && inp.vel_c.len() == a_c.len());
     assert!(c.eps_xsph <= 0.0 || x_c.len() == a_c.len());
     // Boundary velocities exist only with boundary friction.
-    assert!(c.alpha_b <= 0.0 || bs.b.len() >= bs.len());
+    assert!(c.alpha_b <= 0.0 || inp.bnd.b.len() >= inp.bnd.len());
     if let Some(cp) = cp {
-        assert!(cp.kj.len() >= fs.len());
+        assert!(cp.kj.len() >= inp.fluid.len());
     }
     let none = Comp {
         kj: &[],
@@ -781,21 +583,18 @@ pub(super) fn force_chunk(
     // SAFETY: `isa` runs on this CPU; indices checked above.
     unsafe {
         match cp {
-            Some(cp) => force_with::<true>(isa, nc, fs, rho, bs, c, cp, a_c, x_c),
-            None => force_with::<false>(isa, nc, fs, rho, bs, c, &none, a_c, x_c),
+            Some(cp) => force_with::<true>(isa, nc, inp, c, cp, a_c, x_c),
+            None => force_with::<false>(isa, nc, inp, c, &none, a_c, x_c),
         }
     }
 }
 
 /// # Safety
 /// As `f::run`.
-#[allow(clippy::too_many_arguments)]
 unsafe fn force_with<const CP: bool>(
     isa: Isa,
     nc: &NbrChunk,
-    fs: &Soa,
-    rho: &[f64],
-    bs: &Soa,
+    inp: ForceInputs,
     c: &ForceConsts,
     cp: &Comp,
     a_c: &mut [V3],
@@ -803,7 +602,7 @@ unsafe fn force_with<const CP: bool>(
 ) {
     macro_rules! go {
         ($v:literal, $x:literal, $b:literal) => {
-            f::run::<$v, $x, $b, CP>(isa, nc, fs, rho, bs, c, cp, a_c, x_c)
+            f::run::<$v, $x, $b, CP>(isa, nc, inp, c, cp, a_c, x_c)
         };
     }
     match (c.alpha > 0.0, c.eps_xsph > 0.0, c.alpha_b > 0.0) {
@@ -815,5 +614,40 @@ unsafe fn force_with<const CP: bool>(
         (true, false, true) => go!(true, false, true),
         (true, true, false) => go!(true, true, false),
         (true, true, true) => go!(true, true, true),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scene::Scene;
+    use crate::solver::Solver;
+
+    /// Regression: a rest density changed by eight orders of magnitude at
+    /// run time (as the parameter fuzz did) makes P/ρ² ≈ 1e42, beyond f32's
+    /// 3.4e38, so the f32 fluid rows overflowed to ∞ and the particles were
+    /// quarantined, where the f64 loop had given finite accelerations. The
+    /// overflowing rows are summed again in f64: the step runs, nothing is
+    /// quarantined, the state stays finite.
+    #[test]
+    fn an_f32_overflow_is_summed_again_in_f64_not_quarantined() {
+        let text = "name: t\ncontainer: {min: [0,0,0], max: [0.6,0.4,0.6]}\nfluid:\n  spacing: 0.04\n  blocks:\n    - {min: [0,0,0], max: [0.32,0.4,0.32]}\n";
+        let mut s = Solver::new(&Scene::from_yaml(text, "t").unwrap()).unwrap();
+        let mut p = s.params().clone();
+        // c = √(βγ/ρ0) stays 26 m/s, so the CFL check lets the step run.
+        (p.rest_density, p.stiffness) = (1e-5, 1e-3);
+        s.set_params(p).unwrap();
+        let r = s.step().unwrap();
+        let big = s.fsoa.pk.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        assert!(
+            big > f32::MAX as f64,
+            "the case overflows f32: P/ρ²/K {big}"
+        );
+        assert_eq!(r.quarantined, 0);
+        let f = &s.fluid;
+        assert!(f
+            .pos
+            .iter()
+            .chain(&f.vel)
+            .all(|v| v.iter().all(|x| x.is_finite())));
     }
 }

@@ -65,7 +65,7 @@ use compensation::RunningTransition;
 use nalgebra::Vector3;
 use neighbours::{ListScratch, ListState, NbrChunk};
 use pollers::with_pollers;
-use records::Soa;
+use records::{FluidRecs, Soa};
 use std::time::Instant;
 
 type V3 = Vector3<f64>;
@@ -97,7 +97,7 @@ pub struct Solver {
     nbrs: Vec<NbrChunk>,
     nl: ListState,
     list_scratch: ListScratch,
-    fsoa: Soa,
+    fsoa: FluidRecs,
     bsoa: Soa,
     /// Bumped whenever boundary Ψ or wall data change.
     bnd_gen: u64,
@@ -115,7 +115,7 @@ pub struct Solver {
     /// quarantine pass or a list build since the last density pass).
     records_fresh: bool,
     /// k_j of the unweighted compensation term (transitions only).
-    comp_k: Vec<f64>,
+    comp_k: Vec<f32>,
     /// Each list chunk's part of the tools' wrench (`wrench_pass`): chunks
     /// × tools.
     wrench_parts: Vec<Wrench>,
@@ -210,7 +210,7 @@ impl Solver {
             nbrs: Vec::new(),
             nl: ListState::default(),
             list_scratch: ListScratch::default(),
-            fsoa: Soa::default(),
+            fsoa: FluidRecs::new(0.5 * (lo + hi), rest_mass),
             bsoa: Soa::default(),
             bnd_gen: 1,
             isa: Isa::detect(),

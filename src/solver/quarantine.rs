@@ -3,7 +3,7 @@
 //! measures the lists' displacement, so the step needs no pass of its own
 //! for either.
 
-use super::records::R4;
+use super::records::R4f;
 use super::{Solver, CHUNK, V3};
 use rayon::prelude::*;
 
@@ -19,6 +19,7 @@ impl Solver {
     /// of the last force pass).
     pub(super) fn quarantine_state(&mut self) -> (usize, f64, f64) {
         let mid = (self.lo + self.hi) * 0.5;
+        let (origin, inv_sm) = (self.fsoa.origin, 1.0 / self.fsoa.mass_scale);
         let f = &mut self.fluid;
         let (pos, vel, mass) = (&mut f.pos, &mut f.vel, &f.mass);
         let n_all = pos.len();
@@ -29,7 +30,7 @@ impl Solver {
         // One chunk: (fixed, max |v|², max displacement²), a count and
         // maxima, so any reduction order gives the same result; and the
         // kernels' position records (x, y, z, m) if `r_c` is given.
-        let body = |c: usize, p_c: &mut [V3], v_c: &mut [V3], r_c: Option<&mut [R4]>| {
+        let body = |c: usize, p_c: &mut [V3], v_c: &mut [V3], r_c: Option<&mut [R4f]>| {
             let (mut n, mut v2m, mut d2m) = (0usize, 0.0f64, 0.0f64);
             for (k, (p, v)) in p_c.iter_mut().zip(v_c.iter_mut()).enumerate() {
                 let mut bad = false;
@@ -54,7 +55,7 @@ impl Solver {
             if let Some(r_c) = r_c {
                 let m_c = &mass[c * CHUNK..c * CHUNK + p_c.len()];
                 for ((r, p), m) in r_c.iter_mut().zip(p_c.iter()).zip(m_c) {
-                    *r = R4([p.x, p.y, p.z, *m]);
+                    *r = R4f::position(origin, p, m * inv_sm);
                 }
             }
             (n, v2m, d2m)
@@ -63,7 +64,7 @@ impl Solver {
             |x: (usize, f64, f64), y: (usize, f64, f64)| (x.0 + y.0, x.1.max(y.1), x.2.max(y.2));
         // The records are written here when they are sized for these
         // particles; the density pass then skips its own pass over them.
-        let with_recs = n_all > 0 && self.fsoa.a.len() == n_all + 1;
+        let with_recs = n_all > 0 && self.fsoa.len() == n_all + 1;
         let recs = &mut self.fsoa.a;
         let (n, v2, d2) = self.pool.install(|| {
             let pv = pos
@@ -109,7 +110,8 @@ mod tests {
         assert!(s.disp_hint.is_none() && !s.records_fresh);
         s.fluid.mass[0] *= 2.0;
         s.density_pass();
-        assert_eq!(s.fsoa.a[0].0[3], s.fluid.mass[0]);
+        let scaled = s.fluid.mass[0] / s.fsoa.mass_scale;
+        assert_eq!(s.fsoa.a[0].0[3], scaled as f32);
     }
 
     /// The quarantine pass writes the kernel records the density pass would

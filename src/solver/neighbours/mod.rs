@@ -282,12 +282,8 @@ impl Solver {
         self.nbrs.resize_with(nchunks, NbrChunk::default);
         self.nbrs.truncate(nchunks);
         // Positions and masses in the kernels' layout, in the new order.
-        self.fsoa.resize(n + 1);
-        let f = &self.fluid;
-        for ((r, p), m) in self.fsoa.a.iter_mut().zip(&f.pos).zip(&f.mass) {
-            *r = R4([p.x, p.y, p.z, *m]);
-        }
-        self.fsoa.set_phantom(n);
+        self.fsoa.resize(n);
+        self.fsoa.write_positions(&self.fluid.pos, &self.fluid.mass);
         self.records_fresh = true;
         self.refresh_boundary_soa();
         let pos = &self.fluid.pos;
