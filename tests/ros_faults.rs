@@ -378,7 +378,12 @@ fn pose_publisher_that_dies_leaves_the_tool_held() {
     set_params(&set, &[("pose_timeout", V::Double(0.0))]);
     let far2 = nalgebra::Vector3::new(0.55, 0.15, 0.3);
     publish_then_die([far2.x, far2.y, far2.z], "faults_dying_pub_2");
-    let arrived = wait_for(Duration::from_secs(5), || {
+    // The trip (0.25 m at about 0.2 m/s) takes about 1.3 s of simulated
+    // time; 15 s of wall time leaves room for a node slowed by other work
+    // on the machine (a CI dry run beside two busy processes failed at
+    // 5 s; alone the whole test takes 5.4 s). With the dead-man on, the
+    // tool would never arrive.
+    let arrived = wait_for(Duration::from_secs(15), || {
         tool_position(&tf).filter(|x| (x - far2).norm() < 1e-3)
     });
     assert!(arrived.is_some(), "without the dead-man the tool finishes");
