@@ -246,7 +246,7 @@ mod tests {
     /// with |x − c| at most the half-diagonal (0.47 m), q by δr/h, and a
     /// term m·w_c·q³ by 3·m·w_c·q²·δq; plus 1e-6 ρ_i for the f32 sums
     /// (about 30 roundings of 6e-8 on terms below ρ_i). The round-offs do
-    /// not align, so the worst particle reads 0.08 of its bound; a lane
+    /// not align, so the worst particle reads 0.07 of its bound; a lane
     /// that lost its mask or a row summed twice is off by whole terms,
     /// ≥ 1 % of ρ_i, hundreds of bounds.
     #[test]
