@@ -417,6 +417,90 @@ fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
     assert_eq!(m.sim.solver().threads(), 2, "back on two threads");
 }
 
+/// Regression (`sph realtime --hog 15:35`, 2026-12-24: a busy process came,
+/// the filtered two-thread cost passed the danger line 0.66 s later, and
+/// the planner cut 1856 to 1004 at the loaded two-thread level before any
+/// step was far behind and before one thread was tried): a cut due on
+/// several threads waits for a probe of one thread. Synthetic clock, per
+/// particle and step: two threads 0.5 µs (1.15 µs under the load: 0.92 ms
+/// at 800, over the danger line 0.9 dt but not far behind), one thread
+/// 0.6 µs (0.48 ms, inside the budget of 0.8 ms); the load from 6 s on.
+/// One thread, and the count never changed. Checked: without the probe
+/// first, a cut to 655 2.0 s into the load, still on two threads.
+#[test]
+fn a_cut_due_on_two_threads_under_a_new_load_probes_one_thread_first() {
+    if one_core() {
+        return; // no thread choice to test
+    }
+    let (load_on, end) = (6.0, 14.0);
+    let mut m = LoadedBox::new(2.0, load_on, f64::INFINITY);
+    let target = m.sim.target_count();
+    let mut changes = Vec::new();
+    while m.t < end {
+        let loaded = m.t >= load_on;
+        let per = match (m.sim.solver().threads(), loaded) {
+            (1, _) => 0.6e3,
+            (_, true) => 1.15e3,
+            _ => 0.5e3,
+        };
+        let r = m.step(per);
+        if r.target_particles != target {
+            changes.push((m.t, m.sim.solver().threads(), r.target_particles));
+        }
+    }
+    assert_eq!(changes.first(), None, "no change of the count");
+    assert_eq!(m.sim.solver().threads(), 1, "on one thread under the load");
+}
+
+/// Measured under a busy process (`sph realtime --hog 20:40`, 2026-12-24):
+/// between the switch to one thread and the cut it called for 0.5–0.7 s
+/// passed, every step late, while the planner filtered fresh steps; the
+/// probe had just measured 250 of them. The kept probe's steps are now the
+/// planner's first. Synthetic clock, per particle and step: two threads
+/// 0.5 µs (2.5 µs under the load), one thread 1.06 µs (0.85 ms at 800,
+/// over the budget of 0.8 ms, under the danger line); the load from 6 s
+/// on. The cut comes at the first look after the switch (the probe's 250
+/// steps are the `FAR_BEHIND_AFTER` a look after a switch waits for).
+/// Checked: without the probe's steps, 0.212 s (250 fresh steps at 0.85
+/// ms); before a look after a switch waited only `FAR_BEHIND_AFTER` (in
+/// danger only), the filter's 500 fresh steps took 0.43 s.
+#[test]
+fn a_kept_probe_of_one_thread_is_the_planners_first_quarter_second() {
+    if one_core() {
+        return; // no thread choice to test
+    }
+    let (load_on, end) = (6.0, 12.0);
+    let mut m = LoadedBox::new(2.0, load_on, f64::INFINITY);
+    let target = m.sim.target_count();
+    let mut on_one = None;
+    let mut cut = None;
+    while m.t < end && cut.is_none() {
+        let loaded = m.t >= load_on;
+        let per = match (m.sim.solver().threads(), loaded) {
+            (1, _) => 1.06e3,
+            (_, true) => 2.5e3,
+            _ => 0.5e3,
+        };
+        let r = m.step(per);
+        let c = m.sim.thread_chooser().unwrap();
+        if on_one.is_none() && (c.current(), c.probing()) == (1, false) {
+            on_one = Some(m.t);
+        }
+        if r.target_particles != target {
+            cut = Some((m.t, r.target_particles));
+        }
+    }
+    let on_one = on_one.expect("the load moved the choice to one thread");
+    let (at, to) = cut.expect("a cut under the load");
+    assert!(to < target, "{to}");
+    // 0.001 s (the next step) with the probe's steps, 0.212 s without
+    assert!(
+        at - on_one < 0.1,
+        "cut {:.3} s after the switch",
+        at - on_one
+    );
+}
+
 /// Regression (the `sph realtime` hog runs of 2026-12-23, the count 18–33 %
 /// low for 8–20 s after the busy process ended): a probe of two threads
 /// that was kept already ran on two threads, and the simulation read the
@@ -573,4 +657,32 @@ fn two_arms_from_one_checkpoint_step_the_same_bits() {
             "{gain:?}: the second arm stepped other bits"
         );
     }
+}
+
+/// The calibration times one thread too where the thread choice can run
+/// (`threads` 0 on several cores), the prior the planner uses after a
+/// switch to one thread, and not where it cannot (`threads` 1). The same
+/// counts in both; one thread's cost per step is positive and finite, and
+/// its fit's cost per work unit too (the fit falls back to the mean cost
+/// per unit when the timings are too noisy to show a slope).
+#[test]
+fn the_calibration_times_one_thread_where_the_thread_choice_runs() {
+    let mut sc = paper_box(2.0);
+    sc.adaptation.enabled = true;
+    sc.solver.threads = 0;
+    let cal = adaptive_sph::adapt::calibrate::calibrate(&sc).unwrap();
+    if one_core() {
+        assert!(cal.coefficients_one.is_none() && cal.timed_one.is_empty());
+    } else {
+        let counts: Vec<usize> = cal.timed.iter().map(|t| t.0).collect();
+        let counts_one: Vec<usize> = cal.timed_one.iter().map(|t| t.0).collect();
+        assert_eq!(counts, counts_one);
+        assert!(cal.timed_one.iter().all(|t| t.1 > 0.0 && t.1.is_finite()));
+        let one = cal.coefficients_one.expect("one thread's fit");
+        assert!(one.b > 0.0 && one.b.is_finite() && one.c >= 0.0, "{one:?}");
+        assert!(cal.summary().contains("(one thread: "), "{}", cal.summary());
+    }
+    sc.solver.threads = 1;
+    let cal = adaptive_sph::adapt::calibrate::calibrate(&sc).unwrap();
+    assert!(cal.coefficients_one.is_none() && cal.timed_one.is_empty());
 }

@@ -61,6 +61,14 @@ pub struct Calibration {
     pub motion_excess: f64,
     /// Fitted coefficients (all the fixed cost per sub-step).
     pub coefficients: Coefficients,
+    /// The same counts timed on one thread, and their fit, when the thread
+    /// choice can run (`threads` 0 on several cores): the model controller
+    /// plans with them after a switch to one thread. A level times the
+    /// several-thread shape over-stated the fixed part there (its
+    /// synchronisation): a far cut under a busy process predicted 0.68 ms at
+    /// 748 particles, which then cost 0.27–0.30 ms on one thread.
+    pub timed_one: Vec<(usize, f64)>,
+    pub coefficients_one: Option<Coefficients>,
     /// Predicted cost per step at `count` in that motion [s].
     pub predicted_cost: f64,
     /// budget · dt [s].
@@ -77,11 +85,22 @@ impl Calibration {
             .iter()
             .map(|(n, c)| format!("{n}: {:.3} ms", c * 1e3))
             .collect();
+        let one = if self.timed_one.is_empty() {
+            String::new()
+        } else {
+            let t: Vec<String> = self
+                .timed_one
+                .iter()
+                .map(|(n, c)| format!("{n}: {:.3} ms", c * 1e3))
+                .collect();
+            format!(" (one thread: {})", t.join(", "))
+        };
         format!(
-            "calibration: {} particles (model: {:.0}); at rest {}; motion (previewed at {}) needs {:.2} sub-steps and {:.1} pairs per particle, its steps {:.2}x the rest timings' prediction; predicted {:.3} ms per step against a budget of {:.3} ms; took {:.2} s",
+            "calibration: {} particles (model: {:.0}); at rest {}{}; motion (previewed at {}) needs {:.2} sub-steps and {:.1} pairs per particle, its steps {:.2}x the rest timings' prediction; predicted {:.3} ms per step against a budget of {:.3} ms; took {:.2} s",
             self.count,
             self.ideal,
             timed.join(", "),
+            one,
             self.preview_count,
             self.motion_substeps,
             self.motion_pairs,
@@ -255,27 +274,26 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
         rest_pairs.push((pf + pb) as f64 / m.max(1) as f64);
         works.push((work(m, pf + pb), cost));
     }
+    let coefficients = fit_rest(&works);
+    // One thread too, where the thread choice may go to it (a tenth of a
+    // second at the default scene's counts).
+    let choice_runs = scene.solver.threads == 0 && solvers.iter().any(|s| s.threads() > 1);
+    let (mut timed_one, mut coefficients_one) = (Vec::new(), None);
+    if choice_runs {
+        for s in &mut solvers {
+            s.use_threads(1);
+        }
+        let costs = timed_steps(&mut solvers)?;
+        let mut works_one = Vec::new();
+        for (s, &cost) in solvers.iter().zip(&costs) {
+            let (pf, pb) = s.neighbour_pairs();
+            let m = s.fluid().len();
+            timed_one.push((m, cost));
+            works_one.push((work(m, pf + pb), cost));
+        }
+        coefficients_one = Some(fit_rest(&works_one));
+    }
     drop(solvers);
-    // cost = k + b·w at rest (one sub-step): least squares over the counts.
-    let m = works.len() as f64;
-    let (sx, sy) = works
-        .iter()
-        .fold((0.0, 0.0), |a, &(w, c)| (a.0 + w, a.1 + c));
-    let (mx, my) = (sx / m, sy / m);
-    let (mut sxx, mut sxy) = (0.0, 0.0);
-    for &(w, c) in &works {
-        sxx += (w - mx).powi(2);
-        sxy += (w - mx) * (c - my);
-    }
-    let mut b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-    if b <= 0.0 {
-        // Timings too noisy to show the slope: all the cost per unit.
-        b = my / mx.max(1.0);
-    }
-    let k = (my - b * mx).max(0.0);
-    // The fixed part is charged per sub-step: an upper bound when the
-    // motion sub-steps (part of it is per step).
-    let coefficients = Coefficients { a: 0.0, c: k, b };
     let budget_cost = p.budget * dt;
     let q_rest = rest_pairs.iter().sum::<f64>() / rest_pairs.len() as f64;
     let mut table = timed.clone();
@@ -299,10 +317,35 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
         preview_count: m.at as usize,
         motion_excess: m.excess,
         coefficients,
+        timed_one,
+        coefficients_one,
         predicted_cost: motion_cost(&table, q_rest, Some(m), count as f64),
         budget_cost,
         wall_time: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// cost = k + b·w at rest (one sub-step), least squares over the timed
+/// (work, cost) pairs; the fixed part is charged per sub-step (an upper
+/// bound when the motion sub-steps: part of it is per step).
+fn fit_rest(works: &[(f64, f64)]) -> Coefficients {
+    let m = works.len() as f64;
+    let (sx, sy) = works
+        .iter()
+        .fold((0.0, 0.0), |a, &(w, c)| (a.0 + w, a.1 + c));
+    let (mx, my) = (sx / m, sy / m);
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for &(w, c) in works {
+        sxx += (w - mx).powi(2);
+        sxy += (w - mx) * (c - my);
+    }
+    let mut b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    if b <= 0.0 {
+        // Timings too noisy to show the slope: all the cost per unit.
+        b = my / mx.max(1.0);
+    }
+    let k = (my - b * mx).max(0.0);
+    Coefficients { a: 0.0, c: k, b }
 }
 
 /// A motion a preview measured: its sub-steps `s` and listed pairs per

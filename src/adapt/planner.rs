@@ -204,6 +204,14 @@ impl CostModel {
         self.bins.clear();
     }
 
+    /// Plans from another prior from now on (the measured bins are
+    /// forgotten: they were another machine state's).
+    pub fn set_prior(&mut self, prior: Coefficients) {
+        self.prior = prior;
+        self.coef = prior;
+        self.bins.clear();
+    }
+
     /// Weighted RMS relative error of the last fit over its bins [-].
     pub fn fit_error(&self) -> f64 {
         self.fit_error
@@ -682,6 +690,13 @@ impl Planner {
         self.settled_since = settled.or(Some(now));
     }
 
+    /// The coefficients the model falls back on from now on (the
+    /// calibration's for the thread count just chosen); the measured bins
+    /// are forgotten, as `new_regime` does.
+    pub fn use_prior(&mut self, prior: Coefficients) {
+        self.model.set_prior(prior);
+    }
+
     /// The load that the last cuts answered has gone (the thread choice
     /// went back to more threads): growth back towards the count before
     /// them needs only the dead band, not `RECOVERY_MIN_GROWTH`. (After a
@@ -939,13 +954,15 @@ impl Planner {
         let settled = self.settled_since.unwrap_or(last);
         let far = f > FAR_BEHIND * dt;
         let danger = f > DANGER * dt;
-        // Far behind, or just after a switch to fewer threads with the
-        // cost over the danger line: decide as soon as FAR_BEHIND_AFTER of
-        // steps is in, dwell or not. Otherwise wait for the filter, the
-        // period and the dwell. (Under a busy process the count on one
-        // thread cost 0.95–1.0 ms per 1 ms step, every step late, for the
-        // 0.75 s the filter's 500 steps took.)
-        let steps_needed = if far || (self.load_arrived && danger) {
+        // Far behind, or just after a switch to fewer threads: decide as
+        // soon as FAR_BEHIND_AFTER of steps is in, dwell or not (after a
+        // kept probe, its steps are those: `Simulation` feeds them).
+        // Otherwise wait for the filter, the period and the dwell. (Under a
+        // busy process the count on one thread cost 0.95–1.0 ms per 1 ms
+        // step, every step late, for the 0.75 s the filter's 500 steps
+        // took; at 0.86 ms, under the danger line, half the steps were late
+        // for the 0.3 s the filter's last 250 took after the probe's.)
+        let steps_needed = if far || self.load_arrived {
             Self::far_steps(dt)
         } else {
             (p.filter_time / dt).max(1.0) as u64
@@ -1224,6 +1241,52 @@ mod tests {
             pl.observe(sample(1.2e-3, 2000, 1), k as f64 * 1e-3, &p);
             assert_eq!(pl.far_behind(1e-3), k + 1 >= 250, "step {k}");
         }
+    }
+
+    /// Regression (`sph realtime --hog 15:35`, 2026-12-24): after the switch
+    /// to one thread under a busy process the count was far behind, and the
+    /// cut planned with the level times the calibration's two-thread shape,
+    /// whose fixed part (synchronisation) one thread does not have: it
+    /// predicted 0.68 ms at 748 particles, which then cost 0.27–0.30 ms.
+    /// Here the two-thread prior has the calibration's 57 µs fixed part, one
+    /// thread's 10 µs; one thread's truth is 1.8 × its prior (1.07 ms at
+    /// 2601). With one thread's prior in use the far cut goes to 0.9 of the
+    /// count the truth holds the budget at (`FAR_MARGIN`), so its cost is
+    /// 0.9 of the budget less the fixed part's share (0.63–0.64 ms); planned
+    /// with the two-thread shape the cut lands at 0.57 ms. Checked: without
+    /// `use_prior`, 0.573 ms, under the 0.6 ms bound.
+    #[test]
+    fn a_far_cut_after_a_switch_to_one_thread_plans_with_one_threads_shape() {
+        let p = plan();
+        let all = Coefficients {
+            a: 0.0,
+            c: 57e-6,
+            b: 2.4e-9,
+        };
+        let one = Coefficients {
+            a: 0.0,
+            c: 10e-6,
+            b: 4.4e-9,
+        };
+        let truth = |n: usize| 1.8 * one.cost(work(n, 50 * n), 1.0);
+        let mut pl = Planner::new(all, 1.0, 2601, 0.0);
+        let n = 2601;
+        pl.load_came();
+        pl.use_prior(one);
+        pl.new_regime(0.0);
+        let mut cut = None;
+        for k in 1..2000u32 {
+            let t = k as f64 * 1e-3;
+            pl.observe(sample(truth(n), n, 1), t, &p);
+            if let Some(m) = pl.decide(n, 1e-3, false, t, &p) {
+                cut = Some(m);
+                break;
+            }
+        }
+        let m = cut.expect("a cut");
+        assert!(pl.decisions()[0].far_behind, "{:?}", pl.decisions());
+        let c = truth(m);
+        assert!((0.6e-3..=0.7e-3).contains(&c), "cut to {m}: {c:e} s");
     }
 
     /// A fluid come to rest (one sub-step) after a motion of 1.24 sub-steps

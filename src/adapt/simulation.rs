@@ -11,9 +11,12 @@
 
 use super::calibrate::{calibrate, scene_at_count, Calibration};
 use super::compensation::TransitionTerms;
-use super::planner::{transition_time, work, Coefficients, CostSample, PlanParams, Planner};
+use super::planner::{
+    transition_time, work, Coefficients, CostSample, PlanParams, Planner, DANGER,
+};
 use super::threads::{
     machine_idle, others_idle, IdleSource, ThreadChooser, ThreadEvent, OVER_BUDGET_IDLE_PERIOD,
+    PROBE_STEPS, PROBE_WARMUP,
 };
 use super::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
 use crate::boundary;
@@ -75,6 +78,9 @@ struct StepLoad {
     far_now: bool,
     /// The filtered cost is over the budget less the dead band: a cut is near.
     over_budget: bool,
+    /// The filtered cost is over the budget plus the dead band, or over the
+    /// danger line: the planner is about to cut.
+    cut_due: bool,
 }
 
 /// A running change of the particle count.
@@ -175,6 +181,13 @@ pub struct Simulation {
     /// Compute time per step, every step (transitions too), over about 50
     /// steps [s]: what says real time is lost badly in a transition.
     raw_cost: f64,
+    /// The running probe's steady steps with their clock times: when the
+    /// probe is kept they are the planner's first steps on the new thread
+    /// count (capacity for a whole probe, reserved once).
+    probe_steps: Vec<(CostSample, f64)>,
+    /// The calibration's cost coefficients on all cores and on one, when it
+    /// timed both: the planner's prior follows the thread choice.
+    priors: Option<(Coefficients, Coefficients)>,
     /// The clock at the end of the last step (or at a reset) [s].
     last_time: f64,
     /// Cores available to the process (read once: the query is a system
@@ -221,6 +234,8 @@ impl Simulation {
             idle_at: f64::NEG_INFINITY,
             stepping_since_idle: 0.0,
             raw_cost: 0.0,
+            probe_steps: Vec::with_capacity((PROBE_STEPS + PROBE_WARMUP) as usize + 1),
+            priors: None,
             last_time: 0.0,
             cores: crate::solver::available_cores(),
             calibration: None,
@@ -265,6 +280,7 @@ impl Simulation {
             cal.preview_count,
             f64::INFINITY,
         );
+        sim.priors = cal.coefficients_one.map(|one| (cal.coefficients, one));
         sim.calibration = Some(cal);
         Ok(sim)
     }
@@ -504,19 +520,18 @@ impl Simulation {
         self.sync_chooser(t1);
         // A probe's steps ran on the other thread count: not the planner's.
         let probing = self.chooser.as_ref().is_some_and(|c| c.probing());
+        let sample = CostSample {
+            cost: dtc,
+            n: n_stepped,
+            substeps: step.substeps,
+            pairs: pf + pb,
+            transition: in_transition,
+            dt,
+        };
         if !probing {
-            self.planner.observe(
-                CostSample {
-                    cost: dtc,
-                    n: n_stepped,
-                    substeps: step.substeps,
-                    pairs: pf + pb,
-                    transition: in_transition,
-                    dt,
-                },
-                t1,
-                &plan,
-            );
+            self.planner.observe(sample, t1, &plan);
+        } else if !in_transition && self.probe_steps.len() < self.probe_steps.capacity() {
+            self.probe_steps.push((sample, t1));
         }
         let far_now = self.planner.far_behind(dt);
         let units = work(n_stepped, pf + pb) * step.substeps.max(1) as f64;
@@ -526,14 +541,18 @@ impl Simulation {
             .planner
             .filtered()
             .is_some_and(|f| f > plan.budget * dt * (1.0 - self.planner.dead_band()));
+        let cut_due = self.planner.filtered().is_some_and(|f| {
+            f > plan.budget * dt * (1.0 + self.planner.dead_band()) || f > DANGER * dt
+        });
         let load = StepLoad {
             dtc,
             units,
             in_transition,
             far_now,
             over_budget,
+            cut_due,
         };
-        let choosing = self.choose_threads(t1, load, probing);
+        let choosing = self.choose_threads(t1, load, probing, &plan);
         if self.transition.is_none() {
             self.controller.observe(dtc, dt, t1, &self.params);
             self.decide_count(t1, &plan, choosing);
@@ -561,13 +580,20 @@ impl Simulation {
     /// threads as it says. Returns whether a choice is under way, during
     /// which the model controller does not cut: `probing` (the step ran in
     /// a probe) unless the choice's event says otherwise.
-    fn choose_threads(&mut self, t1: f64, load: StepLoad, probing: bool) -> bool {
+    fn choose_threads(
+        &mut self,
+        t1: f64,
+        load: StepLoad,
+        probing: bool,
+        plan: &PlanParams,
+    ) -> bool {
         let StepLoad {
             dtc,
             units,
             in_transition,
             far_now,
             over_budget,
+            cut_due,
         } = load;
         let dt = self.solver.params().dt;
         let Some(c) = self.chooser.as_mut() else {
@@ -606,7 +632,13 @@ impl Simulation {
             ev = c.force_one(t1);
         } else if !in_transition {
             ev = c.observe(dtc / units, t1, dt / units);
-            if ev.is_none() && far_now {
+            // Real time lost, or a cut due, on several threads: one thread
+            // first. (A busy process arriving on a core raised the filtered
+            // two-thread cost over the danger line 0.66 s after it came, and
+            // the planner cut to 0.54 of the count at the loaded two-thread
+            // level before real time was lost; one thread then held 0.4 of
+            // that cut's cost.)
+            if ev.is_none() && (far_now || cut_due) {
                 ev = c.far_behind(t1, self.raw_cost / units);
             }
             if ev.is_none() {
@@ -617,6 +649,7 @@ impl Simulation {
             Some(ThreadEvent::Use(n)) => {
                 self.solver.use_threads(n);
                 choosing = c.probing();
+                self.probe_steps.clear();
             }
             Some(ThreadEvent::Switched { from, to }) => {
                 // The direction from the event: a kept probe already runs
@@ -628,17 +661,29 @@ impl Simulation {
                     self.planner.load_came();
                 }
                 self.solver.use_threads(to);
+                if let Some((all, one)) = self.priors {
+                    self.planner.use_prior(if to == 1 { one } else { all });
+                }
                 self.planner.new_regime(t1);
                 if more {
                     self.planner.load_gone();
                 }
+                // The kept probe's steps ran on `to` threads at this count:
+                // the new regime's first steps, so that a cut they call for
+                // need not wait for a filter of fresh ones (0.5 s under a
+                // busy process, every step late). Its warm-up steps are left
+                // out, as the probe left them out.
+                for &(x, t) in self.probe_steps.iter().skip(PROBE_WARMUP as usize) {
+                    self.planner.observe(x, t, plan);
+                }
+                self.probe_steps.clear();
                 choosing = true;
             }
             None => {}
         }
-        // Lost real time on several threads: the probe of one thread
-        // comes before any cut.
-        if far_now && c.should_probe_first(t1) {
+        // Lost real time, or a cut due, on several threads: the probe of
+        // one thread comes before any cut.
+        if (far_now || cut_due) && c.should_probe_first(t1) {
             choosing = true;
         }
         choosing

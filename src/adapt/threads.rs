@@ -18,6 +18,14 @@ pub const PROBE_ABORT: f64 = 2.0;
 /// The other count must be this much cheaper to be kept [-]: probes of
 /// equal choices then do not flip the count back and forth on noise.
 pub const SWITCH_MARGIN: f64 = 0.1;
+/// The same for a probe of more threads that idle cores brought
+/// (`idle_hint`, `over_budget_idle`) [-]: the idle cores say the contention
+/// went, and on a quiet machine all cores are the choice, so the probe is
+/// kept unless it measured slower. (With 0.1, a probe of two threads 2 s
+/// after a busy process left measured 0.896 of one thread's cost at 1372
+/// particles, where two threads pay least, and was not kept; in two other
+/// runs two threads came back 12 and 16 s after the load left.)
+pub const IDLE_SWITCH_MARGIN: f64 = 0.0;
 /// Wall time between probes on a steady run [s]; doubled after each probe
 /// that kept the count, up to `MAX_PROBE_PERIOD`.
 pub const PROBE_PERIOD: f64 = 30.0;
@@ -111,6 +119,8 @@ pub fn others_idle(machine_idle: f64, threads: usize, window: f64, stepping: f64
 struct Probe {
     from: usize,
     to: usize,
+    /// How much cheaper `to` must measure to be kept [-].
+    margin: f64,
     base: f64,
     sum: f64,
     steps: u64,
@@ -143,6 +153,8 @@ pub struct ThreadChooser {
     pub probes: u64,
     pub switches: u64,
     idle_seen: u32,
+    /// The next scheduled probe was brought forward by idle cores.
+    idle_due: bool,
     last_idle_probe: f64,
     last_far: f64,
 }
@@ -163,6 +175,7 @@ impl ThreadChooser {
             probes: 0,
             switches: 0,
             idle_seen: 0,
+            idle_due: false,
             last_idle_probe: f64::NEG_INFINITY,
             last_far: f64::NEG_INFINITY,
         }
@@ -185,6 +198,7 @@ impl ThreadChooser {
         if self.idle_seen >= 2 && now - self.last_idle_probe >= IDLE_PROBE_MIN {
             self.last_idle_probe = now;
             self.idle_seen = 0;
+            self.idle_due = true;
             self.next_probe = self.next_probe.min(now);
         }
     }
@@ -204,6 +218,7 @@ impl ThreadChooser {
         }
         self.last_idle_probe = now;
         self.idle_seen = 0;
+        self.idle_due = true;
         self.start_probe(now)
     }
 
@@ -237,9 +252,16 @@ impl ThreadChooser {
             return None;
         }
         let to = self.other();
+        // idle cores bring probes of more threads only (see idle_hint)
+        let margin = if std::mem::take(&mut self.idle_due) && to > self.current {
+            IDLE_SWITCH_MARGIN
+        } else {
+            SWITCH_MARGIN
+        };
         self.probe = Some(Probe {
             from: self.current,
             to,
+            margin,
             base,
             sum: 0.0,
             steps: 0,
@@ -325,7 +347,7 @@ impl ThreadChooser {
             let abort = k >= 20 && (mean > PROBE_ABORT * p.base || (mean > limit && mean > p.base));
             if k >= PROBE_STEPS || abort {
                 self.probe = None;
-                if !abort && mean < p.base * (1.0 - SWITCH_MARGIN) {
+                if !abort && mean < p.base * (1.0 - p.margin) {
                     self.current = p.to;
                     self.base = Some(mean);
                     self.base_steps = k as f64;
@@ -467,6 +489,36 @@ mod tests {
             Some(&ThreadEvent::Switched { from: 1, to: 2 }),
             "{ev:?}"
         );
+    }
+
+    /// Regression (`sph realtime --hog 10:22`, 2026-12-24: two threads came
+    /// back 12–16 s after a busy process left in two of seven runs; in
+    /// another the probe 2 s after it measured two threads at 0.896 of one
+    /// thread's cost, 1372 particles): a probe of more threads that idle
+    /// cores brought is kept when the more threads are any cheaper; a
+    /// scheduled probe still needs `SWITCH_MARGIN`. Two threads here cost
+    /// 0.95 of one. Checked: with `SWITCH_MARGIN` for both, the idle probe
+    /// is not kept.
+    #[test]
+    fn a_probe_that_idle_cores_brought_is_kept_when_any_cheaper() {
+        let cost = |n: usize| if n == 2 { 1.71 } else { 1.8 };
+        let (mut c, mut t) = moved_to_one_by_a_load();
+        // scheduled (the period after the switch to one thread): not kept
+        let ev = run(&mut c, &mut t, 31_000, cost);
+        assert_eq!(ev, vec![ThreadEvent::Use(2), ThreadEvent::Use(1)]);
+        assert_eq!(c.current(), 1);
+        // brought by idle cores: kept
+        c.idle_hint(0.9, t - 1.0);
+        c.idle_hint(0.9, t);
+        let ev = run(&mut c, &mut t, 400, cost);
+        assert_eq!(
+            ev,
+            vec![
+                ThreadEvent::Use(2),
+                ThreadEvent::Switched { from: 1, to: 2 }
+            ]
+        );
+        assert_eq!(c.current(), 2);
     }
 
     /// One thread forced while a probe of two threads from one runs (a
