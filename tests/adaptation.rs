@@ -352,6 +352,22 @@ impl LoadedBox {
         }
     }
 
+    /// Steps until clock time `end`, each costing `per(threads, t)` ns per
+    /// fluid particle (`threads` the solver's count, `t` the clock before
+    /// the step); returns (clock, target) after every step whose target is
+    /// not the one at the start.
+    fn run_until(&mut self, end: f64, per: impl Fn(usize, f64) -> f64) -> Vec<(f64, usize)> {
+        let target = self.sim.target_count();
+        let mut changes = Vec::new();
+        while self.t < end {
+            let r = self.step(per(self.sim.solver().threads(), self.t));
+            if r.target_particles != target {
+                changes.push((self.t, r.target_particles));
+            }
+        }
+        changes
+    }
+
     /// One step costing `per` ns of clock per fluid particle, 1 µs after
     /// the last one ended (paced: at the next tick of dt).
     fn step(&mut self, per: f64) -> adaptive_sph::SimReport {
@@ -391,27 +407,16 @@ fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
     }
     let (load_on, load_off, end) = (6.0, 14.0, 22.0);
     let mut m = LoadedBox::new(0.2, load_on, load_off);
-    let mut changes = Vec::new();
-    let target = m.sim.target_count();
-    let mut threads_at_off = 0;
-    while m.t < end {
-        let t = m.t;
-        let loaded = (load_on..load_off).contains(&t);
-        let after = t >= load_off;
-        if after && threads_at_off == 0 {
-            threads_at_off = m.sim.solver().threads();
-        }
-        let per = match (m.sim.solver().threads(), loaded, after) {
+    let per =
+        |threads: usize, t: f64| match (threads, (load_on..load_off).contains(&t), t >= load_off) {
             (1, _, false) => 0.75e3,
             (1, _, true) => 1.2e3,
             (_, true, _) => 2.5e3,
             _ => 0.5e3,
         };
-        let r = m.step(per);
-        if r.target_particles != target {
-            changes.push((m.t, r.target_particles));
-        }
-    }
+    let mut changes = m.run_until(load_off, per);
+    let threads_at_off = m.sim.solver().threads();
+    changes.extend(m.run_until(end, per));
     assert_eq!(threads_at_off, 1, "the load moved the choice to one thread");
     assert_eq!(changes.first(), None, "no change of the count");
     assert_eq!(m.sim.solver().threads(), 2, "back on two threads");
@@ -434,20 +439,11 @@ fn a_cut_due_on_two_threads_under_a_new_load_probes_one_thread_first() {
     }
     let (load_on, end) = (6.0, 14.0);
     let mut m = LoadedBox::new(2.0, load_on, f64::INFINITY);
-    let target = m.sim.target_count();
-    let mut changes = Vec::new();
-    while m.t < end {
-        let loaded = m.t >= load_on;
-        let per = match (m.sim.solver().threads(), loaded) {
-            (1, _) => 0.6e3,
-            (_, true) => 1.15e3,
-            _ => 0.5e3,
-        };
-        let r = m.step(per);
-        if r.target_particles != target {
-            changes.push((m.t, m.sim.solver().threads(), r.target_particles));
-        }
-    }
+    let changes = m.run_until(end, |threads, t| match (threads, t >= load_on) {
+        (1, _) => 0.6e3,
+        (_, true) => 1.15e3,
+        _ => 0.5e3,
+    });
     assert_eq!(changes.first(), None, "no change of the count");
     assert_eq!(m.sim.solver().threads(), 1, "on one thread under the load");
 }
