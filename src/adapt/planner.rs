@@ -1252,9 +1252,9 @@ mod tests {
     /// thread's 10 µs; one thread's truth is 1.8 × its prior (1.07 ms at
     /// 2601). With one thread's prior in use the far cut goes to 0.9 of the
     /// count the truth holds the budget at (`FAR_MARGIN`), so its cost is
-    /// 0.9 of the budget less the fixed part's share (0.63–0.64 ms); planned
-    /// with the two-thread shape the cut lands at 0.57 ms. Checked: without
-    /// `use_prior`, 0.573 ms, under the 0.6 ms bound.
+    /// 0.9 of the budget less the fixed part's share (0.632 ms); planned
+    /// with the two-thread shape the cut lands lower. Checked: without
+    /// `use_prior`, 0.579 ms, under the 0.6 ms bound.
     #[test]
     fn a_far_cut_after_a_switch_to_one_thread_plans_with_one_threads_shape() {
         let p = plan();

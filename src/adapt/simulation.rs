@@ -636,8 +636,8 @@ impl Simulation {
             // first. (A busy process arriving on a core raised the filtered
             // two-thread cost over the danger line 0.66 s after it came, and
             // the planner cut to 0.54 of the count at the loaded two-thread
-            // level before real time was lost; one thread then held 0.4 of
-            // that cut's cost.)
+            // level, before real time was lost and before one thread was
+            // tried.)
             if ev.is_none() && (far_now || cut_due) {
                 ev = c.far_behind(t1, self.raw_cost / units);
             }
