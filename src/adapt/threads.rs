@@ -21,10 +21,11 @@ pub const SWITCH_MARGIN: f64 = 0.1;
 /// The same for a probe of more threads that idle cores brought
 /// (`idle_hint`, `over_budget_idle`) [-]: the idle cores say the contention
 /// went, and on a quiet machine all cores are the choice, so the probe is
-/// kept unless it measured slower. (With 0.1, a probe of two threads 2 s
-/// after a busy process left measured 0.896 of one thread's cost at 1372
-/// particles, where two threads pay least, and was not kept; in two other
-/// runs two threads came back 12 and 16 s after the load left.)
+/// kept unless it measured slower. (With 0.1, two threads came back 12 and
+/// 16 s after a busy process left in two `sph realtime` hog runs, the
+/// probes before not kept; in another a probe 2 s after the load measured
+/// two threads at 0.896 of one thread's cost at 1372 particles, where two
+/// threads pay least, kept by a hair.)
 pub const IDLE_SWITCH_MARGIN: f64 = 0.0;
 /// Wall time between probes on a steady run [s]; doubled after each probe
 /// that kept the count, up to `MAX_PROBE_PERIOD`.
@@ -491,10 +492,10 @@ mod tests {
         );
     }
 
-    /// Regression (`sph realtime --hog 10:22`, 2026-12-24: two threads came
+    /// Regression (`sph realtime` hog runs, 2026-12-24: two threads came
     /// back 12–16 s after a busy process left in two of seven runs; in
     /// another the probe 2 s after it measured two threads at 0.896 of one
-    /// thread's cost, 1372 particles): a probe of more threads that idle
+    /// thread's cost, 1372 particles, kept by a hair): a probe of more threads that idle
     /// cores brought is kept when the more threads are any cheaper; a
     /// scheduled probe still needs `SWITCH_MARGIN`. Two threads here cost
     /// 0.95 of one. Checked: with `SWITCH_MARGIN` for both, the idle probe
