@@ -384,18 +384,24 @@ pub struct Decision {
 }
 
 /// The simulated duration of the transition a decision starts [s]: T_b,
-/// or for a cut whose dearest steps cannot hold real time, T_b scaled by
-/// the real-time factor they will run at, so that it takes at most about
-/// T_b of wall time; at least T_b/4. (Not only cuts that lost real time:
-/// under a busy process the calibrated count on one thread cost 0.80 ms, a
-/// cut within the budget's reach, yet its transition's steps at the old
-/// count cost 1.1 ms, and 1930 of its 1960 steps ran late.)
+/// or T_b/4 for a cut whose dearest steps cannot hold real time. Every step
+/// of such a transition is late (it keeps the old count until its end, on
+/// the threads the load leaves), so its late steps grow with its length;
+/// T_b/4 is the shortest the planner gave such cuts before (T_b scaled by
+/// the real-time factor their steps run at, at least T_b/4), whose mass
+/// change the compensation term has met since. (Not only cuts that lost
+/// real time: under a busy process the calibrated count on one thread cost
+/// 0.80 ms, a cut within the budget's reach, yet its transition's steps at
+/// the old count cost 1.1 ms, and 1930 of its 1960 steps ran late.)
 pub fn transition_time(t_b: f64, d: &Decision, dt: f64) -> f64 {
-    if d.to >= d.from || d.transition_cost <= 0.0 {
+    if d.to >= d.from || d.transition_cost <= dt {
         return t_b;
     }
-    t_b * (dt / d.transition_cost).clamp(0.25, 1.0)
+    t_b * CUT_TRANSITION_FRACTION
 }
+
+/// T_b's fraction a cut whose transition cannot hold real time runs over.
+pub const CUT_TRANSITION_FRACTION: f64 = 0.25;
 
 /// One completed one-second window of steady steps.
 #[derive(Debug, Clone, Copy)]
@@ -1399,8 +1405,9 @@ mod tests {
     /// Regression (hog runs, 2026-12-22): a cut the budget asked for, not
     /// real time, whose transition steps at the old count cost 1.1 ms per
     /// 1 ms step ran its whole T_b late. Any cut whose dearest step is dearer
-    /// than dt now runs over T_b·dt/cost (here 1.25 dt: 0.8·T_b, the same
-    /// wall time as T_b at real time); a growth or a cut that holds keeps T_b.
+    /// than dt now runs over T_b/4 (1.25 dt had run over T_b·dt/cost, 0.8·T_b,
+    /// every step of it late: docs/realtime.md, "A cut that cannot hold real
+    /// time runs over T_b/4"); a growth or a cut that holds keeps T_b.
     #[test]
     fn a_cut_whose_transition_cannot_hold_real_time_is_shortened() {
         let d = |from: usize, to: usize, far: bool, tc: f64| Decision {
@@ -1418,15 +1425,21 @@ mod tests {
             fit_error: 0.0,
         };
         let dt = 1e-3;
-        // exact: 2 · (1e-3 / 1.25e-3) = 1.6, to rounding
-        assert!((transition_time(2.0, &d(2312, 1967, false, 1.25e-3), dt) - 1.6).abs() < 1e-12);
-        assert!((transition_time(2.0, &d(2312, 1967, true, 1.25e-3), dt) - 1.6).abs() < 1e-12);
+        assert_eq!(
+            transition_time(2.0, &d(2312, 1967, false, 1.25e-3), dt),
+            0.5
+        );
+        assert_eq!(transition_time(2.0, &d(2312, 1967, true, 1.25e-3), dt), 0.5);
+        assert_eq!(
+            transition_time(2.0, &d(2312, 1967, false, 1.01e-3), dt),
+            0.5
+        );
         assert_eq!(transition_time(2.0, &d(2312, 1967, false, 0.9e-3), dt), 2.0);
+        assert_eq!(transition_time(2.0, &d(2312, 1967, false, 1e-3), dt), 2.0);
         assert_eq!(
             transition_time(2.0, &d(1886, 2312, false, 1.25e-3), dt),
             2.0
         );
-        // at most four times shorter
         assert_eq!(transition_time(2.0, &d(2312, 500, true, 10e-3), dt), 0.5);
     }
 
