@@ -388,8 +388,9 @@ pub struct Decision {
 /// of such a transition is late (it keeps the old count until its end, on
 /// the threads the load leaves), so its late steps grow with its length;
 /// T_b/4 is the shortest the planner gave such cuts before (T_b scaled by
-/// the real-time factor their steps run at, at least T_b/4), whose mass
-/// change the compensation term has met since. (Not only cuts that lost
+/// the real-time factor their steps run at, at least T_b/4: far cuts under
+/// a load ran over 0.28–0.3 T_b); what the sharper mass change costs the
+/// fluid is not measured (docs/realtime.md). (Not only cuts that lost
 /// real time: under a busy process the calibrated count on one thread cost
 /// 0.80 ms, a cut within the budget's reach, yet its transition's steps at
 /// the old count cost 1.1 ms, and 1930 of its 1960 steps ran late.)
