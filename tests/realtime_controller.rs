@@ -565,3 +565,56 @@ fn a_load_that_rises_after_the_first_cut_is_not_cut_twice() {
         p.n
     );
 }
+
+/// Regression (`sph realtime --hog 15:35`, 2026-12-24): the calibration's
+/// prior under-predicted the machine by about 1.5×, and the first steps,
+/// dearer still, were far behind. After the cut the first one-second
+/// window's level was measured against the prior (the model is refitted at
+/// decisions, and the dwell had none), at 1.53 where the fitted model put
+/// the same steps at 1.0. That one window held the level's envelope at 1.5
+/// for its 20 s and the dead band at its 25 % limit, and the count stayed
+/// at 1052 for the whole minute at 0.38 ms per 1 ms step. Here the prior is
+/// the truth's shape at 1/1.6 of its cost and the steps up to the end of
+/// the first cut cost 1.8× (it lands near 0.9/1.8 of what holds, at 1158
+/// of 2451). The first growth then comes within 10 s of the start (the cut's
+/// transition, the dwell and five windows: 8.2 s) and the count is at 0.7
+/// of what holds the budget or more within 15 s, without a step over dt
+/// after the cut. (The growth limit a transition sets leaves up to a
+/// quarter of the count unused: the growths go to 1528 and 1812, 0.74, the
+/// last whose transition's first step holds dt.) Checked: with each
+/// window's level kept as measured, they came at 25.2 and 29.2 s.
+#[test]
+fn a_window_measured_against_the_prior_does_not_hold_growth_back() {
+    let mut p = Plant::new(2400, 0.05);
+    let t = p.truth;
+    let prior = Coefficients {
+        a: t.a / 1.6,
+        c: t.c / 1.6,
+        b: t.b / 1.6,
+    };
+    p.planner = Planner::new(prior, 1.0, 2400, 0.0);
+    p.load = 1.8;
+    while p.changes.is_empty() || p.transition.is_some() {
+        p.step();
+    }
+    p.load = 1.0;
+    let cut = p.changes[0];
+    assert!(cut.1 < 2000, "{:?}", p.changes);
+    p.over = 0;
+    p.run_until(60.0);
+    let hold = sustainable(1.0);
+    let grew = p.changes.get(1).filter(|c| c.1 > cut.1).map(|c| c.0);
+    assert!(grew.is_some_and(|t| t <= 10.0), "{:?}", p.changes);
+    let reached = p
+        .changes
+        .iter()
+        .find(|c| c.1 as f64 >= 0.7 * hold)
+        .map(|c| c.0);
+    assert!(
+        reached.is_some_and(|t| t <= 15.0),
+        "reached 0.7 of {hold:.0} at {reached:?}: {:?}",
+        p.changes
+    );
+    assert!((p.n as f64) <= hold * 1.04, "{:?}", p.changes);
+    assert_eq!(p.over, 0, "{:?}", p.changes);
+}

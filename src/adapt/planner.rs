@@ -404,15 +404,31 @@ pub fn transition_time(t_b: f64, d: &Decision, dt: f64) -> f64 {
 /// T_b's fraction a cut whose transition cannot hold real time runs over.
 pub const CUT_TRANSITION_FRACTION: f64 = 0.25;
 
-/// One completed one-second window of steady steps.
+/// One completed one-second window of steady steps. Its level is taken
+/// against the model in use when it is read, not when it closed: the model
+/// is refitted at decisions, and a window closed against the prior, before
+/// the first fit, read 1.53 where the fitted model put the same steps at
+/// 1.0; kept as measured, it held the envelope and the dead band up for its
+/// 20 s, and the count low.
 #[derive(Debug, Clone, Copy)]
 struct Window {
     /// Mean sub-steps.
     s: f64,
     /// Mean listed pairs per particle.
     q: f64,
-    /// Measured cost over the model's [-] (the level).
-    level: f64,
+    /// Mean measured cost [s].
+    cost: f64,
+    /// Mean of sub-steps × work units (the model's per-unit feature).
+    sw: f64,
+}
+
+impl Window {
+    /// Measured cost over the model's at the window's steps [-] (the level):
+    /// the mean of a + s·(c + b·w) over them is a + c·s̄ + b·mean(s·w).
+    fn level(&self, m: &CostModel) -> f64 {
+        let k = m.coefficients();
+        self.cost / (k.a + k.c * self.s + k.b * self.sw).max(1e-12)
+    }
 }
 
 /// The planner: filter, envelopes, noise, decisions.
@@ -432,7 +448,7 @@ pub struct Planner {
     steady_steps: u64,
     /// Transition steps' measured cost over the model [-] (filtered).
     transition_ratio: f64,
-    /// The running one-second window: sums of cost, predicted, s, q.
+    /// The running one-second window: sums of cost, s·w, s, q.
     win: [f64; 4],
     win_steps: u64,
     win_start: Option<f64>,
@@ -635,11 +651,16 @@ impl Planner {
         if k < 3 {
             return 0.0;
         }
-        let m = self.windows.iter().map(|w| w.level).sum::<f64>() / k as f64;
+        let m = self
+            .windows
+            .iter()
+            .map(|w| w.level(&self.model))
+            .sum::<f64>()
+            / k as f64;
         let v = self
             .windows
             .iter()
-            .map(|w| (w.level - m).powi(2))
+            .map(|w| (w.level(&self.model) - m).powi(2))
             .sum::<f64>()
             / (k - 1) as f64;
         v.sqrt() / m.max(1e-12)
@@ -660,7 +681,12 @@ impl Planner {
     /// The highest level of the recent windows and now.
     fn level_envelope(&self, n: usize) -> Option<f64> {
         let now = self.level_now(n)?;
-        Some(self.windows.iter().map(|w| w.level).fold(now, f64::max))
+        Some(
+            self.windows
+                .iter()
+                .map(|w| w.level(&self.model))
+                .fold(now, f64::max),
+        )
     }
 
     /// The highest level of the last `RECOVERY_WINDOWS` windows and now:
@@ -674,7 +700,7 @@ impl Planner {
             self.windows
                 .iter()
                 .skip(k)
-                .map(|w| w.level)
+                .map(|w| w.level(&self.model))
                 .fold(now, f64::max),
         )
     }
@@ -754,7 +780,6 @@ impl Planner {
         let s = x.substeps.max(1) as f64;
         let wk = work(x.n, x.pairs);
         let q = x.pairs as f64 / x.n as f64;
-        let pred = self.model.cost(wk, s);
         if x.transition {
             // Against the steady cost before the transition, scaled by the
             // work (the measure `predict_transition` plans with).
@@ -810,19 +835,25 @@ impl Planner {
         }
         let start = *self.win_start.get_or_insert(now);
         self.win[0] += x.cost;
-        self.win[1] += pred;
+        self.win[1] += s * wk;
         self.win[2] += s;
         self.win[3] += q;
         self.win_steps += 1;
         if now - start >= 1.0 {
             let k = self.win_steps as f64;
-            let level = self.win[0] / self.win[1].max(1e-12);
+            let closed = Window {
+                s: self.win[2] / k,
+                q: self.win[3] / k,
+                cost: self.win[0] / k,
+                sw: self.win[1] / k,
+            };
+            let level = closed.level(&self.model);
             let k_old = self.windows.len().saturating_sub(1);
             let env = self
                 .windows
                 .iter()
                 .take(k_old)
-                .map(|w| w.level)
+                .map(|w| w.level(&self.model))
                 .fold(0.0, f64::max);
             // After a cut a smaller drop will do: the cut says a load came.
             let drop = if self.recovery.is_some() {
@@ -830,7 +861,10 @@ impl Planner {
             } else {
                 LOAD_DROP
             };
-            let prev_low = self.windows.back().is_some_and(|w| w.level < drop * env);
+            let prev_low = self
+                .windows
+                .back()
+                .is_some_and(|w| w.level(&self.model) < drop * env);
             if env > 0.0 && prev_low && level < drop * env {
                 // The load went away: what it cost is no guide any more.
                 let last = self.windows.pop_back();
@@ -838,11 +872,7 @@ impl Planner {
                 self.windows.extend(last);
                 self.model.clear();
             }
-            self.windows.push_back(Window {
-                s: self.win[2] / k,
-                q: self.win[3] / k,
-                level,
-            });
+            self.windows.push_back(closed);
             while self.windows.len() > ENVELOPE_WINDOWS {
                 self.windows.pop_front();
             }
