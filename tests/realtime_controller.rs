@@ -163,7 +163,7 @@ impl Plant {
     /// as `Simulation` tells the planner (`load_came`, `new_regime`);
     /// returns the clock time.
     fn load_with_thread_switch(&mut self, load: f64) -> f64 {
-        self.planner.load_came();
+        self.planner.load_came(self.t);
         self.planner.new_regime(self.t);
         self.load = load;
         self.t
@@ -564,6 +564,46 @@ fn a_load_that_rises_after_the_first_cut_is_not_cut_twice() {
         "steady cost {c} at {}",
         p.n
     );
+}
+
+/// Regression (`sph realtime --hog 12:20`, traced per step, 2026-12-24):
+/// after the switch to one thread under a busy process the count's steps
+/// cost 0.62 ms for 0.4 s, so the look the switch allows found no cut;
+/// then they cost 0.94 ms against a 0.8 ms budget, and the cut waited for
+/// the decision period and the 0.5-s filter, 0.66 s with every step late.
+/// Here the load's level is 1.0 for 0.9 s after the switch and then 1.3
+/// (0.91 ms against 0.70): the cut comes within 0.1 s of the rise (the last
+/// 50 steps' mean crosses the band in about 10 steps), and it is the only
+/// one (`LOAD_CUT_MARGIN`). Checked: without `LOAD_WATCH`'s rule the cut
+/// came 0.35 s after the rise, when the period allowed it.
+#[test]
+fn a_load_that_rises_after_the_switch_is_cut_without_waiting_for_the_filter() {
+    let mut p = hog_plant(true);
+    let quiet = p.n;
+    let t_load = p.load_with_thread_switch(1.0);
+    p.run_until(t_load + 0.9);
+    assert!(
+        p.changes_since(t_load).is_empty(),
+        "{:?}",
+        p.changes_since(t_load)
+    );
+    p.load = 1.3;
+    let t_rise = p.t;
+    p.run_until(t_load + 30.0);
+    let under = p.changes_since(t_load);
+    assert_eq!(under.len(), 1, "one cut (quiet {quiet}): {under:?}");
+    assert!(under[0].1 < quiet, "{under:?}");
+    assert!(
+        under[0].0 - t_rise <= 0.1,
+        "cut {} s after the rise: {under:?}",
+        under[0].0 - t_rise
+    );
+    let c = p.steady_cost();
+    assert!(c <= 0.7 * DT, "steady cost {c} at {}", p.n);
+    // not deeper than the first cut's 10 % margin asks (the count whose
+    // cost at 1.3× is 0.9 of the budget: 1028), less 5 % for the noise
+    let aimed = (0.9 * 0.7 * DT / 1.3 - 170e-6) / (6e-9 * (1.0 + Q));
+    assert!(p.n as f64 >= 0.95 * aimed, "{} against {aimed}", p.n);
 }
 
 /// Regression (`sph realtime --hog 15:35`, 2026-12-24): the calibration's

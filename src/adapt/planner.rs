@@ -66,6 +66,22 @@ pub const FAR_BEHIND: f64 = 1.0;
 /// such burst, 1.9 ms steps for the first 40 of a run, made the thread
 /// choice keep one thread and the planner cut a 2312 start to 1081).
 pub const FAR_BEHIND_AFTER: f64 = 0.25;
+/// After a switch to fewer threads (a load came), and until a cut has
+/// answered it, the planner watches for a rise of the cost for this long
+/// [s of clock time]: when the fast mean (about the last `FAST_STEPS`
+/// steps) is over the filtered cost and over the budget and the dead band,
+/// the next `FAST_STEPS` steps are averaged, and if their mean is over both
+/// too, the planner decides at once at that cost, without waiting for the
+/// filter or the decision period. Under a busy process one thread's steps
+/// cost 0.62 ms for 0.4 s after the switch, then 0.94 ms against a 0.8 ms
+/// budget; the look the switch allows had found no cut, and the filter and
+/// the period held the cut back 0.66 s, every step late. (Decided at the
+/// crossing itself, the fast mean still held part of the cost before the
+/// rise, and a second cut followed on the synthetic plant.)
+pub const LOAD_WATCH: f64 = 3.0;
+/// Steps of the planner's fast mean (exponential over about 50 steps, a
+/// running mean before) and of the watch's confirming mean.
+pub const FAST_STEPS: u64 = 50;
 /// A transition's dearest step may use this fraction of dt (it lasts T_b;
 /// at 0.95 its steps' noise made a tenth of them late).
 pub const TRANSITION_BUDGET: f64 = 0.9;
@@ -484,6 +500,11 @@ pub struct Planner {
     load_arrived: bool,
     /// A load came and no cut has answered it yet (`LOAD_CUT_MARGIN`).
     load_uncut: bool,
+    /// When the thread choice last went to fewer threads (`LOAD_WATCH`).
+    load_at: Option<f64>,
+    /// The watch's confirming mean, once the fast mean crossed: the sum
+    /// and count of the steady steps since.
+    quick: Option<(f64, u64)>,
     decisions: Vec<Decision>,
     decision_total: usize,
     warned_min: bool,
@@ -571,6 +592,8 @@ impl Planner {
             held_before_load: None,
             load_arrived: false,
             load_uncut: false,
+            load_at: None,
+            quick: None,
             decisions: Vec::new(),
             decision_total: 0,
             warned_min: false,
@@ -750,18 +773,20 @@ impl Planner {
     /// process the count cut from had cost 0.53 ms on two threads; after
     /// it, the growth plan's proportional scaling from the cut count put
     /// it at 0.78 ms in the motion, and the count stayed 20 % low.)
-    pub fn load_came(&mut self) {
+    pub fn load_came(&mut self, now: f64) {
         if self.before_load.is_none() {
             self.before_load = self.low;
         }
         self.load_arrived = true;
         self.load_uncut = true;
+        self.load_at = Some(now);
     }
 
     /// Forgets the state at the current count (after a transition, a reset
     /// or a thread change); the windows' envelopes are kept.
     pub fn restart(&mut self, now: f64) {
         self.filt_cost = None;
+        self.quick = None;
         self.low = None;
         self.steady_steps = 0;
         self.win = [0.0; 4];
@@ -796,6 +821,10 @@ impl Planner {
             return;
         }
         self.model.add(x.n, x.substeps.max(1), wk, x.cost, now);
+        if let Some((sum, k)) = self.quick.as_mut() {
+            *sum += x.cost;
+            *k += 1;
+        }
         // Exponential in simulated time, but a running mean while fewer
         // steps than its time constant are in: the first steps after a
         // change (one may still carry the transition's cost) then weigh
@@ -816,7 +845,7 @@ impl Planner {
             self.filt_q = q;
             self.filt_n = x.n;
         } else {
-            self.fast_cost += (x.cost - self.fast_cost) / k.min(50.0);
+            self.fast_cost += (x.cost - self.fast_cost) / k.min(FAST_STEPS as f64);
             self.filt_s += w * (s - self.filt_s);
             self.filt_q += w * (q - self.filt_q);
         }
@@ -990,6 +1019,27 @@ impl Planner {
         let last = self.last_decision?;
         let settled = self.settled_since.unwrap_or(last);
         let far = f > FAR_BEHIND * dt;
+        // A load came, no cut yet, and the last steps are over the budget
+        // and the band: the filter lags the load's rise (`LOAD_WATCH`).
+        let watching = self.load_uncut
+            && self.load_at.is_some_and(|t| now - t < LOAD_WATCH)
+            && self.steady_steps >= FAST_STEPS;
+        let over = p.budget * dt * (1.0 + self.dead_band());
+        let mut quick = false;
+        let mut f = f;
+        match self.quick {
+            _ if !watching => self.quick = None,
+            None if self.fast_cost > f && self.fast_cost > over => self.quick = Some((0.0, 0)),
+            Some((sum, k)) if k >= FAST_STEPS => {
+                self.quick = None;
+                let m = sum / k as f64;
+                if m > f && m > over {
+                    quick = true;
+                    f = m;
+                }
+            }
+            _ => {}
+        }
         let danger = f > DANGER * dt;
         // Far behind, or just after a switch to fewer threads: decide as
         // soon as FAR_BEHIND_AFTER of steps is in, dwell or not (after a
@@ -1004,7 +1054,7 @@ impl Planner {
         } else {
             (p.filter_time / dt).max(1.0) as u64
         };
-        if self.steady_steps < steps_needed {
+        if self.steady_steps < steps_needed && !quick {
             return None;
         }
         // Back at (or near) the count before a cut, or too long ago:
@@ -1026,11 +1076,14 @@ impl Planner {
         } else {
             p.decision_period
         };
-        if !far && (now - last < period || now - settled < dwell) {
+        if !far && !quick && (now - last < period || now - settled < dwell) {
             return None;
         }
         self.last_decision = Some(now);
         self.load_arrived = false;
+        if quick {
+            self.filt_cost = Some(f);
+        }
         if far {
             // A load arrived: the bins and windows hold the cost without
             // it, and the filter lags. Plan with the last steps.
@@ -1308,7 +1361,7 @@ mod tests {
         let truth = |n: usize| 1.8 * one.cost(work(n, 50 * n), 1.0);
         let mut pl = Planner::new(all, 1.0, 2601, 0.0);
         let n = 2601;
-        pl.load_came();
+        pl.load_came(0.0);
         pl.use_prior(one);
         pl.new_regime(0.0);
         let mut cut = None;

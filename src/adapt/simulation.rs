@@ -658,7 +658,7 @@ impl Simulation {
                 // load that came, and the growth back after it never ran).
                 let more = to > from;
                 if !more {
-                    self.planner.load_came();
+                    self.planner.load_came(t1);
                 }
                 self.solver.use_threads(to);
                 if let Some((all, one)) = self.priors {
