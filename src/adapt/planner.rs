@@ -1024,7 +1024,12 @@ impl Planner {
         let watching = self.load_uncut
             && self.load_at.is_some_and(|t| now - t < LOAD_WATCH)
             && self.steady_steps >= FAST_STEPS;
-        let over = p.budget * dt * (1.0 + self.dead_band());
+        // (the band only while watching: `decide` runs at every step)
+        let over = if watching {
+            p.budget * dt * (1.0 + self.dead_band())
+        } else {
+            f64::INFINITY
+        };
         let mut quick = false;
         let mut f = f;
         match self.quick {
