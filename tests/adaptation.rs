@@ -234,13 +234,16 @@ fn model_controller_follows_synthetic_cost() {
         .map(|(k, w)| (k + 1, w[1]))
         .collect();
     assert!(changes.iter().all(|c| c.0 < 25000), "{changes:?}");
-    // The source is asked about once a second of the clock (with several
-    // cores, where the thread choice runs): the 40000 steps take 10–35 s
-    // of it (0.25–0.83 ms of cost per 1-ms step at 100–333 particles, more
-    // while the count is cut from 800).
+    // The source is asked once a second of the clock on all cores and
+    // every `FEWER_THREADS_IDLE_PERIOD` (0.25 s) on fewer (the cut from 800
+    // forces one thread in its transition, and equal costs keep it), with
+    // several cores, where the thread choice runs: the 40000 steps take
+    // 10–35 s of it (0.25–0.83 ms of cost per 1-ms step at 100–333
+    // particles, more while the count is cut from 800), so 8–140 times;
+    // every step would be 40000.
     let asked = asked.load(Ordering::SeqCst);
     if std::thread::available_parallelism().map_or(1, |n| n.get()) > 1 {
-        assert!((8..=60).contains(&asked), "asked {asked} times");
+        assert!((8..=140).contains(&asked), "asked {asked} times");
     } else {
         assert_eq!(asked, 0, "one core: no thread choice");
     }
@@ -420,6 +423,101 @@ fn a_load_that_goes_while_one_thread_is_over_budget_is_probed_not_cut() {
     assert_eq!(threads_at_off, 1, "the load moved the choice to one thread");
     assert_eq!(changes.first(), None, "no change of the count");
     assert_eq!(m.sim.solver().threads(), 2, "back on two threads");
+}
+
+/// Clock time of the next step that ran on `threads`
+/// threads, stepping until `end` at `per(threads, t)` ns per particle.
+fn first_on(
+    m: &mut LoadedBox,
+    threads: usize,
+    end: f64,
+    per: impl Fn(usize, f64) -> f64,
+) -> Option<f64> {
+    while m.t < end {
+        m.step(per(m.sim.solver().threads(), m.t));
+        if m.sim.solver().threads() == threads {
+            return Some(m.t);
+        }
+    }
+    None
+}
+
+/// Regression (`sph realtime --hog 15:35`, 2026-12-24, 24 runs): two
+/// threads came back 0.24–2.7 s after the busy process left, with the idle
+/// CPU read once a second and two idle samples needed, and the count's
+/// growth back waited for them. On fewer threads than cores it is now read
+/// every `FEWER_THREADS_IDLE_PERIOD`. Synthetic clock, per particle and
+/// step: two threads 0.5 µs (2.5 µs under the load), one thread 0.75 µs
+/// (0.6 ms at 800, inside the budget); the load over [6, 14) s. The probe
+/// of two threads starts 0.50 s after the load's end (two 0.25-s
+/// samples), checked against 1 s; read once a second, it started after
+/// 2.0 s. The probe is then kept.
+#[test]
+fn two_threads_come_back_within_a_second_of_a_load_going() {
+    if one_core() {
+        return; // no thread choice to test
+    }
+    let (load_on, load_off) = (6.0, 14.0);
+    let mut m = LoadedBox::new(2.0, load_on, load_off);
+    let per = move |threads: usize, t: f64| match (threads, (load_on..load_off).contains(&t)) {
+        (1, _) => 0.75e3,
+        (_, true) => 2.5e3,
+        _ => 0.5e3,
+    };
+    m.run_until(load_off, per);
+    assert_eq!(
+        m.sim.solver().threads(),
+        1,
+        "the load moved the choice to one thread"
+    );
+    // the probe's first step runs on two threads; the switch is kept after it
+    let back = first_on(&mut m, 2, load_off + 5.0, per).expect("two threads probed");
+    m.run_until(back + 0.4, per);
+    assert_eq!(
+        m.sim.solver().threads(),
+        2,
+        "the probe of two threads was kept"
+    );
+    assert!(
+        back - load_off < 1.0,
+        "two threads probed {:.2} s after the load went",
+        back - load_off
+    );
+}
+
+/// Regression (`sph realtime --hog 15:35`, 2026-12-24, 24 runs): when a
+/// busy process came, two threads' steps cost 2–8 ms against 0.57 ms, and
+/// one thread was probed 0.14–0.41 s later, when the planner's filtered
+/// cost said so; 0.03–0.15 s of simulated time was owed by then. Now the
+/// fifth such step in a row starts the probe (`threads::BURST_STEPS`).
+/// Synthetic clock, per particle and step: two threads 0.5 µs (2.5 µs
+/// under the load: 2 ms at 800, 5× the base and over dt), one thread
+/// 0.6 µs; the load from 6 s on. The probe of one thread starts 10 ms
+/// after the load came (5 steps of 2 ms), checked against 20 ms; without
+/// the rule, after 0.31 s.
+#[test]
+fn a_busy_process_on_two_threads_is_probed_within_five_steps() {
+    if one_core() {
+        return; // no thread choice to test
+    }
+    let load_on = 6.0;
+    let mut m = LoadedBox::new(2.0, load_on, f64::INFINITY);
+    let per = move |threads: usize, t: f64| match (threads, t >= load_on) {
+        (1, _) => 0.6e3,
+        (_, true) => 2.5e3,
+        _ => 0.5e3,
+    };
+    assert_eq!(
+        first_on(&mut m, 1, load_on, per),
+        None,
+        "two threads before the load"
+    );
+    let one = first_on(&mut m, 1, load_on + 2.0, per).expect("one thread probed");
+    assert!(
+        one - load_on < 0.02,
+        "one thread probed {:.3} s after the load came",
+        one - load_on
+    );
 }
 
 /// Regression (`sph realtime --hog 15:35`, 2026-12-24: a busy process came,

@@ -15,7 +15,7 @@ use super::planner::{
     transition_time, work, Coefficients, CostSample, PlanParams, Planner, DANGER,
 };
 use super::threads::{
-    machine_idle, others_idle, IdleSource, ThreadChooser, ThreadEvent, OVER_BUDGET_IDLE_PERIOD,
+    machine_idle, others_idle, IdleSource, ThreadChooser, ThreadEvent, FEWER_THREADS_IDLE_PERIOD,
     PROBE_STEPS, PROBE_WARMUP,
 };
 use super::{morton3, AdaptParams, Controller, ControllerKind, Ramp, Selection};
@@ -600,11 +600,12 @@ impl Simulation {
             return probing;
         };
         let mut choosing = probing;
-        // Over the budget on fewer threads, the idle CPU is read more often:
-        // whether the other cores are free decides between a probe and a cut.
+        // On fewer threads the idle CPU is read more often: idle cores bring
+        // the probe of more threads sooner, and over the budget whether the
+        // other cores are free decides between a probe and a cut.
         let fewer = c.current() < self.cores && !c.probing() && !in_transition;
-        let idle_period = if fewer && over_budget {
-            OVER_BUDGET_IDLE_PERIOD
+        let idle_period = if fewer {
+            FEWER_THREADS_IDLE_PERIOD
         } else {
             1.0
         };

@@ -45,11 +45,27 @@ pub const IDLE_FOR_PROBE: f64 = 0.6;
 pub const FAR_PROBE_MIN: f64 = 10.0;
 /// Idle-triggered probes come at most this often [s].
 pub const IDLE_PROBE_MIN: f64 = 5.0;
-/// On fewer threads than cores with the cost over the budget, the machine's
-/// idle CPU is read this often [s] (instead of once a second), so that a
-/// cut the planner is about to make sees whether the other cores are free
-/// now: a load that has just gone would otherwise be cut for.
-pub const OVER_BUDGET_IDLE_PERIOD: f64 = 0.25;
+/// On fewer threads than cores, the machine's idle CPU is read this often
+/// [s] (on all cores, once a second): two idle samples in a row bring the
+/// probe of more threads (`idle_hint`), and a cut the planner is about to
+/// make sees whether the other cores are free now (`over_budget_idle`; a
+/// load that has just gone would otherwise be cut for). Read once a
+/// second, two threads came back 0.24–2.7 s after a busy process left
+/// (`sph realtime --hog 15:35`, 24 runs), and the growth back waited.
+pub const FEWER_THREADS_IDLE_PERIOD: f64 = 0.25;
+/// On more than one thread: this many steps in a row, each over dt and
+/// over `BURST_FACTOR` times the base, probe one thread at once (as a
+/// far-behind probe). A busy process arriving on a core made two threads'
+/// steps cost 2–8 ms against 0.57 ms, and the probe waited for the
+/// planner's filtered cost: 0.14–0.41 s of such steps, 0.03–0.15 s of
+/// simulated time owed when one thread took over, each owed millisecond
+/// paid back later at a few late steps. A single slow step (a page fault,
+/// a short preemption) does not start it.
+pub const BURST_STEPS: u32 = 5;
+/// See [`BURST_STEPS`] [-].
+pub const BURST_FACTOR: f64 = 3.0;
+/// Steady steps the base needs before a burst is read against it.
+const BURST_BASE_STEPS: f64 = 50.0;
 
 /// Where the thread choice reads the machine's idle CPU [cores], about once
 /// a second: `machine_idle()` in a live run; tests on a synthetic clock give
@@ -158,6 +174,10 @@ pub struct ThreadChooser {
     idle_due: bool,
     last_idle_probe: f64,
     last_far: f64,
+    /// Slow steps in a row on more than one thread (`BURST_STEPS`), and
+    /// the sum of their costs per unit.
+    burst: u32,
+    burst_sum: f64,
 }
 
 impl ThreadChooser {
@@ -179,10 +199,12 @@ impl ThreadChooser {
             idle_due: false,
             last_idle_probe: f64::NEG_INFINITY,
             last_far: f64::NEG_INFINITY,
+            burst: 0,
+            burst_sum: 0.0,
         }
     }
 
-    /// The idle CPU of the cores left unused over the last second [cores;
+    /// The idle CPU of the cores left unused since the last sample [cores;
     /// `others_idle`]: on fewer threads than cores, two such samples with
     /// the unused cores mostly idle bring the next probe forward (the
     /// contention is gone).
@@ -328,7 +350,34 @@ impl ThreadChooser {
         if self.probe.is_none() {
             self.base = None;
             self.base_steps = 0.0;
+            self.burst = 0;
+            self.burst_sum = 0.0;
         }
+    }
+
+    /// Counts a steady step on more than one thread that cost over dt
+    /// (`limit`) and over `BURST_FACTOR` × the base; after `BURST_STEPS`
+    /// in a row, a far-behind probe of one thread, held against their
+    /// mean.
+    fn burst(&mut self, norm: f64, now: f64, limit: f64) -> Option<ThreadEvent> {
+        let slow = self.current > 1
+            && self.base_steps >= BURST_BASE_STEPS
+            && norm > limit
+            && self.base.is_some_and(|b| norm > BURST_FACTOR * b);
+        if !slow {
+            self.burst = 0;
+            self.burst_sum = 0.0;
+            return None;
+        }
+        self.burst += 1;
+        self.burst_sum += norm;
+        if self.burst < BURST_STEPS {
+            return None;
+        }
+        let recent = self.burst_sum / self.burst as f64;
+        self.burst = 0;
+        self.burst_sum = 0.0;
+        self.far_behind(now, recent)
     }
 
     /// Feeds a steady step's cost per unit of work (cost over work units ×
@@ -367,6 +416,9 @@ impl ThreadChooser {
             }
             self.probe = Some(p);
             return None;
+        }
+        if let Some(ev) = self.burst(norm, now, limit) {
+            return Some(ev);
         }
         self.base_steps += 1.0;
         let w = 1.0 / self.base_steps.min(BASE_STEPS);
@@ -459,6 +511,69 @@ mod tests {
             "{ev:?}"
         );
         assert_eq!(c.current(), 2);
+    }
+
+    /// Feeds `steps` steps of cost `norm` with a limit (the cost of dt) of
+    /// 1.5; returns the events.
+    fn run_limited(
+        c: &mut ThreadChooser,
+        t: &mut f64,
+        steps: usize,
+        norm: f64,
+    ) -> Vec<ThreadEvent> {
+        let mut ev = Vec::new();
+        for _ in 0..steps {
+            *t += 0.001;
+            if let Some(e) = c.observe(norm, *t, 1.5) {
+                ev.push(e);
+            }
+        }
+        ev
+    }
+
+    /// The hog runs (2026-12-24): two threads' steps cost 2–8 ms against
+    /// 0.57 ms when a busy process came, and one thread was probed only
+    /// 0.14–0.41 s later, when the planner's filtered cost said so. Now the
+    /// fifth such step in a row starts the probe, held against their cost.
+    #[test]
+    fn contention_is_probed_at_the_fifth_slow_step_not_after_the_filter() {
+        let mut c = ThreadChooser::new(2, 0.0);
+        let mut t = 0.0;
+        assert!(run_limited(&mut c, &mut t, 1000, 0.57).is_empty());
+        // four slow steps, then a normal one: noise, no probe
+        assert!(run_limited(&mut c, &mut t, 4, 5.0).is_empty());
+        assert!(run_limited(&mut c, &mut t, 1, 0.57).is_empty());
+        assert!(run_limited(&mut c, &mut t, 4, 5.0).is_empty());
+        assert_eq!(
+            run_limited(&mut c, &mut t, 1, 5.0),
+            vec![ThreadEvent::Use(1)]
+        );
+        // one thread at 1.0 per unit against the slow steps' 5.0: kept
+        let ev = run_limited(
+            &mut c,
+            &mut t,
+            PROBE_STEPS as usize + PROBE_WARMUP as usize,
+            1.0,
+        );
+        assert_eq!(ev, vec![ThreadEvent::Switched { from: 2, to: 1 }]);
+        assert_eq!(c.current(), 1);
+    }
+
+    /// Steps three times the base that still hold dt are the planner's
+    /// business (a dearer flow), not contention's; nor is a burst read on
+    /// one thread or against a base of a few steps.
+    #[test]
+    fn slow_steps_within_dt_or_on_one_thread_start_no_probe() {
+        let mut c = ThreadChooser::new(2, 0.0);
+        let mut t = 0.0;
+        assert!(run_limited(&mut c, &mut t, 1000, 0.4).is_empty());
+        assert!(run_limited(&mut c, &mut t, 100, 1.4).is_empty());
+        let mut c = ThreadChooser::new(2, 0.0);
+        assert!(run_limited(&mut c, &mut t, 20, 0.4).is_empty());
+        assert!(run_limited(&mut c, &mut t, 10, 5.0).is_empty());
+        let mut c = ThreadChooser::new(1, 0.0);
+        assert!(run_limited(&mut c, &mut t, 1000, 0.4).is_empty());
+        assert!(run_limited(&mut c, &mut t, 10, 5.0).is_empty());
     }
 
     /// A chooser that a load (two threads at 5.0 per unit, one at 1.8) moved
