@@ -62,12 +62,12 @@ fn keystores() -> &'static Keystores {
         make(
             &ours,
             &[
-                "--domain", "60-64", "--client", "/teleop", "--client", "/viewer", "--allow",
+                "--domain", "60-74", "--client", "/teleop", "--client", "/viewer", "--allow",
                 "state",
             ],
         );
         let other = root.join("other");
-        make(&other, &["--domain", "60-64", "--client", "/teleop"]);
+        make(&other, &["--domain", "60-74", "--client", "/teleop"]);
         Keystores { ours, other }
     })
 }
@@ -78,7 +78,7 @@ fn scene_file() -> String {
 }
 
 /// The node with security enforced, enclave `/adaptive_sph` of our keystore.
-fn start_secure_node(domain: u16) -> Running {
+fn spawn_secure_node(domain: u16) -> Running {
     let scene = scene_file();
     let cfg = node_config(domain, &["--scene", scene.as_str()]);
     let sec = Security::On {
@@ -87,6 +87,35 @@ fn start_secure_node(domain: u16) -> Running {
         enclave: "/adaptive_sph".into(),
     };
     Running::spawn(move |stop| run_with_security(cfg, &sec, stop))
+}
+
+/// Starts the secure node on `domain` and waits until an authorised client
+/// receives its cloud; returns the node and the domain it runs on.
+/// rustdds 0.15.1 can deadlock a secure participant that creates topics
+/// while its discovery thread handles a peer (seen once, a CI dry run of
+/// 2026-12-24: the node's thread in `create_topic` waiting for the security
+/// plugins' lock, the discovery thread for the participant's, and the test
+/// then waiting forever to join it). A node that has not published within
+/// 20 s is left running, never joined, and started again on another domain
+/// 5 up (the keystores grant 60–74; the binary's test uses 64), at most
+/// three times.
+fn start_secure_node(domain: u16) -> (Running, u16) {
+    for attempt in 0..3 {
+        let d = domain + 5 * attempt;
+        let node = spawn_secure_node(d);
+        let mut p = peer(d, ours("/teleop"), "teleop_ready");
+        let ready = try_cloud_sub(&mut p)
+            .ok()
+            .and_then(|c| latest(&c, Duration::from_secs(20)))
+            .is_some();
+        drop(p);
+        if ready {
+            return (node, d);
+        }
+        eprintln!("the secure node on domain {d} published nothing in 20 s: started again");
+        node.leak();
+    }
+    panic!("the secure node published nothing on three domains");
 }
 
 /// A loopback peer; secured with the enclave directory `enclave` if given.
@@ -177,8 +206,8 @@ const INTRUSION: Duration = Duration::from_secs(6);
 #[test]
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn authorised_client_receives_cloud_sets_parameter_and_moves_tool() {
-    let _node = start_secure_node(60);
-    let mut p = peer(60, ours("/teleop"), "teleop");
+    let (_node, d) = start_secure_node(60);
+    let mut p = peer(d, ours("/teleop"), "teleop");
     let cloud = try_cloud_sub(&mut p).unwrap();
     let c = latest(&cloud, Duration::from_secs(30)).expect("encrypted cloud received");
     assert_eq!(c.width, 500);
@@ -201,7 +230,7 @@ fn authorised_client_receives_cloud_sets_parameter_and_moves_tool() {
     // payload, ros2-client's Cyclone mapping) is answered by the secure node
     // too, on the same rq/rr topics the permissions grant (from a participant
     // of its own, as an rmw_cyclonedds process would be)
-    let mut pc = peer(60, ours("/teleop"), "teleop_cyclone");
+    let mut pc = peer(d, ours("/teleop"), "teleop_cyclone");
     let cget: GetClient = try_service_client(
         &mut pc,
         ServiceMapping::Cyclone,
@@ -247,14 +276,14 @@ fn authorised_client_receives_cloud_sets_parameter_and_moves_tool() {
 #[test]
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn participant_without_credentials_gets_nothing_and_changes_nothing() {
-    let _node = start_secure_node(61);
-    let mut good = peer(61, ours("/teleop"), "teleop");
+    let (_node, d) = start_secure_node(61);
+    let mut good = peer(d, ours("/teleop"), "teleop");
     let good_cloud = try_cloud_sub(&mut good).unwrap();
     let tf = tf_sub(&mut good, reliable(100));
     let get = try_get_client(&mut good).unwrap();
     // the node is up and serving authorised clients
     assert!(latest(&good_cloud, Duration::from_secs(30)).is_some());
-    let mut plain = peer(61, None, "intruder");
+    let mut plain = peer(d, None, "intruder");
     let (clouds, replies) = intrude(&mut plain, INTRUSION);
     assert_eq!(
         clouds, 0,
@@ -279,8 +308,8 @@ fn participant_without_credentials_gets_nothing_and_changes_nothing() {
 #[test]
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn client_without_grant_cannot_use_the_topic() {
-    let _node = start_secure_node(62);
-    let mut viewer = peer(62, ours("/viewer"), "viewer");
+    let (_node, d) = start_secure_node(62);
+    let mut viewer = peer(d, ours("/viewer"), "viewer");
     // granted: the state topics reach it (encrypted)
     let count = try_subscribe::<UInt32>(
         &mut viewer,
@@ -309,8 +338,8 @@ fn client_without_grant_cannot_use_the_topic() {
 #[test]
 #[ignore = "DDS: run by scripts/ros_tests.sh inside unshare -n"]
 fn participant_from_another_ca_gets_nothing_and_changes_nothing() {
-    let _node = start_secure_node(63);
-    let mut good = peer(63, ours("/teleop"), "teleop");
+    let (_node, d) = start_secure_node(63);
+    let mut good = peer(d, ours("/teleop"), "teleop");
     let good_cloud = try_cloud_sub(&mut good).unwrap();
     let tf = tf_sub(&mut good, reliable(100));
     let get = try_get_client(&mut good).unwrap();
@@ -318,7 +347,7 @@ fn participant_from_another_ca_gets_nothing_and_changes_nothing() {
     // valid credentials, and permissions for everything, from a CA the node
     // does not trust: its own plugins allow every endpoint
     let mut rogue = peer(
-        63,
+        d,
         Some(enclave_dir(&keystores().other, "/teleop")),
         "teleop",
     );

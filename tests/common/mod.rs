@@ -108,6 +108,13 @@ impl Running {
         }
     }
 
+    /// Asks the node to stop and leaves its thread, never joining it (a
+    /// node stuck inside a dependency would hold the test forever).
+    pub fn leak(mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        drop(self.handle.take());
+    }
+
     pub fn with_shutdown_limit(mut self, limit: Duration) -> Running {
         self.shutdown_limit = Some(limit);
         self
