@@ -487,9 +487,10 @@ fn two_threads_come_back_within_a_second_of_a_load_going() {
 
 /// Regression (`sph realtime --hog 15:35`, 2026-12-24, 24 runs): when a
 /// busy process came, two threads' steps cost 2–8 ms against 0.57 ms, and
-/// one thread was probed 0.14–0.41 s later, when the planner's filtered
-/// cost said so; 0.03–0.15 s of simulated time was owed by then. Now the
-/// fifth such step in a row starts the probe (`threads::BURST_STEPS`).
+/// one thread was probed a median 0.21 s later (0.05–1.2 s), when the
+/// planner's filtered cost said so, with up to 0.15 s of simulated time
+/// owed by then. Now the fifth such step in a row starts the probe
+/// (`threads::BURST_STEPS`).
 /// Synthetic clock, per particle and step: two threads 0.5 µs (2.5 µs
 /// under the load: 2 ms at 800, 5× the base and over dt), one thread
 /// 0.6 µs; the load from 6 s on. The probe of one thread starts 10 ms

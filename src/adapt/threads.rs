@@ -57,10 +57,10 @@ pub const FEWER_THREADS_IDLE_PERIOD: f64 = 0.25;
 /// over `BURST_FACTOR` times the base, probe one thread at once (as a
 /// far-behind probe). A busy process arriving on a core made two threads'
 /// steps cost 2–8 ms against 0.57 ms, and the probe waited for the
-/// planner's filtered cost: 0.14–0.41 s of such steps, 0.03–0.15 s of
-/// simulated time owed when one thread took over, each owed millisecond
-/// paid back later at a few late steps. A single slow step (a page fault,
-/// a short preemption) does not start it.
+/// planner's filtered cost: a median 0.21 s of such steps (0.05–1.2 s),
+/// up to 0.15 s of simulated time owed when one thread took over, each
+/// owed millisecond paid back later at a few late steps. A single slow
+/// step (a page fault, a short preemption) does not start it.
 pub const BURST_STEPS: u32 = 5;
 /// See [`BURST_STEPS`] [-].
 pub const BURST_FACTOR: f64 = 3.0;
@@ -533,8 +533,9 @@ mod tests {
 
     /// The hog runs (2026-12-24): two threads' steps cost 2–8 ms against
     /// 0.57 ms when a busy process came, and one thread was probed only
-    /// 0.14–0.41 s later, when the planner's filtered cost said so. Now the
-    /// fifth such step in a row starts the probe, held against their cost.
+    /// a median 0.21 s later (0.05–1.2 s), when the planner's filtered cost
+    /// said so. Now the fifth such step in a row starts the probe, held
+    /// against their cost.
     #[test]
     fn contention_is_probed_at_the_fifth_slow_step_not_after_the_filter() {
         let mut c = ThreadChooser::new(2, 0.0);
