@@ -444,10 +444,21 @@ mod tests {
         steps: usize,
         cost: impl Fn(usize) -> f64,
     ) -> Vec<ThreadEvent> {
+        run_with_limit(c, t, steps, f64::INFINITY, cost)
+    }
+
+    /// The same with `limit` (the cost of dt, per unit).
+    fn run_with_limit(
+        c: &mut ThreadChooser,
+        t: &mut f64,
+        steps: usize,
+        limit: f64,
+        cost: impl Fn(usize) -> f64,
+    ) -> Vec<ThreadEvent> {
         let mut ev = Vec::new();
         for _ in 0..steps {
             *t += 0.001;
-            if let Some(e) = c.observe(cost(c.current()), *t, f64::INFINITY) {
+            if let Some(e) = c.observe(cost(c.current()), *t, limit) {
                 ev.push(e);
             }
         }
@@ -521,14 +532,7 @@ mod tests {
         steps: usize,
         norm: f64,
     ) -> Vec<ThreadEvent> {
-        let mut ev = Vec::new();
-        for _ in 0..steps {
-            *t += 0.001;
-            if let Some(e) = c.observe(norm, *t, 1.5) {
-                ev.push(e);
-            }
-        }
-        ev
+        run_with_limit(c, t, steps, 1.5, |_| norm)
     }
 
     /// The hog runs (2026-12-24): two threads' steps cost 2–8 ms against
