@@ -23,6 +23,43 @@ pub fn sample_container(lo: Vector3<f64>, hi: Vector3<f64>, dx: f64) -> Vec<Vect
 
 /// Points on the surface of the box [a, b], spacing at most `dx` per axis.
 pub fn sample_box_surface(a: Vector3<f64>, b: Vector3<f64>, dx: f64) -> Vec<Vector3<f64>> {
+    box_layer(a, b, dx).points
+}
+
+/// Most area classes a sampled shape has (a box: faces, edges and corners
+/// by the axes they are normal to, 7).
+pub const MAX_AREA_CLASSES: usize = 8;
+
+/// A boundary layer: sample points and the surface area each stands for,
+/// by class (a shape's samples fall into a few classes of equal area).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Layer {
+    /// Sample points (a tool's frame).
+    pub points: Vec<Vector3<f64>>,
+    /// Area class of each point: an index into `areas`.
+    pub class: Vec<u8>,
+    /// Surface area per sample of each class [m²].
+    pub areas: Vec<f64>,
+}
+
+impl Layer {
+    /// Appends points of one new class with `area` per point.
+    fn push_class(&mut self, points: impl IntoIterator<Item = Vector3<f64>>, area: f64) {
+        let c = self.areas.len() as u8;
+        let before = self.points.len();
+        self.points.extend(points);
+        if self.points.len() > before {
+            self.class.resize(self.points.len(), c);
+            self.areas.push(area);
+        }
+    }
+}
+
+/// `sample_box_surface` with areas: a face normal to axis k is a lattice
+/// of the other two axes' steps, so its samples stand for their product;
+/// a sample on an edge or a corner for the mean of its faces' (classes by
+/// the set of faces a point lies on).
+fn box_layer(a: Vector3<f64>, b: Vector3<f64>, dx: f64) -> Layer {
     let ext = b - a;
     let n = [0, 1, 2].map(|k| ((ext[k] / dx).round() as usize).max(1));
     let step = Vector3::new(
@@ -30,31 +67,61 @@ pub fn sample_box_surface(a: Vector3<f64>, b: Vector3<f64>, dx: f64) -> Vec<Vect
         ext.y / n[1] as f64,
         ext.z / n[2] as f64,
     );
-    let mut out = Vec::new();
+    let face = [step.y * step.z, step.x * step.z, step.x * step.y];
+    // class of each set of faces (bit k: on a face normal to axis k)
+    let mut class_of = [u8::MAX; 8];
+    let mut layer = Layer::default();
     for k in 0..=n[2] {
         for j in 0..=n[1] {
             for i in 0..=n[0] {
-                let on = i == 0 || i == n[0] || j == 0 || j == n[1] || k == 0 || k == n[2];
-                if on {
-                    out.push(
-                        a + Vector3::new(i as f64 * step.x, j as f64 * step.y, k as f64 * step.z),
-                    );
+                let on = [
+                    i == 0 || i == n[0],
+                    j == 0 || j == n[1],
+                    k == 0 || k == n[2],
+                ];
+                let mask = (0..3).filter(|&ax| on[ax]).fold(0, |m, ax| m | 1 << ax);
+                if mask == 0 {
+                    continue;
                 }
+                if class_of[mask] == u8::MAX {
+                    let faces: Vec<f64> = (0..3).filter(|&ax| on[ax]).map(|ax| face[ax]).collect();
+                    class_of[mask] = layer.areas.len() as u8;
+                    layer
+                        .areas
+                        .push(faces.iter().sum::<f64>() / faces.len() as f64);
+                }
+                layer.points.push(
+                    a + Vector3::new(i as f64 * step.x, j as f64 * step.y, k as f64 * step.z),
+                );
+                layer.class.push(class_of[mask]);
             }
         }
     }
-    out
+    layer
+}
+
+/// How much more fluid per unit area a flat layer with `area` per sample
+/// stands in for than one sampled on the square lattice of spacing `dx`,
+/// both weighed by Akinci's volumes at kernel radius `h`: Akinci's
+/// V_b = 1/Σ_k w_bk per area, 1/(a·Σ_lattice w), falls as the layer gets
+/// sparser (the sample's own w(0) weighs more), by about 27 % from 0.8 to
+/// 1.3 spacings at h = 2 dx. Multiplying V_b by this gain makes a layer's
+/// Ψ per area that of the lattice at `dx` whatever its own density (the
+/// square lattice at the same area stands for any pattern: a hexagonal one
+/// differs by under 0.5 %).
+pub fn area_gain(area: f64, dx: f64, h: f64) -> f64 {
+    area * kernel::plane_lattice_sum(area.sqrt(), h) / (dx * dx * kernel::plane_lattice_sum(dx, h))
 }
 
 /// Fibonacci points on a sphere (or, with `upper`/`lower`, a hemisphere
-/// shifted by `offset_z`), about one per dx².
+/// shifted by `offset_z`), about one per dx²; returns the area per point.
 fn fibonacci_sphere(
     r: f64,
     dx: f64,
     hemi: Option<bool>,
     offset_z: f64,
     out: &mut Vec<Vector3<f64>>,
-) {
+) -> f64 {
     let full = ((4.0 * PI * r * r) / (dx * dx)).ceil().max(12.0) as usize;
     let golden = PI * (3.0 - 5f64.sqrt());
     for k in 0..full {
@@ -69,22 +136,29 @@ fn fibonacci_sphere(
         }
         out.push(p + Vector3::new(0.0, 0.0, offset_z));
     }
+    4.0 * PI * r * r / full as f64
 }
 
-fn rings(r: f64, dx: f64, z: f64, out: &mut Vec<Vector3<f64>>) {
+/// A ring of radius r at height z, at most dx apart; returns their arc
+/// spacing.
+fn rings(r: f64, dx: f64, z: f64, out: &mut Vec<Vector3<f64>>) -> f64 {
     let n = ((2.0 * PI * r) / dx).ceil().max(6.0) as usize;
     for k in 0..n {
         let th = 2.0 * PI * k as f64 / n as f64;
         out.push(Vector3::new(r * th.cos(), r * th.sin(), z));
     }
+    2.0 * PI * r / n as f64
 }
 
-fn disk(r: f64, dx: f64, z: f64, out: &mut Vec<Vector3<f64>>) {
+/// A disk of radius r at height z in rings; returns the area per point.
+fn disk(r: f64, dx: f64, z: f64, out: &mut Vec<Vector3<f64>>) -> f64 {
+    let first = out.len();
     out.push(Vector3::new(0.0, 0.0, z));
     let nr = (r / dx).round().max(1.0) as usize;
     for k in 1..=nr {
         rings(r * k as f64 / nr as f64, dx, z, out);
     }
+    PI * r * r / (out.len() - first) as f64
 }
 
 /// The shape moved inward by `inset` on every face (each half-size shrunk
@@ -117,7 +191,7 @@ pub fn inset_shape(shape: &ToolShape, inset: f64) -> ToolShape {
 
 /// A tool's boundary layer in its own frame, at about spacing `dx`: the
 /// surface of the shape inset by `inset` [m] (`inset_shape`).
-pub fn sample_tool(shape: &ToolShape, dx: f64, inset: f64) -> Vec<Vector3<f64>> {
+pub fn sample_tool(shape: &ToolShape, dx: f64, inset: f64) -> Layer {
     sample_surface(&inset_shape(shape, inset), dx)
 }
 
@@ -129,49 +203,60 @@ pub fn tool_seed_margin(dx: f64, inset: f64) -> f64 {
     0.5 * dx - inset
 }
 
-/// A shape's surface in its own frame, at about spacing `dx`.
-pub fn sample_surface(shape: &ToolShape, dx: f64) -> Vec<Vector3<f64>> {
-    let mut out = Vec::new();
+/// A shape's surface in its own frame, at about spacing `dx`, with the
+/// area each sample stands for.
+pub fn sample_surface(shape: &ToolShape, dx: f64) -> Layer {
+    let mut layer = Layer::default();
+    let mut pts = Vec::new();
     match *shape {
-        ToolShape::Sphere { radius } => fibonacci_sphere(radius, dx, None, 0.0, &mut out),
+        ToolShape::Sphere { radius } => {
+            let a = fibonacci_sphere(radius, dx, None, 0.0, &mut pts);
+            layer.push_class(pts, a);
+        }
         ToolShape::Box { half_extents } => {
             let h = Vector3::from(half_extents);
-            out = sample_box_surface(-h, h, dx);
+            layer = box_layer(-h, h, dx);
         }
         ToolShape::Cylinder {
             radius,
             half_length,
         } => {
             let nz = ((2.0 * half_length) / dx).round().max(1.0) as usize;
+            let mut arc = 0.0;
             for k in 1..nz {
-                rings(
+                arc = rings(
                     radius,
                     dx,
                     -half_length + 2.0 * half_length * k as f64 / nz as f64,
-                    &mut out,
+                    &mut pts,
                 );
             }
-            disk(radius, dx, -half_length, &mut out);
-            disk(radius, dx, half_length, &mut out);
+            layer.push_class(pts.drain(..), arc * 2.0 * half_length / nz as f64);
+            let a = disk(radius, dx, -half_length, &mut pts);
+            disk(radius, dx, half_length, &mut pts);
+            layer.push_class(pts, a);
         }
         ToolShape::Capsule {
             radius,
             half_length,
         } => {
             let nz = ((2.0 * half_length) / dx).round().max(1.0) as usize;
+            let mut arc = 0.0;
             for k in 0..=nz {
-                rings(
+                arc = rings(
                     radius,
                     dx,
                     -half_length + 2.0 * half_length * k as f64 / nz as f64,
-                    &mut out,
+                    &mut pts,
                 );
             }
-            fibonacci_sphere(radius, dx, Some(true), half_length, &mut out);
-            fibonacci_sphere(radius, dx, Some(false), -half_length, &mut out);
+            layer.push_class(pts.drain(..), arc * 2.0 * half_length / nz as f64);
+            let a = fibonacci_sphere(radius, dx, Some(true), half_length, &mut pts);
+            fibonacci_sphere(radius, dx, Some(false), -half_length, &mut pts);
+            layer.push_class(pts, a);
         }
     }
-    out
+    layer
 }
 
 /// Whether a point (tool frame) lies inside the tool, grown by `margin`.
@@ -515,7 +600,7 @@ mod tests {
                 half_length: 0.1,
             },
         ] {
-            let pts = sample_tool(&shape, dx, inset);
+            let pts = sample_tool(&shape, dx, inset).points;
             assert!(pts.len() > 20, "{shape:?}");
             for p in &pts {
                 assert!(tool_contains(&shape, p, 1e-9 - inset), "{shape:?} {p}");
@@ -537,6 +622,106 @@ mod tests {
         assert_eq!(tool_seed_margin(dx, inset), 0.005);
     }
 
+    /// The boundary's share of a fluid particle's density 0.65 spacings
+    /// above a flat layer (where the settled fluid sits), averaged over
+    /// the particle's position across the layer's cell: with Akinci's
+    /// volumes it follows the layer's own density (−21 % at 1.33 spacings,
+    /// +14 % at 0.75, against the layer at the fluid's spacing); times
+    /// `area_gain` it is the same within 0.5 % (a quadrature of the
+    /// smooth kernel at that height, exact to 1e-4 on these lattices by
+    /// the sums of docs/forces.md; the margin covers the finite patch).
+    #[test]
+    fn a_flat_layer_stands_for_the_same_fluid_whatever_its_sampling() {
+        let (dx, h) = (0.02, 0.04);
+        let share = |s: f64, weighed: bool| {
+            let n = 24;
+            let pts: Vec<Vector3<f64>> = (0..n * n)
+                .map(|k| Vector3::new((k % n) as f64 * s, (k / n) as f64 * s, 0.0))
+                .collect();
+            let mut v = Vec::new();
+            akinci_volumes(&pts, h, &mut v);
+            let gain = if weighed {
+                area_gain(s * s, dx, h)
+            } else {
+                1.0
+            };
+            let centre = (n / 2) as f64 * s;
+            let mut sum = 0.0;
+            for (i, j) in (0..16).map(|k| (k % 4, k / 4)) {
+                let p = Vector3::new(
+                    centre + i as f64 * s / 4.0,
+                    centre + j as f64 * s / 4.0,
+                    0.65 * dx,
+                );
+                for (q, vb) in pts.iter().zip(&v) {
+                    sum += gain * vb * kernel::w((p - q).norm(), h);
+                }
+            }
+            sum / 16.0
+        };
+        let reference = share(dx, false);
+        assert!((area_gain(dx * dx, dx, h) - 1.0).abs() < 1e-15);
+        for f in [0.75, 0.875, 1.167, 1.33] {
+            let akinci = share(f * dx, false) / reference;
+            let weighed = share(f * dx, true) / reference;
+            assert!((akinci - 1.0).abs() > 0.07, "{f}: {akinci}");
+            assert!((weighed - 1.0).abs() < 0.005, "{f}: {weighed}");
+        }
+    }
+
+    /// Each sample's area: a box face's is its lattice cell, an edge's the
+    /// mean of its faces', a sphere's and a cylinder's side the surface
+    /// over their count.
+    #[test]
+    fn samples_carry_the_area_of_their_pattern() {
+        let dx = 0.03;
+        let b = sample_surface(
+            &ToolShape::Box {
+                half_extents: [0.05, 0.05, 0.1],
+            },
+            dx,
+        );
+        // 0.1 m in 3 steps, 0.2 m in 7
+        let (sx, sz) = (0.1 / 3.0, 0.2 / 7.0);
+        let mut seen = [false; 3];
+        for (p, &c) in b.points.iter().zip(&b.class) {
+            let on = [p.x.abs() > 0.049, p.y.abs() > 0.049, p.z.abs() > 0.099];
+            let faces: Vec<f64> = (0..3)
+                .filter(|&k| on[k])
+                .map(|k| if k == 2 { sx * sx } else { sx * sz })
+                .collect();
+            let want = faces.iter().sum::<f64>() / faces.len() as f64;
+            assert!((b.areas[c as usize] - want).abs() < 1e-15, "{p}");
+            seen[faces.len() - 1] = true;
+        }
+        assert_eq!(seen, [true; 3], "faces, edges and corners");
+        let r = 0.05;
+        let s = sample_surface(&ToolShape::Sphere { radius: r }, dx);
+        assert_eq!(s.areas.len(), 1);
+        assert!((s.areas[0] * s.points.len() as f64 - 4.0 * PI * r * r).abs() < 1e-12);
+        let c = sample_surface(
+            &ToolShape::Cylinder {
+                radius: r,
+                half_length: 0.1,
+            },
+            dx,
+        );
+        let capsule = sample_surface(
+            &ToolShape::Capsule {
+                radius: r,
+                half_length: 0.1,
+            },
+            dx,
+        );
+        for l in [&b, &s, &c, &capsule] {
+            assert!(l.areas.len() <= MAX_AREA_CLASSES);
+            assert!(l.class.iter().all(|&k| (k as usize) < l.areas.len()));
+        }
+        let side = c.class.iter().filter(|&&k| k == 0).count() as f64;
+        assert!((c.areas[0] * side - 2.0 * PI * r * 0.2 * 6.0 / 7.0).abs() < 1e-12);
+        assert_eq!(c.areas.len(), 2);
+    }
+
     #[test]
     fn tools_are_sampled_on_their_surface() {
         let dx = 0.02;
@@ -554,7 +739,7 @@ mod tests {
                 half_length: 0.1,
             },
         ] {
-            let pts = sample_tool(&shape, dx, 0.0);
+            let pts = sample_tool(&shape, dx, 0.0).points;
             assert!(pts.len() > 20, "{shape:?}");
             for p in &pts {
                 assert!(tool_contains(&shape, p, 1e-9), "{shape:?} {p}");

@@ -107,6 +107,9 @@ pub struct SolverParams {
     /// than its volume (docs/forces.md). 0 samples the surface itself (the
     /// behaviour before issue 16). Fixed at construction. Default 0.25.
     pub tool_inset: f64,
+    /// How the tools' samples are weighed: `area` or `akinci`
+    /// (`ToolVolumes`). Default `area`.
+    pub tool_volumes: ToolVolumes,
     /// Worker threads for the parallel loops; 0 = all cores. Default 0.
     pub threads: usize,
 }
@@ -129,6 +132,7 @@ impl Default for SolverParams {
             max_substeps: 16,
             max_tool_speed: 5.0,
             tool_inset: 0.25,
+            tool_volumes: ToolVolumes::Area,
             threads: 0,
         }
     }
@@ -222,6 +226,22 @@ impl SolverParams {
     pub fn sound_speed(&self, stiffness: f64) -> f64 {
         (stiffness * self.exponent / self.rest_density).sqrt()
     }
+}
+
+/// How a tool's boundary samples weigh in the density sum and the
+/// pressure force (their pseudo-mass Ψ_b = ρ0·κ·V_b, Akinci et al. 2012).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ToolVolumes {
+    /// Akinci's volume scaled by the sample's own surface area: a layer
+    /// sampled denser or sparser than the fluid stands in for the same
+    /// fluid per unit area (`boundary::area_gain`; a box whose faces are
+    /// sampled at 0.875 spacings felt 10 % more force than at one).
+    #[default]
+    Area,
+    /// Akinci's volume as it is, every layer taken as if sampled at the
+    /// fluid's spacing (the behaviour before 2026-12-24).
+    Akinci,
 }
 
 /// Which terms of a_i are computed. A term that is off costs nothing.

@@ -104,7 +104,7 @@ fn snapshot_writes_svg() {
     assert!(svg.starts_with("<svg") && svg.matches("<circle").count() >= 800);
 }
 
-/// `sph tradeoff` writes its four files, 13 points, and at least one Pareto
+/// `sph tradeoff` writes its four files, 14 points, and at least one Pareto
 /// point per scene; the accuracy columns match the validation cases (the
 /// shipped hydrostatic point is the validation's hydrostatic run); the
 /// tools' boundary handling changes the sphere's buoyancy and nothing of
@@ -129,7 +129,7 @@ fn tradeoff_writes_table_and_plot() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("tradeoff.json")).unwrap()).unwrap();
     let pts = v.as_array().unwrap();
-    assert_eq!(pts.len(), 13);
+    assert_eq!(pts.len(), 14);
     for scene in ["hydrostatic", "dam_break_tall"] {
         assert!(pts
             .iter()
@@ -146,8 +146,13 @@ fn tradeoff_writes_table_and_plot() {
         .iter()
         .find(|p| p["scene"] == "hydrostatic" && p["variant"] == "tool inset 0")
         .unwrap();
+    let akinci = pts
+        .iter()
+        .find(|p| p["scene"] == "hydrostatic" && p["variant"] == "tool volumes akinci")
+        .unwrap();
     for column in ["hydrostatic_error_pct", "wall_pressure_error_pct"] {
         assert_eq!(shipped[column], surface[column], "{column}");
+        assert_eq!(shipped[column], akinci[column], "{column}");
     }
     // Both measured; sampled on the surface, the sphere displaces more
     // than its volume (docs/forces.md: +33 % against +0.4 %).

@@ -407,3 +407,37 @@ fn floor_friction_acts_on_the_floor_only() {
     );
     assert!(up_walls != up_free, "boundary friction had no effect");
 }
+
+/// `tool_volumes` can change between steps: the next step weighs the
+/// tools' samples again. A cube of half-size 0.085 m at spacing 0.04 m
+/// (inset 0.01 m: faces of 0.15 m in 4 intervals, 0.94 dx, so each
+/// sample's area gain is under 1). The volumes with `area` are Akinci's
+/// times `boundary::area_gain` of each sample's class, to round-off (one
+/// product).
+#[test]
+fn tool_volumes_switch_at_run_time() {
+    use adaptive_sph::boundary::area_gain;
+    use adaptive_sph::params::ToolVolumes;
+    let text = "name: box\ncontainer: {min: [0,0,0], max: [0.6,0.6,0.6]}\nfluid:\n  spacing: 0.04\n  blocks:\n    - {min: [0,0,0], max: [0.6,0.6,0.3]}\ntools:\n  - {name: probe, shape: {type: box, half_extents: [0.085, 0.085, 0.085]}, position: [0.3, 0.3, 0.2]}\n";
+    let sc = Scene::from_yaml(text, "box").unwrap();
+    let mut s = Solver::new(&sc).unwrap();
+    assert_eq!(s.params().tool_volumes, ToolVolumes::Area);
+    s.step().unwrap();
+    let area = s.tools()[0].volumes.clone();
+    let mut p = s.params().clone();
+    p.tool_volumes = ToolVolumes::Akinci;
+    s.set_params(p).unwrap();
+    s.step().unwrap();
+    let t = &s.tools()[0];
+    let (dx, h) = (s.tool_spacing(), s.h());
+    let mut below = 0;
+    for ((a, k), &c) in area.iter().zip(&t.volumes).zip(&t.sample_class) {
+        let g = area_gain(t.sample_areas[c as usize], dx, h);
+        assert!((a - k * g).abs() <= 1e-12 * a, "{a} {k} {g}");
+        if g < 0.99 {
+            below += 1;
+        }
+    }
+    // every sample is on a 0.94-dx face lattice (or its edges)
+    assert_eq!(below, area.len());
+}

@@ -68,7 +68,7 @@ fn scene(name: &str, threads: usize) -> Scene {
     s
 }
 
-/// A resting column and the stirring tank, after 1000 steps, with 1, 2
+/// A resting column and the stirring tank, after 2000 steps, with 1, 2
 /// and 3 threads (3: more than this machine's cores): 200 steps allocate
 /// nothing with one thread, and with more exactly one allocation per step,
 /// rayon's broadcast job that starts the pollers (`solver::pollers`: a
@@ -77,7 +77,12 @@ fn scene(name: &str, threads: usize) -> Scene {
 /// runs). Regression (2026-12-22): each worker's list-build buffer was its
 /// own thread-local, grown the first time that thread built a large
 /// chunk, so steps long into a run allocated, a different number in every
-/// run (2 and 5 in 200 steps with 3 threads, in 2 of 6 runs).
+/// run (2 and 5 in 200 steps with 3 threads, in 2 of 6 runs). The warm-up
+/// was 1000 steps until 2026-12-24: once the tools' samples were weighed
+/// by their area, the stirring tank's flow (its collapse still spreading
+/// at 1 s) made a list outgrow its storage once in steps 1000–1200
+/// (11 672 → 14 612 bytes, the growth by a quarter the header names); by
+/// 2000 steps its lists have their size.
 #[test]
 fn steady_steps_allocate_only_the_pollers_job() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -90,7 +95,7 @@ fn steady_steps_allocate_only_the_pollers_job() {
     ] {
         let mut s = Solver::new(&scene(name, threads)).expect("valid");
         s.pool().install(|| {
-            for _ in 0..1000 {
+            for _ in 0..2000 {
                 s.step().expect("stable");
             }
             let n = allocations(|| {

@@ -191,6 +191,33 @@ fn a_tool_keeps_its_buoyancy_when_the_count_moves() {
     }
 }
 
+/// Regression (2026-12-24): a cube's faces are sampled in whole intervals,
+/// and Akinci's volumes weigh a sparser layer less per area, so a cube of
+/// half-size 0.0595 m (its inset faces 3.47 spacings: 3 intervals of
+/// 1.16 dx) felt 1.017 ρ0·g·V and one of 0.0605 m (3.53: 4 intervals of
+/// 0.88 dx) 1.098, 8 points apart for a millimetre. With the samples
+/// weighed by their area, 1.068 and 1.056. Limit 0.04: half the gap of
+/// before, three times the gap now (the packing moves such pairs by a few
+/// points: docs/forces.md, "Samples weighed by their area").
+#[test]
+fn a_cube_a_millimetre_larger_feels_the_same_force() {
+    use adaptive_sph::experiments::forces::{submerged_force, SubmergedCase};
+    use adaptive_sph::scene::ToolShape;
+    let force = |half: f64| {
+        let shape = ToolShape::Box {
+            half_extents: [half; 3],
+        };
+        let mut case = SubmergedCase::issue16(shape, 0.03, 0.3);
+        case.average = 0.5;
+        submerged_force(&case).vertical
+    };
+    let (small, large) = (force(0.0595), force(0.0605));
+    assert!(
+        (small - large).abs() < 0.04,
+        "3 intervals: {small}, 4 intervals: {large}"
+    );
+}
+
 /// Regression (2026-12-22): the drag measurement settled its sphere at the
 /// box's centre and sent it to the travel's start at the first step, at
 /// `max_tool_speed` (0.15 m in a few steps); it then crossed its own wake,

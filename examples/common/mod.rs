@@ -1,7 +1,16 @@
 //! What the examples share.
 
 use adaptive_sph::experiments::forces::SubmergedCase;
+use adaptive_sph::params::ToolVolumes;
 use adaptive_sph::scene::ToolShape;
+
+fn volumes(s: &str) -> Result<ToolVolumes, String> {
+    match s {
+        "area" => Ok(ToolVolumes::Area),
+        "akinci" => Ok(ToolVolumes::Akinci),
+        _ => Err(format!("{s:?}: area or akinci")),
+    }
+}
 
 /// The arguments of the still-tool examples (`buoyancy`, `floating`),
 /// flattened into each one's own (`#[command(flatten)]`).
@@ -28,6 +37,16 @@ pub struct CaseArgs {
     /// `solver.tool_inset` [spacings].
     #[arg(long, default_value_t = 0.25)]
     pub inset: f64,
+    /// Width of the square container [m] (the cases' own if unset: 0.4,
+    /// `floating` 0.6).
+    #[arg(long)]
+    pub width: Option<f64>,
+    /// The stiffness β times this.
+    #[arg(long, default_value_t = 1.0)]
+    pub stiffness_factor: f64,
+    /// `solver.tool_volumes`: area or akinci.
+    #[arg(long, default_value = "area", value_parser = volumes)]
+    pub volumes: ToolVolumes,
     /// β × (1 + J·1e-12): the same case with other bits, for the spread of
     /// a reading under round-off.
     #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
@@ -41,6 +60,11 @@ impl CaseArgs {
         case.settle = self.settle;
         case.average = self.average;
         case.tool_inset = self.inset;
+        case.tool_volumes = self.volumes;
+        case.stiffness_factor = self.stiffness_factor;
+        if let Some(w) = self.width {
+            case.width = w;
+        }
         case.perturb = self.perturb;
     }
 }
@@ -57,8 +81,38 @@ pub struct NamedShape {
 /// The examples' test tools by name: the shape (half-size 0.06 m, 2
 /// spacings at dx 0.03 m; `small_sphere` 0.03 m) and its orientation
 /// (`box_tilted` and `cylinder_lying` turned, the rest upright); an
-/// unknown name is refused with the list of known ones.
+/// unknown name is refused with the list of known ones. `NAME*k` scales
+/// the shape's sizes by k (`sphere*1.5`: radius 0.09 m).
 pub fn shape(name: &str) -> Result<NamedShape, String> {
+    if let Some((base, k)) = name.split_once('*') {
+        let k: f64 = k.parse().map_err(|e| format!("{name:?}: {e}"))?;
+        if !(k.is_finite() && k > 0.0) {
+            return Err(format!("{name:?}: the scale must be positive"));
+        }
+        let mut s = shape(base)?;
+        s.name = name.to_string();
+        s.shape = match s.shape {
+            ToolShape::Sphere { radius } => ToolShape::Sphere { radius: k * radius },
+            ToolShape::Box { half_extents } => ToolShape::Box {
+                half_extents: half_extents.map(|x| k * x),
+            },
+            ToolShape::Cylinder {
+                radius,
+                half_length,
+            } => ToolShape::Cylinder {
+                radius: k * radius,
+                half_length: k * half_length,
+            },
+            ToolShape::Capsule {
+                radius,
+                half_length,
+            } => ToolShape::Capsule {
+                radius: k * radius,
+                half_length: k * half_length,
+            },
+        };
+        return Ok(s);
+    }
     let id = [0.0, 0.0, 0.0, 1.0];
     // A quarter turn about x: the axis of a cylinder or capsule horizontal.
     let (s, c) = (

@@ -61,6 +61,10 @@ pub struct SubmergedCase {
     pub threads: usize,
     /// `solver.tool_inset` [spacings].
     pub tool_inset: f64,
+    /// `solver.tool_volumes`.
+    pub tool_volumes: crate::params::ToolVolumes,
+    /// The scene's stiffness β times this [-] (1: the `hydrostatic` scene's).
+    pub stiffness_factor: f64,
     /// `experiments::perturb_bits` of the scene (0: the scene's own bits).
     pub perturb: i32,
 }
@@ -80,6 +84,8 @@ impl SubmergedCase {
             average: 1.0,
             threads: 0,
             tool_inset: crate::params::SolverParams::default().tool_inset,
+            tool_volumes: crate::params::SolverParams::default().tool_volumes,
+            stiffness_factor: 1.0,
             perturb: 0,
         }
     }
@@ -116,6 +122,8 @@ impl SubmergedCase {
         };
         scene.solver.threads = self.threads;
         scene.solver.tool_inset = self.tool_inset;
+        scene.solver.tool_volumes = self.tool_volumes;
+        scene.solver.stiffness *= self.stiffness_factor;
         super::perturb_bits(&mut scene, self.perturb);
         scene.tools = vec![ToolSpec {
             name: "probe".into(),

@@ -142,6 +142,15 @@ fn cases(threads: usize) -> Vec<Case> {
         scene: surface,
         hydrostatic: true,
     });
+    // The tools' samples weighed by Akinci's volumes alone, as before
+    // 2026-12-24 (not by the area each stands for).
+    let mut akinci = hydro.clone();
+    akinci.solver.tool_volumes = crate::params::ToolVolumes::Akinci;
+    out.push(Case {
+        variant: "tool volumes akinci".into(),
+        scene: akinci,
+        hydrostatic: true,
+    });
     let mut tall = Scene::builtin("dam_break_tall").expect("built-in");
     tall.solver.threads = threads;
     for (variant, mut scene) in variants(&tall, [2.0, 4.0 / 3.0]) {

@@ -683,12 +683,13 @@ pub fn half_submerged_tools() -> Vec<Check> {
 
 /// Tolerance on the vertical force / ρ0·g·V of each shape at dx 0.03 m
 /// (smallest half-size 2 dx) [-]. Sphere, cylinder, capsule: issue 16's
-/// 10 %, measured +2 to +8 % (its 5 % is not met). Box: measured +11 %,
-/// over both targets (a cube's fluid standoff at 2 dx is the largest), so
-/// 20 %, the measured value with margin: a finding, docs/forces.md.
+/// 10 %, measured −1 to +6 % (its 5 % is not met). Box: measured +8.9 %
+/// (+11 % before its samples were weighed by their area), +6 to +9 %
+/// settled, so 15 %, the measured value with margin: a finding,
+/// docs/forces.md.
 pub fn submerged_force_tolerance(shape: &crate::scene::ToolShape) -> f64 {
     match shape {
-        crate::scene::ToolShape::Box { .. } => 0.2,
+        crate::scene::ToolShape::Box { .. } => 0.15,
         _ => 0.1,
     }
 }

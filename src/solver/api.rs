@@ -244,8 +244,12 @@ impl Solver {
             self.stiffness *= p.stiffness / self.params.stiffness;
         }
         let rho_changed = p.rest_density != self.params.rest_density;
+        let volumes_changed = p.tool_volumes != self.params.tool_volumes;
         self.params = p;
-        if rho_changed {
+        if volumes_changed {
+            // the tools' volumes and Ψ are rebuilt at the next step
+            self.bnd.volumes_h = f64::NAN;
+        } else if rho_changed {
             self.refresh_psi();
         }
         Ok(())

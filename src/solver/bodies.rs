@@ -7,7 +7,7 @@ use super::{Solver, V3};
 use crate::boundary;
 use crate::grid::CellGrid;
 use crate::kernel;
-use crate::params::ParamError;
+use crate::params::{ParamError, ToolVolumes};
 use crate::scene::ToolSpec;
 use nalgebra::{Isometry3, UnitQuaternion};
 
@@ -35,7 +35,12 @@ pub struct Tool {
     pub angular_velocity: V3,
     /// Surface sample points in the tool frame.
     pub local_points: Vec<V3>,
-    /// Akinci volumes of the samples for the current h [m³].
+    /// Area class of each sample (an index into `sample_areas`).
+    pub sample_class: Vec<u8>,
+    /// Surface area per sample of each class [m²].
+    pub sample_areas: Vec<f64>,
+    /// Akinci volumes of the samples for the current h [m³], times their
+    /// area gain with `tool_volumes: area`.
     pub volumes: Vec<f64>,
     /// Fluid's wrench on the tool, mean over the last step's sub-steps.
     pub wrench: Wrench,
@@ -123,6 +128,10 @@ impl Solver {
         let nw = self.bnd.n_walls;
         let (bnd, tools) = (&mut self.bnd, &mut self.tools);
         let cached = self.transition.is_some();
+        let (area_weighed, dx) = (
+            self.params.tool_volumes == ToolVolumes::Area,
+            self.tool_spacing,
+        );
         self.pool.install(|| {
             // While a transition runs, h changes at every step: the walls'
             // pairs are kept. Otherwise (the start, the end of a transition)
@@ -137,6 +146,17 @@ impl Solver {
             for t in tools.iter_mut() {
                 let mut v = std::mem::take(&mut t.volumes);
                 boundary::akinci_volumes_in(&mut bnd.volume_grid, &t.local_points, h, &mut v);
+                if area_weighed {
+                    // a few classes per tool: one lattice sum each, on the
+                    // stack (no allocation inside a step)
+                    let mut gain = [1.0; boundary::MAX_AREA_CLASSES];
+                    for (g, &a) in gain.iter_mut().zip(&t.sample_areas) {
+                        *g = boundary::area_gain(a, dx, h);
+                    }
+                    for (v, &c) in v.iter_mut().zip(&t.sample_class) {
+                        *v *= gain[c as usize];
+                    }
+                }
                 t.volumes = v;
             }
         });

@@ -83,7 +83,9 @@ impl Solver {
         }
         let inset = self.params.tool_inset * dx;
         for t in &mut self.tools {
-            t.local_points = super::boundary::sample_tool(&t.spec.shape, dx, inset);
+            let layer = super::boundary::sample_tool(&t.spec.shape, dx, inset);
+            (t.local_points, t.sample_class, t.sample_areas) =
+                (layer.points, layer.class, layer.areas);
         }
         self.tool_spacing = dx;
         // the volumes, the boundary layout and Ψ are rebuilt at the next step
