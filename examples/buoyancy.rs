@@ -5,7 +5,8 @@
 //! its standard deviation over the steps of the average (the force noise)
 //! and over 10-ms block means (after a 100 Hz low-pass),
 //! horizontal force / ρ0·g·V, |torque about the centre of buoyancy| /
-//! (ρ0·g·V·L), the effective radius excess in spacings, and the cost.
+//! (ρ0·g·V·L), the effective radius excess in spacings, the weight of
+//! the fluid inside the tool's boundary layer / (ρ0·g·V), and the cost.
 //!
 //! `cargo run --release --example buoyancy [-- --dx 0.03,0.02 --depth 0.3,0.15
 //!  --shape sphere,box,cylinder,capsule --settle 2 --average 1 --inset 0.25
@@ -60,7 +61,7 @@ fn main() {
         ratios,
     } = Args::parse();
     println!(
-        "{:15} {:>6} {:>6} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7}",
+        "{:15} {:>6} {:>6} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>7} {:>7}",
         "shape",
         "dx",
         "depth",
@@ -71,6 +72,7 @@ fn main() {
         "Fxy/ρgV",
         "τ/ρgVL",
         "excess",
+        "inside",
         "n",
         "wall_s"
     );
@@ -92,7 +94,7 @@ fn main() {
                         .collect::<Vec<_>>()
                         .join(":");
                     println!(
-                    "{:15} {:6.3} {:6.3} {:>8} {:9.4} {:9.4} {:9.4} {:9.4} {:9.4} {:8.3} {:7} {:7.1}",
+                    "{:15} {:6.3} {:6.3} {:>8} {:9.4} {:9.4} {:9.4} {:9.4} {:9.4} {:8.3} {:8.4} {:7} {:7.1}",
                     tool.name,
                     dx,
                     depth,
@@ -103,6 +105,7 @@ fn main() {
                     r.horizontal,
                     r.torque,
                     r.excess_spacings,
+                    r.inside_weight,
                     r.particles,
                     r.wall_s
                 );

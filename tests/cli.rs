@@ -155,7 +155,7 @@ fn tradeoff_writes_table_and_plot() {
         assert_eq!(shipped[column], akinci[column], "{column}");
     }
     // Both measured; sampled on the surface, the sphere displaces more
-    // than its volume (docs/forces.md: +33 % against +0.4 %).
+    // than its volume (docs/tradeoff/: +31.9 % against +1.3 %).
     let b = |p: &serde_json::Value| p["buoyancy_error_pct"].as_f64().unwrap();
     assert!(b(surface) > b(shipped) + 10.0, "{surface} {shipped}");
 }

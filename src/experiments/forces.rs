@@ -158,6 +158,9 @@ pub struct SubmergedForce {
     /// Effective radius excess: the R + e·dx whose volume the vertical
     /// force is, (vertical^(1/3) − 1)·R_eq/dx, R_eq = (3V/4π)^(1/3) [-].
     pub excess_spacings: f64,
+    /// Fluid particles inside the tool's boundary layer at the end (the
+    /// layer holds them in as well as out): their weight / (ρ0·g·V) [-].
+    pub inside_weight: f64,
     pub particles: usize,
     /// Wall time of the run [s].
     pub wall_s: f64,
@@ -563,9 +566,29 @@ fn figures(
         noise: sd / arch,
         noise_10ms: block_std(fz, ((0.01 / w.dt).round() as usize).max(1)) / arch,
         excess_spacings: (vertical.max(0.0).cbrt() - 1.0) * r_eq / dx,
+        inside_weight: inside_mass(s) * s.gravity().norm() / arch,
         particles: s.fluid().len(),
         wall_s: t0.elapsed().as_secs_f64(),
     }
+}
+
+/// Mass of the fluid inside the first tool's boundary layer (the shape
+/// inset by `tool_inset` of the tools' sampling spacing) [kg].
+fn inside_mass(s: &Solver) -> f64 {
+    let t = &s.tools()[0];
+    let layer =
+        crate::boundary::inset_shape(&t.spec.shape, s.params().tool_inset * s.tool_spacing());
+    let inv = t.pose.inverse();
+    let f = s.fluid();
+    f.pos
+        .iter()
+        .zip(&f.mass)
+        .filter(|(p, _)| {
+            crate::boundary::tool_contains(&layer, &(inv * nalgebra::Point3::from(**p)).coords, 0.0)
+        })
+        .map(|(_, m)| m)
+        .sum::<f64>()
+        + 0.0 // an empty sum is −0
 }
 
 /// Standard deviation of the means of consecutive blocks of `k` values
