@@ -235,8 +235,9 @@ impl SolverParams {
 pub enum ToolVolumes {
     /// Akinci's volume scaled by the sample's own surface area: a layer
     /// sampled denser or sparser than the fluid stands in for the same
-    /// fluid per unit area (`boundary::area_gain`; a box whose faces are
-    /// sampled at 0.875 spacings felt 10 % more force than at one).
+    /// fluid per unit area (`boundary::area_gain`; with Akinci's volumes
+    /// alone, a cube whose faces rounded to 4 intervals of 0.875 spacings
+    /// felt 1.097 ρ0·g·V, and 0.954 with 3 of 1.17: docs/forces.md).
     #[default]
     Area,
     /// Akinci's volume as it is, every layer taken as if sampled at the
