@@ -278,6 +278,62 @@ pub fn tool_contains(shape: &ToolShape, p: &Vector3<f64>, margin: f64) -> bool {
     }
 }
 
+/// For a point (tool frame) inside `shape`: the nearest point of its
+/// surface and the outward normal there; `None` outside. A point at a
+/// shape's centre, with no nearest direction, leaves along +z.
+pub fn surface_exit(shape: &ToolShape, p: &Vector3<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    if !tool_contains(shape, p, 0.0) {
+        return None;
+    }
+    let up = Vector3::z();
+    let radial = |d: Vector3<f64>| {
+        let r = d.norm();
+        if r > 0.0 {
+            d / r
+        } else {
+            up
+        }
+    };
+    Some(match *shape {
+        ToolShape::Sphere { radius } => {
+            let n = radial(*p);
+            (n * radius, n)
+        }
+        ToolShape::Box { half_extents: e } => {
+            // out through the nearest face
+            let k = (0..3)
+                .min_by(|&a, &b| (e[a] - p[a].abs()).total_cmp(&(e[b] - p[b].abs())))
+                .unwrap_or(2);
+            let mut n = Vector3::zeros();
+            n[k] = if p[k] < 0.0 { -1.0 } else { 1.0 };
+            let mut q = *p;
+            q[k] = n[k] * e[k];
+            (q, n)
+        }
+        ToolShape::Cylinder {
+            radius,
+            half_length,
+        } => {
+            let rho = (p.x * p.x + p.y * p.y).sqrt();
+            if radius - rho < half_length - p.z.abs() {
+                let n = radial(Vector3::new(p.x, p.y, 0.0));
+                (Vector3::new(n.x * radius, n.y * radius, p.z), n)
+            } else {
+                let s = if p.z < 0.0 { -1.0 } else { 1.0 };
+                (Vector3::new(p.x, p.y, s * half_length), up * s)
+            }
+        }
+        ToolShape::Capsule {
+            radius,
+            half_length,
+        } => {
+            let c = Vector3::new(0.0, 0.0, p.z.clamp(-half_length, half_length));
+            let n = radial(p - c);
+            (c + n * radius, n)
+        }
+    })
+}
+
 /// `x` (finite, ≥ 0) rounded to the nearest value with 40 bits of mantissa.
 fn round_mantissa(x: f64) -> f64 {
     const DROP: u32 = 52 - 40;
@@ -581,12 +637,9 @@ mod tests {
         assert_eq!(round_mantissa(0.0), 0.0);
     }
 
-    /// With an inset, the samples lie on the surface moved inward by it;
-    /// a half-size under twice the inset shrinks to half instead.
-    #[test]
-    fn inset_tools_are_sampled_inside_their_surface() {
-        let (dx, inset) = (0.02, 0.005);
-        for shape in [
+    /// One tool of each shape, sizes 1–5 spacings at dx 0.02 m.
+    fn test_shapes() -> [ToolShape; 4] {
+        [
             ToolShape::Sphere { radius: 0.1 },
             ToolShape::Box {
                 half_extents: [0.05, 0.1, 0.02],
@@ -599,7 +652,15 @@ mod tests {
                 radius: 0.05,
                 half_length: 0.1,
             },
-        ] {
+        ]
+    }
+
+    /// With an inset, the samples lie on the surface moved inward by it;
+    /// a half-size under twice the inset shrinks to half instead.
+    #[test]
+    fn inset_tools_are_sampled_inside_their_surface() {
+        let (dx, inset) = (0.02, 0.005);
+        for shape in test_shapes() {
             let pts = sample_tool(&shape, dx, inset).points;
             assert!(pts.len() > 20, "{shape:?}");
             for p in &pts {
@@ -722,23 +783,48 @@ mod tests {
         assert_eq!(c.areas.len(), 2);
     }
 
+    /// A point inside each shape leaves through the nearest point of its
+    /// surface: on the surface (within 1e-12 m), along a unit normal that
+    /// points out (a step along it leaves the shape), no farther than the
+    /// point's own distance to a face or the axis allows; outside, none.
+    #[test]
+    fn points_inside_a_tool_leave_through_its_nearest_surface() {
+        for shape in test_shapes() {
+            let (mut n_in, mut state) = (0, 0x9e37_79b9_7f4a_7c15u64);
+            // a fixed scatter over a box around the shape (xorshift64)
+            let mut u = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            for _ in 0..4000 {
+                let p = Vector3::new(0.3 * u(), 0.3 * u(), 0.5 * u());
+                match surface_exit(&shape, &p) {
+                    None => assert!(!tool_contains(&shape, &p, 0.0)),
+                    Some((q, n)) => {
+                        n_in += 1;
+                        assert!((n.norm() - 1.0).abs() < 1e-12, "{shape:?} {p}");
+                        assert!(tool_contains(&shape, &q, 1e-12), "{shape:?} {p} -> {q}");
+                        assert!(
+                            !tool_contains(&shape, &(q + 1e-9 * n), 0.0),
+                            "{shape:?} {p} -> {q}"
+                        );
+                        assert!((q - p).dot(&n) >= 0.0, "{shape:?} {p}: moved in");
+                    }
+                }
+            }
+            assert!(n_in > 20, "{shape:?}: {n_in} points inside");
+        }
+        // the centre leaves along +z
+        let (q, n) = surface_exit(&ToolShape::Sphere { radius: 0.1 }, &Vector3::zeros()).unwrap();
+        assert_eq!((q, n), (Vector3::new(0.0, 0.0, 0.1), Vector3::z()));
+    }
+
     #[test]
     fn tools_are_sampled_on_their_surface() {
         let dx = 0.02;
-        for shape in [
-            ToolShape::Sphere { radius: 0.1 },
-            ToolShape::Box {
-                half_extents: [0.05, 0.1, 0.02],
-            },
-            ToolShape::Cylinder {
-                radius: 0.05,
-                half_length: 0.1,
-            },
-            ToolShape::Capsule {
-                radius: 0.05,
-                half_length: 0.1,
-            },
-        ] {
+        for shape in test_shapes() {
             let pts = sample_tool(&shape, dx, 0.0).points;
             assert!(pts.len() > 20, "{shape:?}");
             for p in &pts {

@@ -441,3 +441,48 @@ fn tool_volumes_switch_at_run_time() {
     // every sample is on a 0.94-dx face lattice (or its edges)
     assert_eq!(below, area.len());
 }
+
+/// A tool driven fast into a soft fluid (β/50, no gravity, the block of
+/// `tool_scene`) pushes particles through its single layer; each is put
+/// back on the layer (`StepReport::tool_clamps`), and the velocity that
+/// carried it in goes into the tool's wrench, so the fluid's momentum
+/// change is still the wrench's impulse: the same 1e-7 as
+/// `tool_pushes_fluid_and_feels_it` (the f32 fluid rows' round-off), where
+/// a clamp left out of the wrench is off by whole particle momenta (a
+/// particle of 0.064 kg at 1 m/s is 10 % of the impulse here). At the
+/// end no fluid is inside the layer.
+#[test]
+fn fluid_pushed_into_a_tool_is_put_back_and_the_wrench_carries_it() {
+    use adaptive_sph::boundary::{inset_shape, tool_contains};
+    let mut sc = tool_scene();
+    sc.solver.stiffness /= 50.0;
+    sc.solver.max_tool_speed = 2.0;
+    let mut s = Solver::new(&sc).unwrap();
+    let target =
+        Isometry3::from_parts(Translation3::new(0.2, 0.2, 0.1), UnitQuaternion::identity());
+    s.set_tool_target(0, target).unwrap();
+    let (p0, dt) = (s.momentum(), s.params().dt);
+    let (mut impulse, mut clamps) = (Vector3::zeros(), 0);
+    for _ in 0..300 {
+        let r = s.step().unwrap();
+        clamps += r.tool_clamps;
+        impulse -= s.tools()[0].wrench.force * dt;
+    }
+    assert!(clamps > 10, "particles put back: {clamps}");
+    let dp = s.momentum() - p0;
+    let scale: f64 = impulse.norm().max(1e-12);
+    assert!(
+        (dp - impulse).norm() / scale < 1e-7,
+        "dp {dp} impulse {impulse}"
+    );
+    let t = &s.tools()[0];
+    let layer = inset_shape(&t.spec.shape, s.params().tool_inset * s.tool_spacing());
+    let inv = t.pose.inverse();
+    let inside = s
+        .fluid()
+        .pos
+        .iter()
+        .filter(|p| tool_contains(&layer, &(inv * nalgebra::Point3::from(**p)).coords, 0.0))
+        .count();
+    assert_eq!(inside, 0);
+}

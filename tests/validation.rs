@@ -196,9 +196,13 @@ fn a_tool_keeps_its_buoyancy_when_the_count_moves() {
 /// half-size 0.0595 m (its inset faces 3.47 spacings: 3 intervals of
 /// 1.16 dx) felt 1.017 ρ0·g·V and one of 0.0605 m (3.53: 4 intervals of
 /// 0.88 dx) 1.098, 8 points apart for a millimetre. With the samples
-/// weighed by their area, 1.068 and 1.056. Limit 0.04: half the gap of
-/// before, three times the gap now (the packing moves such pairs by a few
-/// points: docs/forces.md, "Samples weighed by their area").
+/// weighed by their area, and fluid kept out of the tools (the sparser
+/// layer had leaked, which had held its force down), 1.104 and 1.056:
+/// a gap of 0.047, where Akinci's volumes with the same clamp give 0.081
+/// (1.040 and 1.120). Limit 0.06: 0.013 above the gap, 0.021 under
+/// Akinci's. The run is deterministic; the margin is for changes that
+/// move the packing, which shifts a reading by a few points
+/// (docs/forces.md, "Samples weighed by their area").
 #[test]
 fn a_cube_a_millimetre_larger_feels_the_same_force() {
     use adaptive_sph::experiments::forces::{submerged_force, SubmergedCase};
@@ -213,9 +217,35 @@ fn a_cube_a_millimetre_larger_feels_the_same_force() {
     };
     let (small, large) = (force(0.0595), force(0.0605));
     assert!(
-        (small - large).abs() < 0.04,
+        (small - large).abs() < 0.06,
         "3 intervals: {small}, 4 intervals: {large}"
     );
+}
+
+/// Regression (2026-12-24): under the column's pressure, while the seeded
+/// fluid first compressed, particles went through a tool's single layer
+/// and then weighed on it from within: a sphere of radius 0.12 m (4 dx)
+/// read 0.897 ρ0·g·V with β and 0.795 with β/4 (0.018 and 0.145 of it
+/// inside), 2 s settled, mean over 0.5 s. Fluid that crosses the layer is
+/// now put back on it: 0.918 and 0.932, nothing inside. Limit 0.05 on the
+/// two's difference: half the gap of before, 3.6 points of margin now.
+#[test]
+fn a_softer_fluid_stays_out_of_a_tool() {
+    use adaptive_sph::experiments::forces::{submerged_force, SubmergedCase};
+    use adaptive_sph::scene::ToolShape;
+    let force = |stiffness_factor: f64| {
+        let mut case = SubmergedCase::issue16(ToolShape::Sphere { radius: 0.12 }, 0.03, 0.3);
+        case.average = 0.5;
+        case.stiffness_factor = stiffness_factor;
+        let r = submerged_force(&case);
+        assert_eq!(
+            r.inside_weight, 0.0,
+            "fluid inside at beta x {stiffness_factor}"
+        );
+        r.vertical
+    };
+    let (stiff, soft) = (force(1.0), force(0.25));
+    assert!((stiff - soft).abs() < 0.05, "beta: {stiff}, beta/4: {soft}");
 }
 
 /// Regression (2026-12-22): the drag measurement settled its sphere at the

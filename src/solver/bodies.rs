@@ -178,6 +178,58 @@ impl Solver {
         self.bnd.volumes_h = h;
     }
 
+    /// Puts fluid that crossed a tool's boundary layer back on it, as the
+    /// container's faces do: under the column's pressure (most at the
+    /// start, while the seeded fluid first compresses) particles pass
+    /// between a single layer's samples, and inside they weighed on the
+    /// tool from within (15–20 % of ρ0·g·V at β/4, docs/forces.md). The
+    /// particle moves to the nearest point of the layer's surface (10⁻³ h
+    /// outside it) and loses
+    /// the velocity that carries it in, relative to the tool's surface
+    /// there; that impulse goes into the tool's wrench (weighted as the
+    /// sub-step's pair terms), so the coupling stays momentum-exact.
+    /// Serial and in particle order: the same bits whatever the threads.
+    /// Returns the particles moved.
+    pub(super) fn clamp_out_of_tools(&mut self, dt: f64, wrench_weight: f64) -> usize {
+        if self.tools.is_empty() || !self.terms.boundaries || dt <= 0.0 {
+            return 0;
+        }
+        let (inset, h) = (self.params.tool_inset * self.tool_spacing, self.h);
+        let f = &mut self.fluid;
+        let mut moved = 0;
+        for t in &mut self.tools {
+            let layer = boundary::inset_shape(&t.spec.shape, inset);
+            let reach = t.spec.bounding_radius();
+            let inv = t.pose.inverse();
+            let origin = t.pose.translation.vector;
+            for i in 0..f.pos.len() {
+                let x = f.pos[i];
+                if (x - origin).norm_squared() >= reach * reach {
+                    continue;
+                }
+                let local = inv * nalgebra::Point3::from(x);
+                let Some((q, n)) = boundary::surface_exit(&layer, &local.coords) else {
+                    continue;
+                };
+                let (q, n) = (t.pose * nalgebra::Point3::from(q), t.pose.rotation * n);
+                // just outside the layer: on it, a particle could sit on a
+                // sample (a pair at distance 0)
+                let q = q.coords + n * (1e-3 * h);
+                let r = q - origin;
+                let surface_v = t.velocity + t.angular_velocity.cross(&r);
+                let inward = (f.vel[i] - surface_v).dot(&n).min(0.0);
+                let impulse = -f.mass[i] * inward * n;
+                f.pos[i] = q;
+                f.vel[i] += impulse / f.mass[i].max(f64::MIN_POSITIVE);
+                let on_tool = -impulse / dt * wrench_weight;
+                t.wrench.force += on_tool;
+                t.wrench.torque += r.cross(&on_tool);
+                moved += 1;
+            }
+        }
+        moved
+    }
+
     /// Moves tools one sub-step of length `dt` toward their targets, by
     /// `share` of the remaining way (1/(sub-steps left in the step), so a
     /// target set before the step is reached at its end at an even speed,

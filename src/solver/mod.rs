@@ -282,16 +282,17 @@ impl Solver {
         let n = needed as u32;
         let mut phases = PhaseTimes::default();
         let mut quarantined = pre;
-        let mut clamps = 0;
+        let (mut clamps, mut tool_clamps) = (0, 0);
         let sub = dt / n as f64;
         for t in &mut self.tools {
             t.wrench = Wrench::default();
         }
         for i in 0..n {
             let share = 1.0 / (n - i) as f64;
-            let (q, c) = self.substep(sub, 1.0 / n as f64, share, &mut phases);
+            let (q, c, tc) = self.substep(sub, 1.0 / n as f64, share, &mut phases);
             quarantined += q;
             clamps += c;
+            tool_clamps += tc;
         }
         self.time += dt;
         self.steps += 1;
@@ -301,21 +302,23 @@ impl Solver {
         r.cfl = cfl;
         r.quarantined = quarantined;
         r.wall_clamps = clamps;
+        r.tool_clamps = tool_clamps;
         phases.total = t0.elapsed().as_secs_f64() * 1e3;
         r.phases = phases;
         Ok(r)
     }
 
     /// One sub-step of length `dt`: boundaries, lists, density, the tools'
-    /// wrench (weighted by `wrench_weight`), forces and integration. Adds
-    /// its phase times to `ph`; returns (quarantined, clamped).
+    /// wrench (weighted by `wrench_weight`), forces and integration, fluid
+    /// put back out of the tools. Adds its phase times to `ph`; returns
+    /// (quarantined, clamped to the walls, clamped out of tools).
     fn substep(
         &mut self,
         dt: f64,
         wrench_weight: f64,
         tool_share: f64,
         ph: &mut PhaseTimes,
-    ) -> (usize, usize) {
+    ) -> (usize, usize, usize) {
         let t = Instant::now();
         if self.terms.boundaries && self.bnd.volumes_h != self.h {
             self.refresh_boundary_volumes();
@@ -337,7 +340,10 @@ impl Solver {
         let total = t4.elapsed().as_secs_f64() * 1e3;
         ph.forces += (total - integrate_ms).max(0.0);
         ph.integration += integrate_ms.min(total);
-        (q, c)
+        let t5 = Instant::now();
+        let tc = self.clamp_out_of_tools(dt, wrench_weight);
+        ph.boundaries += t5.elapsed().as_secs_f64() * 1e3;
+        (q, c, tc)
     }
 
     /// Recomputes density, pressure and accelerations for the current

@@ -71,6 +71,8 @@ pub struct StepReport {
     pub quarantined: usize,
     /// Particles pushed back inside the container this step.
     pub wall_clamps: usize,
+    /// Particles put back out of a tool's boundary layer this step.
+    pub tool_clamps: usize,
     /// Kernel support radius h [m].
     pub h: f64,
     /// Stiffness β [Pa].
@@ -141,6 +143,7 @@ impl Solver {
             cfl: self.cfl_for_speed(t[2].sqrt()),
             quarantined: 0,
             wall_clamps: 0,
+            tool_clamps: 0,
             h: self.h,
             stiffness: self.stiffness,
             phases: PhaseTimes::default(),
