@@ -431,8 +431,8 @@ fn tool_volumes_switch_at_run_time() {
     let t = &s.tools()[0];
     let (dx, h) = (s.tool_spacing(), s.h());
     let mut below = 0;
-    for ((a, k), &c) in area.iter().zip(&t.volumes).zip(&t.sample_class) {
-        let g = area_gain(t.sample_areas[c as usize], dx, h);
+    for ((a, k), &c) in area.iter().zip(&t.volumes).zip(&t.layer.class) {
+        let g = area_gain(t.layer.areas[c as usize], dx, h);
         assert!((a - k * g).abs() <= 1e-12 * a, "{a} {k} {g}");
         if g < 0.99 {
             below += 1;

@@ -182,7 +182,7 @@ fn tools_vtp(solver: &Solver) -> String {
     let mut points = Vec::new();
     let mut tool = Vec::new();
     for (k, t) in solver.tools().iter().enumerate() {
-        for p in &t.local_points {
+        for p in &t.layer.points {
             let w = t.pose * nalgebra::Point3::from(*p);
             points.push([w.x, w.y, w.z]);
             tool.push(k as u32);

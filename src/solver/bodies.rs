@@ -33,12 +33,8 @@ pub struct Tool {
     pub velocity: V3,
     /// Angular velocity [rad/s].
     pub angular_velocity: V3,
-    /// Surface sample points in the tool frame.
-    pub local_points: Vec<V3>,
-    /// Area class of each sample (an index into `sample_areas`).
-    pub sample_class: Vec<u8>,
-    /// Surface area per sample of each class [m²].
-    pub sample_areas: Vec<f64>,
+    /// Surface samples in the tool frame, with the area each stands for.
+    pub layer: boundary::Layer,
     /// Akinci volumes of the samples for the current h [m³], times their
     /// area gain with `tool_volumes: area`.
     pub volumes: Vec<f64>,
@@ -145,28 +141,28 @@ impl Solver {
             }
             for t in tools.iter_mut() {
                 let mut v = std::mem::take(&mut t.volumes);
-                boundary::akinci_volumes_in(&mut bnd.volume_grid, &t.local_points, h, &mut v);
+                boundary::akinci_volumes_in(&mut bnd.volume_grid, &t.layer.points, h, &mut v);
                 if area_weighed {
                     // a few classes per tool: one lattice sum each, on the
                     // stack (no allocation inside a step)
                     let mut gain = [1.0; boundary::MAX_AREA_CLASSES];
-                    for (g, &a) in gain.iter_mut().zip(&t.sample_areas) {
+                    for (g, &a) in gain.iter_mut().zip(&t.layer.areas) {
                         *g = boundary::area_gain(a, dx, h);
                     }
-                    for (v, &c) in v.iter_mut().zip(&t.sample_class) {
+                    for (v, &c) in v.iter_mut().zip(&t.layer.class) {
                         *v *= gain[c as usize];
                     }
                 }
                 t.volumes = v;
             }
         });
-        let nt: usize = self.tools.iter().map(|t| t.local_points.len()).sum();
+        let nt: usize = self.tools.iter().map(|t| t.layer.points.len()).sum();
         self.bnd.psi.resize(nt, 0.0);
         self.bnd.pos.truncate(nw);
         self.bnd.vel.clear();
         self.bnd.owner.clear();
         for (k, t) in self.tools.iter().enumerate() {
-            for p in &t.local_points {
+            for p in &t.layer.points {
                 self.bnd
                     .pos
                     .push(t.pose.rotation * p + t.pose.translation.vector);
@@ -271,7 +267,7 @@ impl Solver {
         let nw = self.bnd.n_walls;
         let mut k = nw;
         for t in &self.tools {
-            for p in &t.local_points {
+            for p in &t.layer.points {
                 let world = t.pose.rotation * p + t.pose.translation.vector;
                 self.bnd.pos[k] = world;
                 self.bnd.vel[k - nw] = t.velocity

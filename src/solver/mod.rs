@@ -150,16 +150,13 @@ impl Solver {
             .iter()
             .map(|spec| {
                 let pose = spec.pose();
-                let layer = boundary::sample_tool(&spec.shape, dx, p.tool_inset * dx);
                 Tool {
                     spec: spec.clone(),
                     pose,
                     target: pose,
                     velocity: V3::zeros(),
                     angular_velocity: V3::zeros(),
-                    local_points: layer.points,
-                    sample_class: layer.class,
-                    sample_areas: layer.areas,
+                    layer: boundary::sample_tool(&spec.shape, dx, p.tool_inset * dx),
                     volumes: Vec::new(),
                     wrench: Wrench::default(),
                 }

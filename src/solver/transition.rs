@@ -83,9 +83,7 @@ impl Solver {
         }
         let inset = self.params.tool_inset * dx;
         for t in &mut self.tools {
-            let layer = super::boundary::sample_tool(&t.spec.shape, dx, inset);
-            (t.local_points, t.sample_class, t.sample_areas) =
-                (layer.points, layer.class, layer.areas);
+            t.layer = super::boundary::sample_tool(&t.spec.shape, dx, inset);
         }
         self.tool_spacing = dx;
         // the volumes, the boundary layout and Ψ are rebuilt at the next step
