@@ -12,6 +12,26 @@ fn volumes(s: &str) -> Result<ToolVolumes, String> {
     }
 }
 
+fn shake(s: &str) -> Result<[f64; 4], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [a, period, start, duration]
+            if v.iter().all(|x| x.is_finite())
+                && period > 0.0
+                && start >= 0.0
+                && duration > 0.0 =>
+        {
+            Ok([a, period, start, duration])
+        }
+        _ => Err(format!(
+            "{s:?}: amplitude,period,start,duration (period and duration > 0, start >= 0)"
+        )),
+    }
+}
+
 /// The arguments of the still-tool examples (`buoyancy`, `floating`),
 /// flattened into each one's own (`#[command(flatten)]`).
 #[derive(clap::Args)]
@@ -51,6 +71,10 @@ pub struct CaseArgs {
     /// a reading under round-off.
     #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     pub perturb: i32,
+    /// While settling, move the tool up and down: amplitude [spacings],
+    /// period [s], start [s], duration [s] (then still where it was).
+    #[arg(long, value_parser = shake)]
+    pub shake: Option<[f64; 4]>,
 }
 
 impl CaseArgs {
@@ -66,6 +90,7 @@ impl CaseArgs {
             case.width = w;
         }
         case.perturb = self.perturb;
+        case.shake = self.shake;
     }
 }
 

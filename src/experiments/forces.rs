@@ -67,6 +67,11 @@ pub struct SubmergedCase {
     pub stiffness_factor: f64,
     /// `experiments::perturb_bits` of the scene (0: the scene's own bits).
     pub perturb: i32,
+    /// While settling, the tool moved up and down (a triangle wave):
+    /// amplitude [spacings], period [s], start [s], duration [s]; then
+    /// back where it was, still. Whether the force the still tool feels
+    /// depends on how the packing around it got there.
+    pub shake: Option<[f64; 4]>,
 }
 
 impl SubmergedCase {
@@ -87,6 +92,7 @@ impl SubmergedCase {
             tool_volumes: crate::params::SolverParams::default().tool_volumes,
             stiffness_factor: 1.0,
             perturb: 0,
+            shake: None,
         }
     }
 
@@ -125,12 +131,32 @@ impl SubmergedCase {
         scene.solver.tool_volumes = self.tool_volumes;
         scene.solver.stiffness *= self.stiffness_factor;
         super::perturb_bits(&mut scene, self.perturb);
+        let position = [0.5 * w, 0.5 * w, self.column - self.depth];
+        let path = self.shake.map(|[a, period, start, duration]| {
+            let key = |t: f64, dz: f64| crate::scene::Keyframe {
+                t,
+                position: [position[0], position[1], position[2] + dz * self.dx],
+                orientation: self.orientation,
+            };
+            let mut keyframes = vec![key(0.0, 0.0), key(start, 0.0)];
+            let cycles = (duration / period).round().max(1.0) as usize;
+            for c in 0..cycles {
+                let t0 = start + c as f64 * period;
+                keyframes.push(key(t0 + 0.25 * period, a));
+                keyframes.push(key(t0 + 0.75 * period, -a));
+                keyframes.push(key(t0 + period, 0.0));
+            }
+            crate::scene::ToolPath {
+                keyframes,
+                looped: false,
+            }
+        });
         scene.tools = vec![ToolSpec {
             name: "probe".into(),
             shape: self.shape,
-            position: [0.5 * w, 0.5 * w, self.column - self.depth],
+            position,
             orientation: self.orientation,
-            path: None,
+            path,
         }];
         scene
     }
@@ -178,6 +204,11 @@ pub fn submerged_force_in(case: &SubmergedCase, scene: &Scene) -> SubmergedForce
     let mut s = Solver::new(scene).expect("valid scene");
     let dt = s.params().dt;
     for _ in 0..(case.settle / dt).round() as usize {
+        // a path (`shake`) gives the target at the step's end
+        if let Some(path) = &scene.tools[0].path {
+            let target = path.pose_at(s.time() + dt);
+            s.set_tool_target(0, target).expect("a finite path");
+        }
         s.step().expect("stable");
     }
     let w = average_wrench(case, dt, || {
@@ -625,6 +656,38 @@ mod tests {
     fn schiller_naumann_at_known_points() {
         assert!((super::schiller_naumann(1.0) - 27.6).abs() < 1e-9);
         assert!((super::schiller_naumann(100.0) - 1.09).abs() < 0.01);
+    }
+
+    /// The shaken tool's path: still until the start, the amplitude a
+    /// quarter period in, minus it at three quarters, back at each period's
+    /// end and after the last (a triangle wave: linear in between).
+    #[test]
+    fn a_shaken_tool_returns_where_it_was() {
+        use crate::scene::ToolShape;
+        let mut case = super::SubmergedCase::issue16(ToolShape::Sphere { radius: 0.06 }, 0.03, 0.3);
+        case.shake = Some([0.5, 0.4, 1.0, 0.8]);
+        let scene = case.scene();
+        let tool = &scene.tools[0];
+        let path = tool.path.as_ref().expect("a path");
+        let z = |t: f64| path.pose_at(t).translation.vector.z - tool.position[2];
+        for (t, want) in [
+            (0.5, 0.0),
+            (1.1, 0.015),
+            (1.3, -0.015),
+            (1.4, 0.0),
+            (1.5, 0.015),
+            (1.15, 0.0075),
+            (9.0, 0.0),
+        ] {
+            assert!((z(t) - want).abs() < 1e-12, "at {t} s: {}", z(t));
+        }
+        assert!(
+            super::SubmergedCase::issue16(ToolShape::Sphere { radius: 0.06 }, 0.03, 0.3)
+                .scene()
+                .tools[0]
+                .path
+                .is_none()
+        );
     }
 
     #[test]
