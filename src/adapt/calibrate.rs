@@ -30,6 +30,14 @@ const PREVIEW_WINDOW: usize = 1000;
 /// ms (one run each).
 const BURST: usize = 8;
 const BURST_PAUSE: std::time::Duration = std::time::Duration::from_millis(2);
+/// A timed count that costs at least this share of the next larger one's
+/// (twice its particles) was slowed by other load, or the larger one was
+/// timed in a lucky moment: at rest the cost grows with the count, and
+/// halving it saves 50–57 % on this project's scenes (864, 1800 and 4000
+/// particles at 0.237, 0.475 and 1.091 ms). A quiet run once read 4000 at
+/// 0.74 ms and 1800 at 0.79, started at 1372 and grew four times
+/// (docs/realtime.md). Such timings are taken again once.
+const DISORDER: f64 = 0.9;
 
 /// What the calibration measured and chose.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -73,6 +81,10 @@ pub struct Calibration {
     pub predicted_cost: f64,
     /// budget · dt [s].
     pub budget_cost: f64,
+    /// Whether the rest timings were taken again because a smaller count
+    /// cost nearly as much as a larger one (`DISORDER`), on all threads or
+    /// on one.
+    pub retimed: bool,
     /// Wall time the calibration took [s].
     pub wall_time: f64,
 }
@@ -95,12 +107,18 @@ impl Calibration {
                 .collect();
             format!(" (one thread: {})", t.join(", "))
         };
+        let again = if self.retimed {
+            " (timed again: a smaller count cost nearly as much as a larger)"
+        } else {
+            ""
+        };
         format!(
-            "calibration: {} particles (model: {:.0}); at rest {}{}; motion (previewed at {}) needs {:.2} sub-steps and {:.1} pairs per particle, its steps {:.2}x the rest timings' prediction; predicted {:.3} ms per step against a budget of {:.3} ms; took {:.2} s",
+            "calibration: {} particles (model: {:.0}); at rest {}{}{}; motion (previewed at {}) needs {:.2} sub-steps and {:.1} pairs per particle, its steps {:.2}x the rest timings' prediction; predicted {:.3} ms per step against a budget of {:.3} ms; took {:.2} s",
             self.count,
             self.ideal,
             timed.join(", "),
             one,
+            again,
             self.preview_count,
             self.motion_substeps,
             self.motion_pairs,
@@ -231,6 +249,36 @@ fn timed_steps(solvers: &mut [Solver]) -> Result<Vec<f64>, ParamError> {
     Ok(t.iter().map(|b| cheapest_burst(b)).collect())
 }
 
+/// Whether the rest timings `table` ((count, cost), any order) are out of
+/// order: a count costing at least `DISORDER` of a larger one's.
+fn disordered(table: &[(usize, f64)]) -> bool {
+    table.iter().any(|&(n, c)| {
+        table
+            .iter()
+            .any(|&(m, d)| m > n && c >= DISORDER * d && d.is_finite())
+    })
+}
+
+/// The costs of `counts` from `first` (as `timed_steps` gives them), timed
+/// again by `again` once if they are out of order (`disordered`), then
+/// each count's cheaper reading: other load only slows a timing down.
+/// Returns the costs and whether they were timed again.
+fn ordered_costs(
+    counts: &[usize],
+    first: Vec<f64>,
+    again: impl FnOnce() -> Result<Vec<f64>, ParamError>,
+) -> Result<(Vec<f64>, bool), ParamError> {
+    let table: Vec<(usize, f64)> = counts.iter().copied().zip(first.iter().copied()).collect();
+    if !disordered(&table) {
+        return Ok((first, false));
+    }
+    let second = again()?;
+    Ok((
+        first.iter().zip(&second).map(|(a, b)| a.min(*b)).collect(),
+        true,
+    ))
+}
+
 /// The median of the burst whose median is least [s].
 fn cheapest_burst(bursts: &[Vec<f64>]) -> f64 {
     bursts
@@ -266,7 +314,9 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
         .iter()
         .map(|&n| Solver::new(&scene_at_count(scene, n)))
         .collect::<Result<Vec<_>, _>>()?;
-    let costs = timed_steps(&mut solvers)?;
+    let built: Vec<usize> = solvers.iter().map(|s| s.fluid().len()).collect();
+    let first = timed_steps(&mut solvers)?;
+    let (costs, mut retimed) = ordered_costs(&built, first, || timed_steps(&mut solvers))?;
     for (s, &cost) in solvers.iter().zip(&costs) {
         let (pf, pb) = s.neighbour_pairs();
         let m = s.fluid().len();
@@ -283,7 +333,9 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
         for s in &mut solvers {
             s.use_threads(1);
         }
-        let costs = timed_steps(&mut solvers)?;
+        let first = timed_steps(&mut solvers)?;
+        let (costs, again) = ordered_costs(&built, first, || timed_steps(&mut solvers))?;
+        retimed |= again;
         let mut works_one = Vec::new();
         for (s, &cost) in solvers.iter().zip(&costs) {
             let (pf, pb) = s.neighbour_pairs();
@@ -321,6 +373,7 @@ pub fn calibrate(scene: &Scene) -> Result<Calibration, ParamError> {
         coefficients_one,
         predicted_cost: motion_cost(&table, q_rest, Some(m), count as f64),
         budget_cost,
+        retimed,
         wall_time: t0.elapsed().as_secs_f64(),
     })
 }
@@ -508,6 +561,49 @@ mod tests {
         assert_eq!(cheapest_burst(&loaded), 0.20e-3);
         // One fast step in a slow burst does not count: a burst's median.
         assert_eq!(cheapest_burst(&loaded[1..3]), 0.44e-3);
+    }
+
+    /// The quiet timings of docs/realtime.md's log line (864, 1800 and 4000
+    /// particles at 0.237, 0.475, 1.091 ms: each halving saves 50–57 %)
+    /// are in order; the disturbed quiet run's (1800 at 0.79 ms, 4000 at
+    /// 0.74) and one at 0.91 of the larger count's cost are not, whatever
+    /// the order they are listed in.
+    #[test]
+    fn a_smaller_count_costing_as_much_as_a_larger_one_is_timed_again() {
+        let quiet = [(4000, 1.091e-3), (1800, 0.475e-3), (864, 0.237e-3)];
+        assert!(!disordered(&quiet));
+        assert!(disordered(&[
+            (4000, 0.74e-3),
+            (1800, 0.79e-3),
+            (864, 0.237e-3)
+        ]));
+        assert!(disordered(&[
+            (864, 0.237e-3),
+            (1800, 0.91e-3),
+            (4000, 1.0e-3)
+        ]));
+        // just under the line: 0.89 of the larger one's
+        assert!(!disordered(&[(1800, 0.89e-3), (4000, 1.0e-3)]));
+        // In order: the first timings stand, the second round is not run.
+        let counts = [4000, 1800, 864];
+        let (c, again) = ordered_costs(&counts, quiet.iter().map(|t| t.1).collect(), || {
+            panic!("timed again")
+        })
+        .unwrap();
+        assert!(!again);
+        assert_eq!(c, vec![1.091e-3, 0.475e-3, 0.237e-3]);
+        // Out of order: each count's cheaper reading of the two rounds.
+        let (c, again) = ordered_costs(&counts, vec![0.74e-3, 0.79e-3, 0.237e-3], || {
+            Ok(vec![1.05e-3, 0.46e-3, 0.25e-3])
+        })
+        .unwrap();
+        assert!(again);
+        assert_eq!(c, vec![0.74e-3, 0.46e-3, 0.237e-3]);
+        // A round that fails fails the calibration.
+        let e = ordered_costs(&counts, vec![0.74e-3, 0.79e-3, 0.237e-3], || {
+            Err(ParamError::new("calibration", "a calibration step failed"))
+        });
+        assert!(e.is_err());
     }
 
     /// A synthetic machine for `choose_count`: rest cost piecewise linear
