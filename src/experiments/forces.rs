@@ -138,7 +138,11 @@ impl SubmergedCase {
                 position: [position[0], position[1], position[2] + dz * self.dx],
                 orientation: self.orientation,
             };
-            let mut keyframes = vec![key(0.0, 0.0), key(start, 0.0)];
+            // keyframes strictly increasing in t: none twice at 0
+            let mut keyframes = vec![key(0.0, 0.0)];
+            if start > 0.0 {
+                keyframes.push(key(start, 0.0));
+            }
             let cycles = (duration / period).round().max(1.0) as usize;
             for c in 0..cycles {
                 let t0 = start + c as f64 * period;
