@@ -45,12 +45,16 @@ fn run_json_has_the_summary_keys() {
         "escaped",
         "non_finite",
         "mass_drift_rel",
+        "wall_clamps",
+        "tool_clamps",
     ] {
         assert!(v.get(key).is_some(), "missing {key} in {text}");
     }
     assert_eq!(v["particles"], 800);
     assert_eq!(v["steps"], 50);
     assert_eq!(v["escaped"], 0);
+    // the paper's box has no tools: nothing to put back out of one
+    assert_eq!(v["tool_clamps"], 0);
 }
 
 /// A bad scene file: a clear error naming the field, non-zero exit.

@@ -329,6 +329,10 @@ fn print_summary(r: &RunSummary) {
     println!("escaped/non-finite  {} / {}", r.escaped, r.non_finite);
     println!("mass drift          {:.3e} (relative)", r.mass_drift_rel);
     println!("max sub-steps       {}", r.substeps_max);
+    println!(
+        "put back            {} into the container, {} out of tools",
+        r.wall_clamps, r.tool_clamps
+    );
     let p = &r.phases_ms;
     println!(
         "ms per step         total {:.3}: neighbours {:.3}, density {:.3}, forces {:.3}, boundaries {:.3}, integration {:.3}",

@@ -38,7 +38,10 @@ pub struct RunSummary {
     /// |Σm_end − Σm_start| / Σm_start.
     pub mass_drift_rel: f64,
     pub substeps_max: u32,
+    /// Particles put back inside the container over the run.
     pub wall_clamps: u64,
+    /// Particles put back out of a tool's boundary layer over the run.
+    pub tool_clamps: u64,
     pub h: f64,
     pub stiffness: f64,
     /// Mean time per step per phase [ms].
@@ -74,6 +77,7 @@ pub fn run_simulation(
     let mut psteps = 0.0;
     let mut subs = 0;
     let mut clamps = 0;
+    let mut tool_clamps = 0;
     let mut phases = PhaseTimes::default();
     let t0 = Instant::now();
     let mut last = sim.solver().report();
@@ -86,6 +90,7 @@ pub fn run_simulation(
         psteps += r.particles as f64;
         subs = subs.max(r.substeps);
         clamps += r.wall_clamps as u64;
+        tool_clamps += r.tool_clamps as u64;
         phases.add(&r.phases);
         last = r;
     }
@@ -117,6 +122,7 @@ pub fn run_simulation(
         mass_drift_rel: (solver.total_mass() - m0).abs() / m0,
         substeps_max: subs,
         wall_clamps: clamps,
+        tool_clamps,
         h: solver.h(),
         stiffness: solver.stiffness(),
         phases_ms: phases,
