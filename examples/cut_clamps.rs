@@ -3,7 +3,9 @@
 //! authored count (adaptation off) for `--settle` seconds, then a
 //! transition over T_b to `--ratio` times the count and `--after` seconds
 //! more. Prints the particles put back per step (walls, tools) in the
-//! settle's last second, during the transition and in the time after.
+//! settle's last second, during the transition and in the time after,
+//! and the pressure forces' packing ratio (`Solver::packing_ratio`)
+//! before the cut and at the end.
 //!
 //! `cargo run --release --example cut_clamps [-- --scene hydrostatic
 //!  --ratio 0.5,0.25 --settle 3 --after 3]`
@@ -48,8 +50,8 @@ fn main() {
     scene.adaptation.enabled = false;
     scene.adaptation.calibrate = false;
     println!(
-        "{:12} {:>6} {:>6} {:>6} {:>14} {:>14} {:>14}",
-        "scene", "ratio", "n0", "n", "before w/t", "during w/t", "after w/t"
+        "{:12} {:>6} {:>6} {:>6} {:>14} {:>14} {:>14} {:>8} {:>8}",
+        "scene", "ratio", "n0", "n", "before w/t", "during w/t", "after w/t", "K before", "K after"
     );
     for &ratio in &a.ratio {
         let mut sim = Simulation::new(&scene).expect("a valid scene");
@@ -57,20 +59,23 @@ fn main() {
         let tb = sim.adapt_params().transition_time;
         put_back(&mut sim, (a.settle - 1.0).max(0.0));
         let before = put_back(&mut sim, a.settle.min(1.0));
+        let k_before = sim.solver().packing_ratio();
         sim.request_count(((n0 as f64) * ratio).round() as usize)
             .expect("a count in range");
         let during = put_back(&mut sim, tb);
         let after = put_back(&mut sim, a.after);
         let f = |(w, t): (f64, f64)| format!("{w:.1}/{t:.1}");
         println!(
-            "{:12} {:6.2} {:6} {:6} {:>14} {:>14} {:>14}",
+            "{:12} {:6.2} {:6} {:6} {:>14} {:>14} {:>14} {:8.4} {:8.4}",
             scene.name,
             ratio,
             n0,
             sim.solver().fluid().len(),
             f(before),
             f(during),
-            f(after)
+            f(after),
+            k_before,
+            sim.solver().packing_ratio()
         );
     }
 }
