@@ -3,7 +3,9 @@
 //! authored count (adaptation off) for `--settle` seconds, then a
 //! transition over T_b to `--ratio` times the count and `--after` seconds
 //! more. Prints the particles put back per step (walls, tools) in the
-//! settle's last second, during the transition and in the time after,
+//! settle's last second, during the transition and in the time after
+//! (in brackets: the share of the particles left on a face that are
+//! vanishing ones, mass target 0),
 //! and the pressure forces' packing ratio (`Solver::packing_ratio`)
 //! before the cut and at the end.
 //!
@@ -31,17 +33,29 @@ struct Args {
     after: f64,
 }
 
-/// Steps `secs` and returns the mean (walls, tools) put back per step.
-fn put_back(sim: &mut Simulation, secs: f64) -> (f64, f64) {
+/// Steps `secs` and returns the mean (walls, tools) put back per step,
+/// and the share of the particles on a container face at a step's end
+/// (where the clamp leaves them) that are vanishing (mass target 0).
+fn put_back(sim: &mut Simulation, secs: f64) -> (f64, f64, f64) {
     let dt = sim.solver().params().dt;
     let n = ((secs / dt).round() as usize).max(1);
-    let (mut w, mut t) = (0usize, 0usize);
+    let (mut w, mut t, mut on_face, mut vanishing) = (0usize, 0usize, 0usize, 0usize);
     for _ in 0..n {
         let r = sim.step().expect("stable").step;
         w += r.wall_clamps;
         t += r.tool_clamps;
+        let s = sim.solver();
+        let (lo, hi) = s.container();
+        let f = s.fluid();
+        for (x, &m) in f.pos.iter().zip(&f.mass_target) {
+            if (0..3).any(|a| x[a] == lo[a] || x[a] == hi[a]) {
+                on_face += 1;
+                vanishing += (m == 0.0) as usize;
+            }
+        }
     }
-    (w as f64 / n as f64, t as f64 / n as f64)
+    let share = vanishing as f64 / on_face.max(1) as f64;
+    (w as f64 / n as f64, t as f64 / n as f64, share)
 }
 
 fn main() {
@@ -50,7 +64,7 @@ fn main() {
     scene.adaptation.enabled = false;
     scene.adaptation.calibrate = false;
     println!(
-        "{:12} {:>6} {:>6} {:>6} {:>14} {:>14} {:>14} {:>8} {:>8}",
+        "{:12} {:>6} {:>6} {:>6} {:>20} {:>20} {:>20} {:>8} {:>8}",
         "scene", "ratio", "n0", "n", "before w/t", "during w/t", "after w/t", "K before", "K after"
     );
     for &ratio in &a.ratio {
@@ -64,9 +78,9 @@ fn main() {
             .expect("a count in range");
         let during = put_back(&mut sim, tb);
         let after = put_back(&mut sim, a.after);
-        let f = |(w, t): (f64, f64)| format!("{w:.1}/{t:.1}");
+        let f = |(w, t, v): (f64, f64, f64)| format!("{w:.1}/{t:.1} ({:.0} %)", 100.0 * v);
         println!(
-            "{:12} {:6.2} {:6} {:6} {:>14} {:>14} {:>14} {:8.4} {:8.4}",
+            "{:12} {:6.2} {:6} {:6} {:>20} {:>20} {:>20} {:8.4} {:8.4}",
             scene.name,
             ratio,
             n0,
