@@ -84,11 +84,12 @@ fn box_layer(a: Vector3<f64>, b: Vector3<f64>, dx: f64) -> Layer {
                     continue;
                 }
                 if class_of[mask] == u8::MAX {
-                    let faces: Vec<f64> = (0..3).filter(|&ax| on[ax]).map(|ax| face[ax]).collect();
+                    // the mean of the faces' areas the point lies on
+                    let (sum, count) = (0..3)
+                        .filter(|&ax| on[ax])
+                        .fold((0.0, 0.0), |(s, c), ax| (s + face[ax], c + 1.0));
                     class_of[mask] = layer.areas.len() as u8;
-                    layer
-                        .areas
-                        .push(faces.iter().sum::<f64>() / faces.len() as f64);
+                    layer.areas.push(sum / count);
                 }
                 layer.points.push(
                     a + Vector3::new(i as f64 * step.x, j as f64 * step.y, k as f64 * step.z),
